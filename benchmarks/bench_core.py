@@ -1,0 +1,166 @@
+"""Core simulator throughput: RK4 drone-steps per second, JAX vs vectorised NumPy.
+
+Prints, for batches of 1k / 16k / 128k drones (float32, Crazyflie "x" preset):
+- ``rollout``: the structure-of-arrays fast path (one compiled ``lax.scan``, every state
+  returned), and ``rollout(..., trajectory=False)`` (final state only),
+- ``vmap(step)`` inside a ``lax.scan`` over (N, 13) rows (what users and environments
+  write), also returning every state,
+- a vectorised NumPy RK4 of the same model (the baseline), and the ratios.
+
+Usage: ``python benchmarks/bench_core.py [--sizes 1024 16384 131072] [--steps 100]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import quadjax as qj
+
+
+def numpy_rk4_rollout(x0, us, p, dt):
+    """Vectorised NumPy RK4 of the same model (batch-last SoA arrays), float32."""
+    m = float(p.mass)
+    g = float(p.gravity)
+    Ixx, Iyy, Izz = (float(v) for v in p.inertia)
+    kt, kd, d, im = float(p.k_thrust), float(p.k_drag), float(p.arm_length), float(
+        p.rotor_inertia
+    )
+    ang = np.asarray(p.rotor_angles, dtype=np.float64)
+    spin = np.asarray(p.rotor_spins, dtype=np.float64)
+    mx = (kt * d * np.sin(ang)).astype(np.float32)[:, None]
+    my = (-kt * d * np.cos(ang)).astype(np.float32)[:, None]
+    mz = (-spin * kd).astype(np.float32)[:, None]
+    si = (spin * im).astype(np.float32)[:, None]
+    wlo, whi = float(p.omega_min), float(p.omega_max)
+
+    def f(x, u):
+        px, py, pz, q0, q1, q2, q3, vx, vy, vz, wx, wy, wz = x
+        u = np.clip(u, wlo, whi)
+        sq = u * u
+        thrust = kt * sq.sum(0) / m
+        tx, ty, tz = (mx * sq).sum(0), (my * sq).sum(0), (mz * sq).sum(0)
+        h = (si * u).sum(0)
+        r00 = 1 - 2 * (q2 * q2 + q3 * q3)
+        r01 = 2 * (q1 * q2 - q0 * q3)
+        r02 = 2 * (q0 * q2 + q1 * q3)
+        r10 = 2 * (q0 * q3 + q1 * q2)
+        r11 = 1 - 2 * (q1 * q1 + q3 * q3)
+        r12 = 2 * (q2 * q3 - q0 * q1)
+        r20 = 2 * (q1 * q3 - q0 * q2)
+        r21 = 2 * (q0 * q1 + q2 * q3)
+        r22 = 1 - 2 * (q1 * q1 + q2 * q2)
+        return np.stack(
+            [
+                r00 * vx + r01 * vy + r02 * vz,
+                r10 * vx + r11 * vy + r12 * vz,
+                r20 * vx + r21 * vy + r22 * vz,
+                0.5 * (-q1 * wx - q2 * wy - q3 * wz),
+                0.5 * (q0 * wx + q2 * wz - q3 * wy),
+                0.5 * (q0 * wy - q1 * wz + q3 * wx),
+                0.5 * (q0 * wz + q1 * wy - q2 * wx),
+                -(wy * vz - wz * vy) - g * r20,
+                -(wz * vx - wx * vz) - g * r21,
+                -(wx * vy - wy * vx) - g * r22 + thrust,
+                (tx - (Izz - Iyy) * wy * wz - wy * h) / Ixx,
+                (ty - (Ixx - Izz) * wz * wx + wx * h) / Iyy,
+                (tz - (Iyy - Ixx) * wx * wy) / Izz,
+            ]
+        ).astype(np.float32)
+
+    x = np.ascontiguousarray(x0.T)
+    out = np.empty((us.shape[0],) + x.shape, dtype=np.float32)
+    for t in range(us.shape[0]):
+        u = np.ascontiguousarray(us[t].T)
+        k1 = f(x, u)
+        k2 = f(x + 0.5 * dt * k1, u)
+        k3 = f(x + 0.5 * dt * k2, u)
+        k4 = f(x + dt * k3, u)
+        x = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        x[3:7] /= np.sqrt((x[3:7] ** 2).sum(0))
+        out[t] = x
+    return out.transpose(0, 2, 1)
+
+
+def best_time(fn, repeats):
+    """Best wall-clock of ``repeats`` calls (after one warm-up/compile call)."""
+    jax.block_until_ready(fn())
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1024, 16384, 131072])
+    ap.add_argument("--steps", type=int, default=100, help="steps per compiled scan")
+    ap.add_argument("--numpy-steps", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+
+    p = qj.load_params("crazyflie_x")
+    dt = 0.002  # 500 Hz, as in crazyflow's benchmark setting
+    print(f"jax {jax.__version__} on {jax.devices()[0].device_kind}, {os.cpu_count()} CPUs;")
+    print(f"RK4, float32, dt = {dt} s, {args.steps} steps per scan, preset crazyflie_x\n")
+
+    rollout = jax.jit(qj.rollout, static_argnames=("method", "trajectory"))
+    vstep = jax.vmap(qj.step, in_axes=(0, 0, None, None))
+
+    @jax.jit
+    def vmap_scan(x0, us, params):
+        def body(x, u):
+            x = vstep(x, u, params, dt)
+            return x, x
+
+        return jax.lax.scan(body, x0, us)[1]
+
+    header = (
+        f"{'drones':>8} | {'rollout':>8} | {'final only':>10} | {'vmap(step)':>10} |"
+        f" {'numpy':>6} | {'rollout/numpy':>13} | {'vmap/numpy':>10} | {'rollout/vmap':>12}"
+    )
+    print("drone-steps per second (millions)")
+    print(header)
+    print("-" * len(header))
+    rng = np.random.default_rng(0)
+    for n in args.sizes:
+        x0 = np.tile(np.asarray(qj.hover_state(p)), (n, 1)).astype(np.float32)
+        x0[:, 7:13] += rng.normal(0, 0.1, (n, 6)).astype(np.float32)
+        hover = np.asarray(qj.hover_omega(p))
+        us = (hover + rng.normal(0, 20.0, (args.steps, n, 4))).astype(np.float32)
+        x0_j, us_j = jnp.asarray(x0), jnp.asarray(us)
+        t_roll = best_time(lambda: rollout(x0_j, us_j, p, dt), args.repeats)  # noqa: B023
+        t_final = best_time(
+            lambda: rollout(x0_j, us_j, p, dt, trajectory=False),  # noqa: B023
+            args.repeats,
+        )
+        t_vmap = best_time(lambda: vmap_scan(x0_j, us_j, p), args.repeats)  # noqa: B023
+        k = args.numpy_steps
+        t0 = time.perf_counter()
+        ref = numpy_rk4_rollout(x0, us[:k], p, dt)
+        t_np = (time.perf_counter() - t0) / k
+        err = float(np.max(np.abs(ref - np.asarray(rollout(x0_j, us_j[:k], p, dt)))))
+        assert err < 1e-3, f"NumPy and JAX disagree: max |dx| = {err}"
+        r_roll = n * args.steps / t_roll / 1e6
+        r_final = n * args.steps / t_final / 1e6
+        r_vmap = n * args.steps / t_vmap / 1e6
+        r_np = n / t_np / 1e6
+        print(
+            f"{n:>8} | {r_roll:>8.1f} | {r_final:>10.1f} | {r_vmap:>10.1f} | {r_np:>6.2f} |"
+            f" {r_roll / r_np:>12.1f}x | {r_vmap / r_np:>9.1f}x | {r_roll / r_vmap:>11.2f}x"
+        )
+    print(
+        "\nmemory per drone: 52 B of state carried (13 x float32), 16 B of input and 52 B of"
+        " returned state per step"
+    )
+
+
+if __name__ == "__main__":
+    main()

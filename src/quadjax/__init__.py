@@ -1,0 +1,52 @@
+"""quadjax: a JAX-native, differentiable, batched multicopter simulator for learning.
+
+The core (this namespace) needs only JAX, NumPy and PyYAML; environments and training
+adapters import their frameworks lazily. quadjax never changes ``jax.config``: it runs in
+float32 by default and in float64 when you enable ``jax_enable_x64`` yourself.
+"""
+
+from quadjax.dynamics import (
+    allocation_matrix,
+    dynamics,
+    hover_omega,
+    hover_state,
+    world_velocity,
+    wrench_to_omega,
+)
+from quadjax.params import (
+    FRAMES,
+    QuadParams,
+    list_presets,
+    load_params,
+    params_to_dict,
+    save_params,
+    stack_params,
+)
+from quadjax.rotations import euler_from_quat, quat_from_euler, quat_to_rotmat
+from quadjax.sim import METHODS, linearize, rollout, rollout_sharded, step
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "FRAMES",
+    "METHODS",
+    "QuadParams",
+    "allocation_matrix",
+    "dynamics",
+    "euler_from_quat",
+    "hover_omega",
+    "hover_state",
+    "linearize",
+    "list_presets",
+    "load_params",
+    "params_to_dict",
+    "quat_from_euler",
+    "quat_to_rotmat",
+    "rollout",
+    "rollout_sharded",
+    "save_params",
+    "stack_params",
+    "step",
+    "world_velocity",
+    "wrench_to_omega",
+]

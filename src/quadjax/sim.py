@@ -1,0 +1,183 @@
+"""Discrete-time simulation: one step, whole rollouts, multi-device rollouts, linearisation."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.dynamics import check_inputs, coefficients, dynamics, pack, unpack
+from quadjax.integrators import INTEGRATORS
+from quadjax.params import QuadParams
+
+__all__ = ["step", "rollout", "rollout_sharded", "linearize", "METHODS"]
+
+METHODS = tuple(INTEGRATORS)
+
+
+def _integrator(method: str):
+    try:
+        return INTEGRATORS[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method: unknown integrator {method!r}; expected one of {METHODS}")
+
+
+def _check_dt(dt) -> None:
+    if isinstance(dt, numbers.Real | np.ndarray) and not isinstance(dt, bool):
+        if not (np.all(np.isfinite(dt)) and np.all(np.asarray(dt) > 0)):
+            raise ValueError(f"dt: time step must be finite and > 0 s, got {dt}")
+    elif isinstance(dt, bool) or not isinstance(dt, jax.Array):
+        raise ValueError(f"dt: expected a positive number of seconds, got {dt!r}")
+
+
+def _renormalise(xs: tuple) -> tuple:
+    """Project the quaternion components (indices 3..6) back onto the unit sphere."""
+    q = xs[3:7]
+    inv = jax.lax.rsqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (*xs[:3], *(c * inv for c in q), *xs[7:])
+
+
+def step(x, u, params: QuadParams, dt, method: str = "rk4"):
+    """Advance the state by one step of length ``dt`` with the input held constant.
+
+    Args:
+        x: state (..., 13) (or (..., 13 + n) with motor dynamics).
+        u: rotor speeds (..., n), rad/s.
+        params: :class:`QuadParams`, batch shape broadcasting with x and u.
+        dt: step length, s (> 0; may be a traced array).
+        method: "euler", "semi_implicit_euler" or "rk4".
+
+    Returns:
+        The next state, quaternion renormalised.
+    """
+    integrator = _integrator(method)
+    _check_dt(dt)
+    x = jnp.asarray(x)
+    u = jnp.asarray(u)
+    check_inputs(x, u, params)
+    c = coefficients(params)
+    xs = integrator(unpack(x), u, c, params.motor_dynamics, dt)
+    return pack(_renormalise(xs))
+
+
+def _flat_batch(leaf, batch_shape, size):
+    """Broadcast a coefficient to the rollout batch and flatten it (scalars stay scalars)."""
+    if jnp.ndim(leaf) == 0:
+        return leaf
+    return jnp.broadcast_to(leaf, batch_shape).reshape(size)
+
+
+def rollout(x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: bool = True):
+    """Simulate an input sequence with ``lax.scan`` and return every visited state.
+
+    Internally the batch is laid out last (structure of arrays: one contiguous array per
+    state component), which lets XLA fuse a whole step over all drones into one loop.
+
+    Args:
+        x0: initial states (..., 13) with any batch shape.
+        us: inputs (T, ..., n): one row of rotor speeds per step (rad/s).
+        params: :class:`QuadParams`, one set or a batch broadcasting with x0's batch.
+        dt: step length, s.
+        method: "euler", "semi_implicit_euler" or "rk4".
+        trajectory: if False, return only the final state (..., 13): same computation
+            without writing T states to memory (about 1.5x faster for large batches).
+
+    Returns:
+        States after each step, shape (T, ..., 13) (x0 itself is not included), or the
+        final state when ``trajectory`` is False.
+    """
+    integrator = _integrator(method)
+    _check_dt(dt)
+    x0 = jnp.asarray(x0)
+    us = jnp.asarray(us)
+    if us.ndim < 2:
+        raise ValueError(f"us: expected shape (T, ..., n), got {us.shape}")
+    check_inputs(x0, us[0], params)
+    T, n, nx = us.shape[0], us.shape[-1], x0.shape[-1]
+    batch = jnp.broadcast_shapes(x0.shape[:-1], us.shape[1:-1], params.batch_shape)
+    size = math.prod(batch)
+    xs0 = tuple(jnp.broadcast_to(x0, batch + (nx,)).reshape(size, nx).T)
+    us = jnp.broadcast_to(us, (T,) + batch + (n,)).reshape(T, size, n)
+    c = jax.tree_util.tree_map(lambda a: _flat_batch(a, batch, size), coefficients(params))
+    motor = params.motor_dynamics
+
+    def body(xs, u_t):
+        xs = _renormalise(integrator(xs, u_t, c, motor, dt))
+        # Written straight into the (T, batch, state) layout: no transpose pass at the end.
+        return xs, (jnp.stack(xs, axis=-1) if trajectory else None)
+
+    final, traj = jax.lax.scan(body, xs0, us)
+    if not trajectory:
+        return jnp.stack(final, axis=-1).reshape(batch + (nx,))
+    return traj.reshape((T,) + batch + (nx,))
+
+
+def rollout_sharded(
+    x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: bool = True, devices=None
+):
+    """:func:`rollout` with the drone batch split across devices (``jax.sharding``).
+
+    The first batch axis of ``x0`` (and of ``us`` after time, and of batched params) is
+    sharded over a 1-D mesh of ``devices`` (default: all local devices); the result is
+    sharded the same way. Its length must be divisible by the number of devices.
+    """
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    x0 = jnp.asarray(x0)
+    us = jnp.asarray(us)
+    if x0.ndim < 2:
+        raise ValueError(f"x0: needs a batch axis to shard, got shape {x0.shape}")
+    if x0.shape[0] % len(devices):
+        raise ValueError(
+            f"x0: batch of {x0.shape[0]} drones does not split evenly over {len(devices)}"
+            " devices"
+        )
+    mesh = Mesh(np.asarray(devices), ("batch",))
+
+    def shard(a, spec):
+        return jax.device_put(a, NamedSharding(mesh, spec))
+
+    x0 = shard(x0, P("batch"))
+    us = shard(us, P(None, "batch"))
+    nb = len(params.batch_shape)
+    params = jax.tree_util.tree_map(
+        lambda a: shard(a, P("batch") if nb and jnp.ndim(a) >= 1 else P()), params
+    )
+    fn = jax.jit(rollout, static_argnames=("method", "trajectory"))
+    return fn(x0, us, params, dt, method=method, trajectory=trajectory)
+
+
+def linearize(x, u, params: QuadParams, dt=None, method: str = "rk4"):
+    """Jacobians (A, B) of the model about (x, u), by forward-mode autodiff.
+
+    Continuous time (``dt=None``): A = df/dx, B = df/du of :func:`dynamics`. Discrete time:
+    A = dx'/dx, B = dx'/du of :func:`step`. Batch dimensions of x and u are mapped over.
+
+    Returns:
+        A with shape (..., nx, nx) and B with shape (..., nx, n).
+    """
+    x = jnp.asarray(x)
+    u = jnp.asarray(u)
+    check_inputs(x, u, params)
+    if params.batch_shape:
+        raise ValueError("params: linearize takes one parameter set; vmap it for a batch")
+    if dt is None:
+
+        def f(x_, u_):
+            return dynamics(x_, u_, params)
+    else:
+        _check_dt(dt)
+
+        def f(x_, u_):
+            return step(x_, u_, params, dt, method)
+
+    jac = jnp.vectorize(
+        lambda x_, u_: (jax.jacfwd(f, 0)(x_, u_), jax.jacfwd(f, 1)(x_, u_)),
+        signature="(a),(b)->(a,a),(a,b)",
+    )
+    return jac(x, u)
