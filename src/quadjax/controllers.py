@@ -25,6 +25,8 @@ class GeometricGains(NamedTuple):
     pos_damping: float = 0.9
     att_freq: float = 20.0
     att_damping: float = 0.8
+    yaw_share: float = 0.3
+    """Largest yaw moment as a share of k_drag / k_thrust * thrust (all rotors' budget)."""
 
 
 def default_gains() -> GeometricGains:
@@ -84,5 +86,9 @@ def geometric_control(
     thrust = jnp.sum(f_des * R[..., :, 2], axis=-1)
     e_R = 0.5 * _vee(jnp.swapaxes(Rd, -1, -2) @ R - jnp.swapaxes(R, -1, -2) @ Rd)
     moment = -kR * e_R - kw * w + jnp.cross(w, J * w)
+    # Yaw has little authority (k_drag << k_thrust * d): cap the yaw moment at a share of
+    # what the current thrust can give, so saturating rotors never costs roll and pitch.
+    yaw_cap = g.yaw_share * params.k_drag / params.k_thrust * jnp.maximum(thrust, 0.0)
+    moment = moment.at[..., 2].set(jnp.clip(moment[..., 2], -yaw_cap, yaw_cap))
     wrench = jnp.concatenate([thrust[..., None], moment], axis=-1)
     return wrench_to_omega(wrench, params)
