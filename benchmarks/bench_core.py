@@ -28,9 +28,7 @@ def numpy_rk4_rollout(x0, us, p, dt):
     m = float(p.mass)
     g = float(p.gravity)
     Ixx, Iyy, Izz = (float(v) for v in p.inertia)
-    kt, kd, d, im = float(p.k_thrust), float(p.k_drag), float(p.arm_length), float(
-        p.rotor_inertia
-    )
+    kt, kd, d, im = float(p.k_thrust), float(p.k_drag), float(p.arm_length), float(p.rotor_inertia)
     ang = np.asarray(p.rotor_angles, dtype=np.float64)
     spin = np.asarray(p.rotor_spins, dtype=np.float64)
     mx = (kt * d * np.sin(ang)).astype(np.float32)[:, None]

@@ -1,10 +1,9 @@
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import make_params
 
 import quadjax as qj
-from conftest import make_params
 from quadjax.rotations import quat_from_euler, quat_to_rotmat
 
 
@@ -17,7 +16,9 @@ def test_hover_is_an_equilibrium(x64, name):
     p = qj.load_params(name)
     xdot = qj.dynamics(qj.hover_state(p), qj.hover_omega(p), p)
     np.testing.assert_allclose(xdot, 0.0, atol=1e-9)
-    np.testing.assert_allclose(qj.hover_omega(p), np.sqrt(p.mass * p.gravity / (p.num_rotors * p.k_thrust)), rtol=1e-9)
+    np.testing.assert_allclose(
+        qj.hover_omega(p), np.sqrt(p.mass * p.gravity / (p.num_rotors * p.k_thrust)), rtol=1e-9
+    )
 
 
 def test_hover_equilibrium_float32():
@@ -53,7 +54,7 @@ def _single_rotor(p, i, speed=800.0):
 
 def test_thrust_and_moment_signs_plus_frame(x64):
     p = make_params("+", rotor_inertia=0.0)
-    d, (Ixx, Iyy, Izz) = p.arm_length, p.inertia
+    d, (Ixx, Iyy, _) = p.arm_length, p.inertia
     for i in range(4):
         xdot, F = _single_rotor(p, i)
         Fs = np.zeros(4)
@@ -69,8 +70,12 @@ def test_thrust_and_moment_signs_x_frame(x64):
     for i in range(4):
         xdot, F = _single_rotor(p, i)
         F1, F2, F3, F4 = np.eye(4)[i] * F
-        np.testing.assert_allclose(xdot[10] * Ixx, d / np.sqrt(2) * (-F1 + F2 + F3 - F4), atol=1e-15)
-        np.testing.assert_allclose(xdot[11] * Iyy, d / np.sqrt(2) * (-F1 - F2 + F3 + F4), atol=1e-15)
+        np.testing.assert_allclose(
+            xdot[10] * Ixx, d / np.sqrt(2) * (-F1 + F2 + F3 - F4), atol=1e-15
+        )
+        np.testing.assert_allclose(
+            xdot[11] * Iyy, d / np.sqrt(2) * (-F1 - F2 + F3 + F4), atol=1e-15
+        )
 
 
 def test_rotor_on_positive_y_rolls_positive(x64):
@@ -121,7 +126,9 @@ def test_commands_saturate_at_motor_limits(x64):
     np.testing.assert_allclose(
         qj.dynamics(x, jnp.full(4, 1e5), p), qj.dynamics(x, jnp.full(4, p.omega_max), p)
     )
-    np.testing.assert_allclose(qj.dynamics(x, jnp.full(4, -300.0), p), qj.dynamics(x, jnp.zeros(4), p))
+    np.testing.assert_allclose(
+        qj.dynamics(x, jnp.full(4, -300.0), p), qj.dynamics(x, jnp.zeros(4), p)
+    )
 
 
 def test_coriolis_and_euler_terms(x64):
@@ -141,13 +148,15 @@ def test_gyroscopic_term_matches_source_1_45(x64):
     w = jnp.array([0.4, -0.7, 0.0])
     xdot = qj.dynamics(rest_state(w=w), om, p)
     IM = p.rotor_inertia
-    (Ixx, Iyy, Izz), (w1, w2, w3, w4) = p.inertia, om
+    (Ixx, Iyy, _), (w1, w2, w3, w4) = p.inertia, om
     base = -jnp.cross(w, p.inertia * w) / p.inertia
     # (1.45) rows 4-5: I_M wy (-w1 + w2 - w3 + w4) and I_M wx (w1 - w2 + w3 - w4)
     gyro_x = IM * w[1] * (-w1 + w2 - w3 + w4) / Ixx
     gyro_y = IM * w[0] * (w1 - w2 + w3 - w4) / Iyy
     thrust_tau = qj.allocation_matrix(p)[1:3] @ om**2 / jnp.array([Ixx, Iyy])
-    np.testing.assert_allclose(xdot[10:12], base[:2] + jnp.array([gyro_x, gyro_y]) + thrust_tau, rtol=1e-10)
+    np.testing.assert_allclose(
+        xdot[10:12], base[:2] + jnp.array([gyro_x, gyro_y]) + thrust_tau, rtol=1e-10
+    )
 
 
 def test_linear_body_drag(x64):
@@ -213,6 +222,8 @@ def test_broadcasting_over_batches_of_states_and_params(x64):
     u = jnp.full((3, 4), 500.0)
     out = qj.dynamics(x, u, ps)
     for i, m in enumerate((0.4, 0.5, 0.6)):
-        np.testing.assert_allclose(out[i], qj.dynamics(x[i], u[i], make_params(mass=m)), rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(
+            out[i], qj.dynamics(x[i], u[i], make_params(mass=m)), rtol=1e-12, atol=1e-10
+        )
     # params batched, one shared state
     np.testing.assert_allclose(qj.dynamics(rest_state(), u[0], ps), out, rtol=1e-12, atol=1e-10)

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
+from conftest import make_params
 
 import quadjax as qj
-from conftest import make_params
 
 
 def test_create_float32_default_and_leaves():

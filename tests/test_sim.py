@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import make_params
 from jax.test_util import check_grads
 
 import quadjax as qj
-from conftest import make_params
 from quadjax.rotations import quat_from_euler, quat_to_rotmat
 
 
@@ -102,7 +102,7 @@ def test_vmap_over_states_equals_python_loop(x64):
 
 def test_vmap_over_params_equals_python_loop(x64):
     masses, kts = [0.4, 0.5, 0.7], [8e-6, 1e-5, 1.3e-5]
-    plist = [make_params("x", mass=m, k_thrust=k) for m, k in zip(masses, kts)]
+    plist = [make_params("x", mass=m, k_thrust=k) for m, k in zip(masses, kts, strict=True)]
     ps = qj.stack_params(plist)
     x, u = _batch(1)
     batched = jax.vmap(qj.step, in_axes=(None, None, 0, None))(x[0], u[0], ps, 0.01)
@@ -136,7 +136,11 @@ def test_gradients_match_finite_differences(x64):
 
     def f(x, u, mass, inertia, k_thrust, k_drag, rotor_inertia):
         pp = p.replace(
-            mass=mass, inertia=inertia, k_thrust=k_thrust, k_drag=k_drag, rotor_inertia=rotor_inertia
+            mass=mass,
+            inertia=inertia,
+            k_thrust=k_thrust,
+            k_drag=k_drag,
+            rotor_inertia=rotor_inertia,
         )
         return qj.rollout(x, jnp.tile(u, (5, 1)), pp, 0.01)[-1]
 
@@ -145,9 +149,9 @@ def test_gradients_match_finite_differences(x64):
     scales = (1.0, 1.0, 1.0, 1e-3, 1e-5, 1e-7, 1e-5)
 
     def g(*z):
-        return f(*(zi * si for zi, si in zip(z, scales)))
+        return f(*(zi * si for zi, si in zip(z, scales, strict=True)))
 
-    z = tuple(a / s for a, s in zip(args, scales))
+    z = tuple(a / s for a, s in zip(args, scales, strict=True))
     check_grads(g, z, order=1, modes=("fwd", "rev"), atol=1e-5, rtol=1e-5)
 
 
@@ -156,10 +160,18 @@ def test_jacobians_against_central_differences(x64):
     x, u = tumbling_state(), jnp.array([700.0, 720.0, 690.0, 710.0])
     for dt in (None, 0.01):
         A, B = qj.linearize(x, u, p, dt=dt)
-        f = (lambda x, u: qj.dynamics(x, u, p)) if dt is None else (lambda x, u: qj.step(x, u, p, dt))
+        f = (
+            (lambda x, u: qj.dynamics(x, u, p))
+            if dt is None
+            else (lambda x, u, dt=dt: qj.step(x, u, p, dt))
+        )
         eps = 1e-6
-        A_fd = jnp.stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in jnp.eye(13)], 1)
-        B_fd = jnp.stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in jnp.eye(4)], 1)
+        A_fd = jnp.stack(
+            [(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in jnp.eye(13)], 1
+        )
+        B_fd = jnp.stack(
+            [(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in jnp.eye(4)], 1
+        )
         np.testing.assert_allclose(A, A_fd, atol=1e-6, rtol=1e-6)
         np.testing.assert_allclose(B, B_fd, atol=1e-8, rtol=1e-6)
     As, Bs = qj.linearize(jnp.stack([x, x]), jnp.stack([u, u]), p)
@@ -220,11 +232,15 @@ def test_rollout_sharded_on_two_host_devices():
         """
     )
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
     assert "SHARDED_OK" in res.stdout, res.stderr[-3000:]
 
 
 def test_rollout_sharded_rejects_uneven_batch():
     p = make_params()
     with pytest.raises(ValueError, match="does not split evenly"):
-        qj.rollout_sharded(jnp.zeros((3, 13)), jnp.zeros((2, 3, 4)), p, 0.01, devices=jax.devices() * 2)
+        qj.rollout_sharded(
+            jnp.zeros((3, 13)), jnp.zeros((2, 3, 4)), p, 0.01, devices=jax.devices() * 2
+        )

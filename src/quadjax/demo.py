@@ -26,8 +26,9 @@ from quadjax.controllers import geometric_control
 from quadjax.rotations import quat_from_axis_angle
 
 
-def random_states(key, params, n, max_tilt=np.deg2rad(60)):
+def random_states(key, params, n, max_tilt_deg=60.0):
     """Scattered initial states around the origin: offsets, tilts, velocities, rates."""
+    max_tilt = np.deg2rad(max_tilt_deg)
     k1, k2, k3, k4, k5 = jax.random.split(key, 5)
     pos = jax.random.uniform(k1, (n, 3), minval=-0.5, maxval=0.5)
     axis = jax.random.normal(k2, (n, 3)) * jnp.array([1.0, 1.0, 0.0]) + jnp.array([0, 0, 1e-6])
@@ -96,6 +97,7 @@ def plot(traj, t, path):
 
 
 def main(argv=None):
+    """Command-line entry point of ``python -m quadjax.demo``."""
     ap = argparse.ArgumentParser(description="Fly a batch of drones back to hover.")
     ap.add_argument("--drones", type=int, default=64)
     ap.add_argument("--seconds", type=float, default=4.0)

@@ -22,7 +22,9 @@ def _integrator(method: str):
     try:
         return INTEGRATORS[method]
     except (KeyError, TypeError):
-        raise ValueError(f"method: unknown integrator {method!r}; expected one of {METHODS}")
+        raise ValueError(
+            f"method: unknown integrator {method!r}; expected one of {METHODS}"
+        ) from None
 
 
 def _check_dt(dt) -> None:
@@ -134,8 +136,7 @@ def rollout_sharded(
         raise ValueError(f"x0: needs a batch axis to shard, got shape {x0.shape}")
     if x0.shape[0] % len(devices):
         raise ValueError(
-            f"x0: batch of {x0.shape[0]} drones does not split evenly over {len(devices)}"
-            " devices"
+            f"x0: batch of {x0.shape[0]} drones does not split evenly over {len(devices)} devices"
         )
     mesh = Mesh(np.asarray(devices), ("batch",))
 
