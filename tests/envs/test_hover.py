@@ -1,0 +1,146 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import quadjax as qj
+from quadjax.controllers import geometric_control
+from quadjax.envs import hover
+from quadjax.rotations import quat_to_rotmat
+
+P = qj.load_params("crazyflie_x")
+CFG = hover.HoverConfig()
+
+
+def _batch_reset(n, seed=0, params=P, config=CFG):
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    return jax.vmap(hover.reset, in_axes=(0, None, None))(keys, params, config)
+
+
+def test_reset_distribution_matches_the_spec():
+    obs, s = _batch_reset(4000)
+    assert obs.shape == (4000, 18 + 4) and np.all(np.isfinite(obs))
+    err = s.x[:, 0:3]
+    at_target = np.all(np.asarray(s.x[:, 0:3]) == 0, axis=1)
+    assert 0.07 < at_target.mean() < 0.13  # p_at_target = 0.1
+    assert np.max(np.abs(err)) <= 0.2 + 1e-6
+    tilt = np.degrees(np.arccos(np.clip(np.asarray(quat_to_rotmat(s.x[:, 3:7]))[:, 2, 2], -1, 1)))
+    assert tilt.max() <= 90.0 + 1e-3 and tilt[~at_target].mean() > 30.0
+    v_world = np.asarray(jax.vmap(qj.world_velocity)(s.x))
+    assert np.max(np.abs(v_world)) <= 1.0 + 1e-5 and np.max(np.abs(s.x[:, 10:13])) <= 1.0
+    assert np.all(s.t == 0)
+
+
+def test_action_mapping_centres_on_hover():
+    np.testing.assert_allclose(hover.action_to_omega(jnp.zeros(4), P), qj.hover_omega(P))
+    w = hover.action_to_omega(jnp.array([0.9, -1.0, 0.5, jnp.nan]), P)
+    thrust = P.k_thrust * w**2 / (P.mass * P.gravity / 4)
+    np.testing.assert_allclose(thrust, [1.9, 0.0, 1.5, 1.0], rtol=1e-5, atol=1e-6)
+    # The Crazyflie's motors top out below 2x hover thrust: a = 1 saturates at omega_max.
+    np.testing.assert_allclose(hover.action_to_omega(jnp.ones(4), P), P.omega_max)
+    a = jnp.array([0.3, -0.2, 0.9, -0.7])
+    np.testing.assert_allclose(hover.omega_to_action(hover.action_to_omega(a, P), P), a, atol=1e-5)
+
+
+def test_holding_hover_at_target_is_rewarded_and_stable():
+    cfg = hover.HoverConfig(p_at_target=1.0)
+    obs, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
+    np.testing.assert_allclose(s.x, qj.hover_state(P))
+    for _ in range(50):
+        obs, s, r, term, trunc = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
+    assert not term and not trunc and float(r) > 0.99 and np.allclose(obs[:3], 0, atol=1e-4)
+
+
+def test_termination_truncation_and_autoreset_draw_new_states():
+    cfg = hover.HoverConfig(episode_seconds=0.05)  # 5 control steps
+    obs, s = _batch_reset(8, config=cfg)
+    step = jax.jit(jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None)), static_argnums=4)
+    start = s.x
+    for i in range(5):
+        keys = jax.random.split(jax.random.PRNGKey(100 + i), 8)
+        obs, s, r, term, trunc, final = step(keys, s, jnp.zeros((8, 4)), P, cfg)
+    assert np.all(term | trunc) and np.all(s.t == 0)
+    assert not np.allclose(s.x, start)  # fresh initial states, not the first ones again
+    assert not np.allclose(final, obs)
+
+
+def test_crash_terminates_with_penalty():
+    s = hover.reset(jax.random.PRNGKey(0), P, hover.HoverConfig(p_at_target=1.0))[1]
+    s = s._replace(x=s.x.at[0].set(0.59))
+    _, _, r, term, _ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
+    s2 = s._replace(x=s.x.at[7].set(3.0))
+    _, _, r2, term2, _ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
+    assert bool(term2) and float(r2) == -CFG.crash_penalty
+
+
+def test_nan_state_is_isolated_and_reset():
+    obs, s = _batch_reset(4)
+    s = s._replace(x=s.x.at[2, 7].set(jnp.nan))
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    f = jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None))
+    obs, s2, r, term, trunc, final = f(keys, s, jnp.zeros((4, 4)), P, CFG)
+    assert bool(term[2]) and np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+    assert np.all(np.isfinite(s2.x)) and np.all(np.isfinite(final))
+    ref = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, jnp.zeros((4, 4)), CFG)
+    keep = np.array([0, 1, 3])
+    np.testing.assert_allclose(s2.x[keep], ref[1].x[keep])
+
+
+def test_random_actions_stay_finite_for_many_steps():
+    obs, s = _batch_reset(64)
+
+    def body(carry, key):
+        s = carry
+        ka, ks = jax.random.split(key)
+        a = jax.random.uniform(ka, (64, 4), minval=-1, maxval=1)
+        out = jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None))(
+            jax.random.split(ks, 64), s, a, P, CFG
+        )
+        return out[1], (out[0], out[2])
+
+    _, (obs, rew) = jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(5), 600))
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+
+
+def test_geometric_controller_settles_from_default_distribution():
+    obs, s = _batch_reset(64, seed=7)
+
+    def body(s, key):
+        a = hover.omega_to_action(jax.vmap(geometric_control, in_axes=(0, None))(s.x, P), P)
+        keys = jax.random.split(key, 64)
+        _, s2, r, term, trunc = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, a, CFG)
+        return s2, (term, s2.x)
+
+    _, (term, xs) = jax.lax.scan(
+        body, s, jax.random.split(jax.random.PRNGKey(0), CFG.episode_steps)
+    )
+    last_second = xs[-100:]
+    pos_err = np.linalg.norm(np.asarray(last_second[..., 0:3]), axis=-1)
+    speed = np.linalg.norm(np.asarray(last_second[..., 7:10]), axis=-1)
+    success = (~np.asarray(term).any(0)) & (pos_err.max(0) < 0.05) & (speed.max(0) < 0.1)
+    assert success.mean() >= 0.95
+
+
+@pytest.mark.parametrize(
+    "kw,field",
+    [
+        ({"control_dt": 0.0}, "control_dt"),
+        ({"substeps": 0}, "substeps"),
+        ({"substeps": 1.5}, "substeps"),
+        ({"p_at_target": 1.5}, "p_at_target"),
+        ({"thrust_range": 0.0}, "thrust_range"),
+        ({"target": (0.0, 1.0)}, "target"),
+        ({"w_pos": -1.0}, "w_pos"),
+    ],
+)
+def test_bad_config(kw, field):
+    with pytest.raises(ValueError, match=field):
+        hover.HoverConfig(**kw)
+
+
+def test_unknown_option_and_wrong_action_shape():
+    with pytest.raises(ValueError, match="unknown options.*hover_height"):
+        hover.HoverConfig.from_dict({"hover_height": 1.0})
+    _, s = hover.reset(jax.random.PRNGKey(0), P, CFG)
+    with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
+        hover.step(jax.random.PRNGKey(0), s, jnp.zeros(6), CFG)
