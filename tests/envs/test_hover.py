@@ -5,7 +5,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.controllers import geometric_control
-from quadjax.envs import hover
+from quadjax.envs import QuadEnv, hover
 from quadjax.rotations import quat_to_rotmat
 
 P = qj.load_params("crazyflie_x")
@@ -47,18 +47,18 @@ def test_holding_hover_at_target_is_rewarded_and_stable():
     obs, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
     np.testing.assert_allclose(s.x, qj.hover_state(P))
     for _ in range(50):
-        obs, s, r, term, trunc = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
+        obs, s, r, term, trunc, _ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
     assert not term and not trunc and float(r) > 0.99 and np.allclose(obs[:3], 0, atol=1e-4)
 
 
 def test_termination_truncation_and_autoreset_draw_new_states():
-    cfg = hover.HoverConfig(episode_seconds=0.05)  # 5 control steps
-    obs, s = _batch_reset(8, config=cfg)
-    step = jax.jit(jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None)), static_argnums=4)
+    env = QuadEnv("hover", episode_seconds=0.05)  # 5 control steps
+    obs, s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 8))
+    step = jax.jit(jax.vmap(env.step_autoreset))
     start = s.x
     for i in range(5):
         keys = jax.random.split(jax.random.PRNGKey(100 + i), 8)
-        obs, s, r, term, trunc, final = step(keys, s, jnp.zeros((8, 4)), P, cfg)
+        obs, s, r, term, trunc, final, _ = step(keys, s, jnp.zeros((8, 4)))
     assert np.all(term | trunc) and np.all(s.t == 0)
     assert not np.allclose(s.x, start)  # fresh initial states, not the first ones again
     assert not np.allclose(final, obs)
@@ -67,9 +67,9 @@ def test_termination_truncation_and_autoreset_draw_new_states():
 def test_crash_terminates_with_penalty():
     s = hover.reset(jax.random.PRNGKey(0), P, hover.HoverConfig(p_at_target=1.0))[1]
     s = s._replace(x=s.x.at[0].set(0.59))
-    _, _, r, term, _ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
+    _, _, r, term, _, _ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
     s2 = s._replace(x=s.x.at[7].set(3.0))
-    _, _, r2, term2, _ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
+    _, _, r2, term2, _, _ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
     assert bool(term2) and float(r2) == -CFG.crash_penalty
 
 
@@ -77,25 +77,25 @@ def test_nan_state_is_isolated_and_reset():
     obs, s = _batch_reset(4)
     s = s._replace(x=s.x.at[2, 7].set(jnp.nan))
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
-    f = jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None))
-    obs, s2, r, term, trunc, final = f(keys, s, jnp.zeros((4, 4)), P, CFG)
+    obs, s2, r, term, trunc, final, _ = jax.vmap(QuadEnv("hover").step_autoreset)(
+        keys, s, jnp.zeros((4, 4))
+    )
     assert bool(term[2]) and np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
     assert np.all(np.isfinite(s2.x)) and np.all(np.isfinite(final))
-    ref = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, jnp.zeros((4, 4)), CFG)
+    k_step = jax.vmap(lambda k: jax.random.split(k)[0])(keys)
+    ref = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(k_step, s, jnp.zeros((4, 4)), CFG)
     keep = np.array([0, 1, 3])
     np.testing.assert_allclose(s2.x[keep], ref[1].x[keep])
 
 
 def test_random_actions_stay_finite_for_many_steps():
-    obs, s = _batch_reset(64)
+    env = QuadEnv("hover", randomization="default")
+    obs, s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 64))
 
-    def body(carry, key):
-        s = carry
+    def body(s, key):
         ka, ks = jax.random.split(key)
         a = jax.random.uniform(ka, (64, 4), minval=-1, maxval=1)
-        out = jax.vmap(hover.step_autoreset, in_axes=(0, 0, 0, None, None))(
-            jax.random.split(ks, 64), s, a, P, CFG
-        )
+        out = jax.vmap(env.step_autoreset)(jax.random.split(ks, 64), s, a)
         return out[1], (out[0], out[2])
 
     _, (obs, rew) = jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(5), 600))
@@ -108,7 +108,7 @@ def test_geometric_controller_settles_from_default_distribution():
     def body(s, key):
         a = hover.omega_to_action(jax.vmap(geometric_control, in_axes=(0, None))(s.x, P), P)
         keys = jax.random.split(key, 64)
-        _, s2, r, term, trunc = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, a, CFG)
+        _, s2, r, term, trunc, _ = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, a, CFG)
         return s2, (term, s2.x)
 
     _, (term, xs) = jax.lax.scan(
@@ -141,6 +141,10 @@ def test_bad_config(kw, field):
 def test_unknown_option_and_wrong_action_shape():
     with pytest.raises(ValueError, match="unknown options.*hover_height"):
         hover.HoverConfig.from_dict({"hover_height": 1.0})
+    with pytest.raises(ValueError, match="unknown options.*hover_height"):
+        QuadEnv("hover", hover_height=1.0)
+    with pytest.raises(ValueError, match="task: unknown task"):
+        QuadEnv("loop")
     _, s = hover.reset(jax.random.PRNGKey(0), P, CFG)
     with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
         hover.step(jax.random.PRNGKey(0), s, jnp.zeros(6), CFG)

@@ -1,0 +1,140 @@
+"""``QuadEnv``: a task + a vehicle + optional domain randomisation, as pure functions.
+
+Every framework wrapper (Brax, Gymnasium, stable-baselines3) drives one of these. All
+methods act on ONE drone and are jit/vmap friendly; keys are explicit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from quadjax.envs import hover, track
+from quadjax.envs.randomization import Randomization, load_randomization, sample_params
+from quadjax.params import QuadParams, load_params
+
+__all__ = ["TASKS", "QuadEnv", "make"]
+
+TASKS = {"hover": (hover, hover.HoverConfig), "track": (track, track.TrackConfig)}
+
+
+def _resolve_params(params, motor_dynamics):
+    if isinstance(params, str | os.PathLike):
+        params = load_params(params)
+    if not isinstance(params, QuadParams):
+        raise ValueError(f"params: expected a preset name, a path or QuadParams, got {params!r}")
+    if params.batch_shape:
+        raise ValueError("params: give one nominal vehicle; randomisation makes the batch")
+    if motor_dynamics is not None:
+        if not isinstance(motor_dynamics, bool):
+            raise ValueError(f"motor_dynamics: expected True or False, got {motor_dynamics!r}")
+        params = dataclasses.replace(params, motor_dynamics=motor_dynamics)
+    return params
+
+
+def _resolve_randomization(randomization):
+    if randomization is None or isinstance(randomization, Randomization):
+        return randomization
+    if isinstance(randomization, dict):
+        return Randomization.from_dict(randomization)
+    if isinstance(randomization, str | os.PathLike):
+        return load_randomization(randomization)
+    raise ValueError(f"randomization: expected a name, path or mapping, got {randomization!r}")
+
+
+class QuadEnv:
+    """A quadjax task on one vehicle model.
+
+    Args:
+        task: "hover" or "track".
+        params: nominal vehicle: a preset name (``configs/params``), a YAML path or
+            :class:`QuadParams`.
+        randomization: ``None``, a name in ``configs/randomization``, a YAML path, or a
+            mapping ``{param: [low, high]}`` of multiplicative ranges.
+        motor_dynamics: override the vehicle's motor model (first-order rotor lag).
+        config: a ready task config; otherwise ``**options`` build one (unknown options
+            raise ``ValueError``).
+    """
+
+    def __init__(
+        self,
+        task: str = "hover",
+        params: Any = "crazyflie_x",
+        randomization: Any = None,
+        motor_dynamics: bool | None = None,
+        config: Any = None,
+        **options: Any,
+    ):
+        if task not in TASKS:
+            raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASKS)}")
+        self.task_name = task
+        self.task, config_cls = TASKS[task]
+        if config is not None and options:
+            raise ValueError("options: pass either config= or keyword options, not both")
+        if config is None:
+            config = config_cls.from_dict(options)
+        if not isinstance(config, config_cls):
+            raise ValueError(
+                f"config: expected {config_cls.__name__}, got {type(config).__name__}"
+            )
+        self.config = config
+        self.params = _resolve_params(params, motor_dynamics)
+        self.randomization = _resolve_randomization(randomization)
+
+    # -- sizes ---------------------------------------------------------------------------
+    @property
+    def num_rotors(self) -> int:
+        """Rotor count n of the vehicle (= action size)."""
+        return self.params.num_rotors
+
+    @property
+    def action_size(self) -> int:
+        """Length of the action vector."""
+        return self.num_rotors
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the observation vector."""
+        return self.task.observation_size(self.num_rotors, self.config)
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps before truncation."""
+        return self.config.episode_steps
+
+    # -- pure functions ------------------------------------------------------------------
+    def sample_params(self, key) -> QuadParams:
+        """Physics for one episode (the nominal vehicle when randomisation is off)."""
+        return sample_params(key, self.params, self.randomization)
+
+    def reset(self, key):
+        """New episode with freshly drawn physics: ``(obs, state)``."""
+        k_params, k_reset = jax.random.split(key)
+        return self.task.reset(k_reset, self.sample_params(k_params), self.config, self.params)
+
+    def step(self, key, state, action):
+        """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
+        return self.task.step(key, state, action, self.config)
+
+    def step_autoreset(self, key, state, action):
+        """Step, then start a fresh episode (new state AND new physics) where one ended.
+
+        Returns ``(obs, state, reward, terminated, truncated, final_obs, metrics)``:
+        ``obs``/``state`` belong to the new episode where one ended, ``final_obs`` is the
+        ended episode's last observation (equal to ``obs`` elsewhere).
+        """
+        k_step, k_reset = jax.random.split(key)
+        obs, new, reward, terminated, truncated, metrics = self.step(k_step, state, action)
+        obs0, fresh = self.reset(k_reset)
+        done = terminated | truncated
+        state = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, new)
+        return jnp.where(done, obs0, obs), state, reward, terminated, truncated, obs, metrics
+
+
+def make(task: str = "hover", **kwargs: Any) -> QuadEnv:
+    """Build a :class:`QuadEnv` (``make("track", trajectory="circle", params="quad450_x")``)."""
+    return QuadEnv(task, **kwargs)

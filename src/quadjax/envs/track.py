@@ -1,0 +1,294 @@
+"""Trajectory-tracking task as pure functions, for one drone; vmap them for a batch.
+
+Same interface as :mod:`quadjax.envs.hover`. The reference is a sum of sinusoids per axis,
+``r(t) = c + sum_k A_k sin(w_k t + phi_k)``, which covers the figure-eight
+(x = s sin(wt), y = s/2 sin(2wt)), the circle, and random smooth trajectories whose
+amplitudes are scaled so that speed and acceleration stay within ``max_speed`` and
+``max_acc`` per axis. Velocity and acceleration of the reference are analytic.
+
+Episodes start near the reference's start point, moving with it. Terminate when the
+position error norm exceeds ``max_pos_error`` or the state stops being finite; truncate
+after ``episode_seconds``.
+
+Observation (18 + n + 3 H): position error p - r(t) (3), rotation matrix (9), velocity
+error v_world - r'(t) (3), body rates (3), last action (n), then for each look-ahead
+step h in ``lookahead``: r(t + h dt) - p (3). Reward: ``alive_bonus - w_pos |e_p| -
+w_vel |e_v| - w_rate |w| - w_action |a|^2``; ``-crash_penalty`` on termination.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from quadjax.dynamics import QUAT, RATE, VEL, hover_omega
+from quadjax.envs.common import (
+    EnvState,
+    action_to_omega,
+    advance,
+    check_number,
+    config_from_dict,
+    sanitize_action,
+)
+from quadjax.envs.hover import random_pose
+from quadjax.params import QuadParams
+from quadjax.rotations import quat_to_rotmat
+
+__all__ = [
+    "TRAJECTORIES",
+    "TrackConfig",
+    "Reference",
+    "figure_eight",
+    "circle",
+    "random_reference",
+    "reference",
+    "observation",
+    "observation_size",
+    "reset",
+    "step",
+]
+
+TRAJECTORIES = ("figure8", "circle", "random", "mixed")
+NUM_TERMS = 3
+
+
+class Reference(NamedTuple):
+    """Coefficients of r(t) = center + sum_k amp[:, k] sin(freq[:, k] t + phase[:, k])."""
+
+    center: jax.Array
+    """(3,) m, world frame."""
+    amp: jax.Array
+    """(3, K) m."""
+    freq: jax.Array
+    """(3, K) rad/s."""
+    phase: jax.Array
+    """(3, K) rad."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackConfig:
+    """Static configuration of the tracking task."""
+
+    trajectory: str = "figure8"
+    """"figure8", "circle", "random", or "mixed" (one of the three per episode)."""
+    scale: float = 1.0
+    """Figure-eight x amplitude / circle radius, m."""
+    period: float = 6.0
+    """Period of the figure-eight and circle, s."""
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre of the reference, m."""
+    max_speed: float = 1.5
+    """Random trajectories: speed bound per axis, m/s."""
+    max_acc: float = 3.0
+    """Random trajectories: acceleration bound per axis, m/s^2."""
+    lookahead: tuple[int, ...] = (10, 20, 30)
+    """Future reference points in the observation, in control steps ahead."""
+    control_dt: float = 0.01
+    """Control period, s."""
+    substeps: int = 2
+    """RK4 physics sub-steps per control step."""
+    episode_seconds: float = 6.0
+    """Episode length before truncation, s."""
+    pos_range: float = 0.05
+    """Initial position offset from r(0), m."""
+    max_tilt_deg: float = 10.0
+    """Initial tilt, degrees."""
+    vel_range: float = 0.1
+    """Initial velocity offset from r'(0), m/s."""
+    rate_range: float = 0.1
+    """Initial body rates, rad/s."""
+    max_pos_error: float = 1.0
+    """Terminate when the position error norm exceeds this, m."""
+    thrust_range: float = 1.0
+    """Action scale around hover thrust (see :func:`action_to_omega`)."""
+    obs_noise: float = 0.0
+    """Standard deviation of Gaussian observation noise."""
+    w_pos: float = 2.0
+    """Reward weight of the position error, 1/m."""
+    w_vel: float = 0.2
+    """Reward weight of the velocity error, s/m."""
+    w_rate: float = 0.05
+    """Reward weight of the body-rate norm, s/rad."""
+    w_action: float = 0.05
+    """Reward weight of the squared action."""
+    alive_bonus: float = 1.0
+    """Reward per step for staying in the episode."""
+    crash_penalty: float = 10.0
+    """Reward on the terminating step is minus this."""
+
+    def __post_init__(self):
+        if self.trajectory not in TRAJECTORIES:
+            raise ValueError(
+                f"trajectory: unknown {self.trajectory!r}; expected one of {TRAJECTORIES}"
+            )
+        for name in ("scale", "period", "max_speed", "max_acc", "control_dt"):
+            check_number(name, getattr(self, name), low=0.0, strict_low=True)
+        for name in ("episode_seconds", "max_pos_error", "thrust_range"):
+            check_number(name, getattr(self, name), low=0.0, strict_low=True)
+        check_number("thrust_range", self.thrust_range, high=1.0)
+        check_number("substeps", self.substeps, low=1, integer=True)
+        check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
+        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
+            check_number(name, getattr(self, name), low=0.0)
+        for name in ("w_rate", "w_action", "alive_bonus", "crash_penalty"):
+            check_number(name, getattr(self, name), low=0.0)
+        if len(self.center) != 3:
+            raise ValueError(f"center: expected 3 coordinates, got {self.center!r}")
+        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+        look = tuple(self.lookahead)
+        for h in look:
+            check_number("lookahead", h, low=1, integer=True)
+        object.__setattr__(self, "lookahead", look)
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode."""
+        return int(round(self.episode_seconds / self.control_dt))
+
+    @classmethod
+    def from_dict(cls, data) -> TrackConfig:
+        """Build from a mapping (e.g. YAML); unknown keys raise ``ValueError``."""
+        return config_from_dict(cls, data, "track")
+
+
+def _ref(center, rows, dtype):
+    amp, freq, phase = (jnp.asarray(r, dtype) for r in zip(*rows, strict=True))
+    return Reference(jnp.asarray(center, dtype), amp, freq, phase)
+
+
+def figure_eight(scale=1.0, period=6.0, center=(0.0, 0.0, 0.0), dtype=jnp.float32):
+    """x = s sin(wt), y = s/2 sin(2wt), z constant; w = 2 pi / period."""
+    w = 2 * jnp.pi / period
+    zero = [0.0] * NUM_TERMS
+    amp = [[scale, 0, 0], [scale / 2, 0, 0], zero]
+    freq = [[w, 0, 0], [2 * w, 0, 0], zero]
+    return _ref(center, [(amp[i], freq[i], zero) for i in range(3)], dtype)
+
+
+def circle(scale=1.0, period=6.0, center=(0.0, 0.0, 0.0), dtype=jnp.float32):
+    """x = s sin(wt + pi/2) (= s cos wt), y = s sin(wt); starts at (center + (s, 0, 0))."""
+    w = 2 * jnp.pi / period
+    zero = [0.0] * NUM_TERMS
+    rows = [
+        ([scale, 0, 0], [w, 0, 0], [jnp.pi / 2, 0, 0]),
+        ([scale, 0, 0], [w, 0, 0], zero),
+        (zero, zero, zero),
+    ]
+    return _ref(center, rows, dtype)
+
+
+def random_reference(key, max_speed=1.5, max_acc=3.0, center=(0.0, 0.0, 0.0), dtype=jnp.float32):
+    """Random sum of sinusoids with per-axis speed <= max_speed and acc <= max_acc."""
+    k_a, k_f, k_p = jax.random.split(key, 3)
+    amp = jax.random.uniform(k_a, (3, NUM_TERMS), dtype, 0.1, 1.0)
+    amp = amp * jnp.array([[1.0], [1.0], [0.3]], dtype)  # gentler in altitude
+    freq = jax.random.uniform(k_f, (3, NUM_TERMS), dtype, 0.3, 2.0)
+    phase = jax.random.uniform(k_p, (3, NUM_TERMS), dtype, 0.0, 2 * jnp.pi)
+    speed = jnp.sum(amp * freq, axis=1, keepdims=True)
+    acc = jnp.sum(amp * freq**2, axis=1, keepdims=True)
+    shrink = jnp.minimum(1.0, jnp.minimum(max_speed / speed, max_acc / acc))
+    return Reference(jnp.asarray(center, dtype), amp * shrink, freq, phase)
+
+
+def reference(ref: Reference, t):
+    """Reference position, velocity and acceleration (3,) each at time t (s)."""
+    arg = ref.freq * t + ref.phase
+    s, c = jnp.sin(arg), jnp.cos(arg)
+    pos = ref.center + jnp.sum(ref.amp * s, axis=-1)
+    vel = jnp.sum(ref.amp * ref.freq * c, axis=-1)
+    acc = -jnp.sum(ref.amp * ref.freq**2 * s, axis=-1)
+    return pos, vel, acc
+
+
+def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
+    """Length of the tracking observation vector."""
+    config = TrackConfig() if config is None else config
+    return 18 + num_rotors + 3 * len(config.lookahead)
+
+
+def observation(state: EnvState, config: TrackConfig, key=None):
+    """Observation vector (18 + n + 3 H); noise added when ``key`` is given."""
+    x = state.x
+    t = state.t * config.control_dt
+    pos_r, vel_r, _ = reference(state.ref, t)
+    R = quat_to_rotmat(x[QUAT])
+    ahead = [reference(state.ref, t + h * config.control_dt)[0] - x[0:3] for h in config.lookahead]
+    obs = jnp.concatenate(
+        [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action, *ahead]
+    )
+    if key is not None and config.obs_noise > 0:
+        obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
+    return obs
+
+
+def _sample_reference(key, config: TrackConfig, dtype):
+    k_kind, k_rand = jax.random.split(key)
+    fig = figure_eight(config.scale, config.period, config.center, dtype)
+    if config.trajectory == "figure8":
+        return fig
+    circ = circle(config.scale, config.period, config.center, dtype)
+    if config.trajectory == "circle":
+        return circ
+    rnd = random_reference(k_rand, config.max_speed, config.max_acc, config.center, dtype)
+    if config.trajectory == "random":
+        return rnd
+    kind = jax.random.randint(k_kind, (), 0, 3)
+    return jax.tree_util.tree_map(
+        lambda a, b, c: jnp.select([kind == 0, kind == 1], [a, b], c), fig, circ, rnd
+    )
+
+
+def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=None):
+    """Start an episode near the start of a (possibly random) reference.
+
+    ``nominal`` as in :func:`quadjax.envs.hover.reset`.
+    """
+    k_ref, k_pose, k_obs = jax.random.split(key, 3)
+    dtype = params.mass.dtype
+    ref = _sample_reference(k_ref, config, dtype)
+    pos0, vel0, _ = reference(ref, 0.0)
+    x = random_pose(k_pose, params, pos0, config)
+    R = quat_to_rotmat(x[QUAT])
+    x = x.at[VEL].add(R.T @ vel0)
+    zero = jnp.zeros(params.num_rotors, dtype=dtype)
+    state = EnvState(
+        x=x,
+        params=params,
+        last_action=zero,
+        t=jnp.zeros((), jnp.int32),
+        ref=ref,
+        u_hover=hover_omega(params if nominal is None else nominal),
+    )
+    return observation(state, config, k_obs), state
+
+
+def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
+    """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
+    p = state.params
+    n = p.num_rotors
+    if jnp.shape(action) != (n,):
+        raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
+    a = sanitize_action(action, state.x.dtype)
+    u = action_to_omega(a, p, config.thrust_range, state.u_hover)
+    x = advance(state.x, u, p, config.control_dt, config.substeps)
+    new = state._replace(x=x, last_action=a, t=state.t + 1)
+    finite = jnp.all(jnp.isfinite(x))
+    pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
+    pos_error = jnp.linalg.norm(x[0:3] - pos_r)
+    vel_error = jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
+    terminated = (~finite) | (pos_error > config.max_pos_error)
+    truncated = (~terminated) & (new.t >= config.episode_steps)
+    cost = (
+        config.w_pos * pos_error
+        + config.w_vel * vel_error
+        + config.w_rate * jnp.linalg.norm(x[RATE])
+        + config.w_action * jnp.sum(a * a)
+    )
+    reward = jnp.where(terminated, -config.crash_penalty, config.alive_bonus - cost)
+    reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
+    obs = jnp.where(finite, observation(new, config, key), 0.0)
+    metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
+    return obs, new, reward, terminated, truncated, metrics
