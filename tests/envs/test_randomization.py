@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from quadjax.envs import QuadEnv, Randomization, load_randomization, sample_params
+from quadjax.dynamics import hover_omega
 from quadjax.params import load_params
 
 
@@ -31,9 +32,7 @@ def test_randomisation_changes_physics_per_drone_and_on_autoreset():
     obs, s1, *_ = jax.vmap(env.step)(keys, s, jnp.zeros((8, 4)))
     assert np.std(np.asarray(s1.x[:, 9])) > 1e-4
     # The action mapping stays on the nominal vehicle (as a flight controller would).
-    np.testing.assert_allclose(
-        s.u_hover, jnp.broadcast_to(env.params.mass * 0 + s.u_hover[0], (8, 4))
-    )
+    np.testing.assert_allclose(s.u_hover, jnp.broadcast_to(hover_omega(env.params), (8, 4)))
     masses = []
     for i in range(2):  # episodes of 2 steps: every second step is an auto-reset
         out = jax.vmap(env.step_autoreset)(

@@ -160,7 +160,7 @@ def _ref(center, rows, dtype):
 
 
 def figure_eight(scale=1.0, period=6.0, center=(0.0, 0.0, 0.0), dtype=jnp.float32):
-    """x = s sin(wt), y = s/2 sin(2wt), z constant; w = 2 pi / period."""
+    """Figure-eight: x = s sin(wt), y = s/2 sin(2wt), z constant; w = 2 pi / period."""
     w = 2 * jnp.pi / period
     zero = [0.0] * NUM_TERMS
     amp = [[scale, 0, 0], [scale / 2, 0, 0], zero]
@@ -169,7 +169,7 @@ def figure_eight(scale=1.0, period=6.0, center=(0.0, 0.0, 0.0), dtype=jnp.float3
 
 
 def circle(scale=1.0, period=6.0, center=(0.0, 0.0, 0.0), dtype=jnp.float32):
-    """x = s sin(wt + pi/2) (= s cos wt), y = s sin(wt); starts at (center + (s, 0, 0))."""
+    """Circle: x = s cos(wt), y = s sin(wt) (as sines); starts at center + (s, 0, 0)."""
     w = 2 * jnp.pi / period
     zero = [0.0] * NUM_TERMS
     rows = [
