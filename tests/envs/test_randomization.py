@@ -3,8 +3,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from quadjax.envs import QuadEnv, Randomization, load_randomization, sample_params
 from quadjax.dynamics import hover_omega
+from quadjax.envs import QuadEnv, Randomization, load_randomization, sample_params
 from quadjax.params import load_params
 
 
