@@ -1,0 +1,123 @@
+"""Brax adapter: ``brax.envs.Env`` subclasses, registered as "quadjax_hover" / "quadjax_track".
+
+Importing this module registers both names with ``brax.envs.register_environment``::
+
+    import quadjax.envs.brax_env  # noqa: F401  (registers the environments)
+    from brax import envs
+    from brax.training.agents.ppo import train as ppo
+
+    env = envs.get_environment("quadjax_hover", randomization="default")
+    make_policy, params, metrics = ppo.train(environment=env, num_timesteps=..., ...)
+
+The env works unchanged with ``ppo.train``'s default wrapping (Vmap, Episode, AutoReset):
+Brax's ``AutoResetWrapper`` restores ``info['first_pipeline_state']`` / ``info['first_obs']``
+when an episode ends, so every ``step`` here refreshes those two entries with a NEW
+random initial state and newly sampled physics. Auto-resets therefore draw fresh
+episodes, not a cached first state. Time limits come from ``ppo.train(episode_length=...)``
+(Brax's ``EpisodeWrapper`` sets ``info['truncation']``); ``done`` here means termination.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs import register_environment
+from brax.envs.base import Env, State
+
+from quadjax.envs.core import QuadEnv
+
+__all__ = ["QuadjaxBraxEnv", "HoverBraxEnv", "TrackBraxEnv"]
+
+
+class QuadjaxBraxEnv(Env):
+    """A :class:`~quadjax.envs.QuadEnv` as a Brax environment.
+
+    ``pipeline_state`` is the quadjax :class:`~quadjax.envs.EnvState` (drone state, its
+    physics, task reference), so domain-randomised parameters live in the env state.
+    Keyword arguments go to :class:`~quadjax.envs.QuadEnv`.
+    """
+
+    def __init__(self, task: str = "hover", **kwargs):
+        self.quad_env = QuadEnv(task, **kwargs)
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the observation vector."""
+        return self.quad_env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        """Length of the action vector (rotor count)."""
+        return self.quad_env.action_size
+
+    @property
+    def backend(self) -> str:
+        """Physics backend name (quadjax's own model)."""
+        return "quadjax"
+
+    @property
+    def episode_length(self) -> int:
+        """The task's episode length in control steps (pass it to ``ppo.train``)."""
+        return self.quad_env.episode_steps
+
+    def reset(self, rng: jax.Array) -> State:
+        """Start an episode (fresh state and physics)."""
+        k_reset, k_next = jax.random.split(rng)
+        obs, s = self.quad_env.reset(k_reset)
+        zero = jnp.zeros((), dtype=obs.dtype)
+        metrics = {"pos_error": jnp.linalg.norm(s.x[0:3] - _ref_position(s, self.quad_env))}
+        return State(
+            pipeline_state=s,
+            obs=obs,
+            reward=zero,
+            done=zero,
+            metrics=metrics,
+            info={"rng": k_next},
+        )
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """One control step; refreshes the auto-reset state Brax's wrapper will use."""
+        rng, k_step, k_reset = jax.random.split(state.info["rng"], 3)
+        obs, s, reward, terminated, _, metrics = self.quad_env.step(
+            k_step, state.pipeline_state, action
+        )
+        info = dict(state.info)
+        info["rng"] = rng
+        if "first_obs" in info:  # wrapped by brax's AutoResetWrapper
+            obs0, fresh = self.quad_env.reset(k_reset)
+            info["first_obs"] = obs0
+            info["first_pipeline_state"] = fresh
+        return state.replace(
+            pipeline_state=s,
+            obs=obs,
+            reward=reward.astype(obs.dtype),
+            done=terminated.astype(obs.dtype),
+            metrics={**state.metrics, **metrics},  # keep keys wrappers added (e.g. reward)
+            info=info,
+        )
+
+
+def _ref_position(s, env: QuadEnv):
+    if env.task_name == "track":
+        from quadjax.envs.track import reference
+
+        return reference(s.ref, s.t * env.config.control_dt)[0]
+    return s.ref
+
+
+class HoverBraxEnv(QuadjaxBraxEnv):
+    """The hover task ("quadjax_hover")."""
+
+    def __init__(self, **kwargs):
+        super().__init__("hover", **kwargs)
+
+
+class TrackBraxEnv(QuadjaxBraxEnv):
+    """The trajectory-tracking task ("quadjax_track")."""
+
+    def __init__(self, **kwargs):
+        super().__init__("track", **kwargs)
+
+
+register_environment("quadjax_hover", HoverBraxEnv)
+register_environment("quadjax_track", TrackBraxEnv)

@@ -1,0 +1,98 @@
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("brax")
+
+from brax import envs  # noqa: E402
+from brax.envs.wrappers import training as brax_training  # noqa: E402
+from brax.training.agents.ppo import networks as ppo_networks  # noqa: E402
+from brax.training.agents.ppo import train as ppo  # noqa: E402
+
+import quadjax.envs.brax_env  # noqa: E402, F401
+
+
+@pytest.mark.parametrize("name,obs_size", [("quadjax_hover", 22), ("quadjax_track", 31)])
+def test_registered_and_steps(name, obs_size):
+    env = envs.get_environment(name)
+    assert env.observation_size == obs_size and env.action_size == 4
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    state = jax.jit(env.step)(state, jnp.zeros(4))
+    assert state.obs.shape == (obs_size,) and np.isfinite(float(state.reward))
+    assert "pos_error" in state.metrics
+
+
+def test_training_wrappers_autoreset_draws_new_states():
+    env = envs.get_environment("quadjax_hover", randomization="default")
+    wrapped = brax_training.wrap(env, episode_length=3)
+    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 16))
+    first_x = state.pipeline_state.x
+    first_mass = state.pipeline_state.params.mass
+    step = jax.jit(wrapped.step)
+    for _ in range(3):
+        state = step(state, jnp.zeros((16, 4)))
+    assert np.all(state.done == 1) and np.all(state.info["truncation"] == 1)
+    # After the auto-reset: fresh initial states and physics, not the cached first ones.
+    assert not np.allclose(state.pipeline_state.x, first_x)
+    assert not np.allclose(state.pipeline_state.params.mass, first_mass)
+    assert np.all(state.pipeline_state.t == 0)
+    np.testing.assert_allclose(
+        state.obs[:, :3], state.pipeline_state.x[:, :3] - state.pipeline_state.ref, atol=1e-6
+    )
+
+
+def test_ppo_train_smoke():
+    env = envs.get_environment("quadjax_hover")
+    make_net = lambda *a, **k: ppo_networks.make_ppo_networks(  # noqa: E731
+        *a, policy_hidden_layer_sizes=(16, 16), value_hidden_layer_sizes=(16, 16), **k
+    )
+    make_policy, params, metrics = ppo.train(
+        environment=env,
+        num_timesteps=2000,
+        episode_length=50,
+        num_envs=8,
+        batch_size=8,
+        num_minibatches=2,
+        unroll_length=5,
+        num_updates_per_batch=1,
+        num_evals=2,
+        num_eval_envs=8,
+        network_factory=make_net,
+        seed=0,
+    )
+    assert np.isfinite(float(metrics["eval/episode_reward"]))
+    policy = make_policy(params, deterministic=True)
+    state = env.reset(jax.random.PRNGKey(1))
+    action, _ = policy(state.obs, jax.random.PRNGKey(2))
+    assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
+
+
+def test_env_step_on_two_host_devices():
+    code = textwrap.dedent(
+        """
+        import jax, jax.numpy as jnp, numpy as np
+        import quadjax.envs.brax_env
+        from brax import envs
+        assert jax.local_device_count() == 2
+        env = envs.get_environment("quadjax_hover", randomization="default")
+        keys = jax.random.split(jax.random.PRNGKey(0), 8)
+        act = jax.random.uniform(jax.random.PRNGKey(1), (8, 4), minval=-1, maxval=1)
+        single = jax.vmap(env.step)(jax.vmap(env.reset)(keys), act)
+        pstep = jax.pmap(jax.vmap(env.step))
+        preset = jax.pmap(jax.vmap(env.reset))
+        multi = pstep(preset(keys.reshape(2, 4, -1)), act.reshape(2, 4, 4))
+        np.testing.assert_allclose(np.asarray(multi.obs).reshape(8, -1), np.asarray(single.obs),
+                                   rtol=1e-5, atol=1e-5)
+        print("MULTI_OK")
+        """
+    )
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert "MULTI_OK" in res.stdout, res.stderr[-3000:]
