@@ -78,7 +78,7 @@ class QuadjaxGymEnv(gym.Env):
             self._key = _seed_key(int(self.np_random.integers(2**31)))
         self._key, k = jax.random.split(self._key)
         obs, self._state = self._reset(k)
-        return np.asarray(obs, dtype=np.float32), {}
+        return np.array(obs, dtype=np.float32), {}
 
     def step(self, action):
         """Advance one control step."""
@@ -93,7 +93,7 @@ class QuadjaxGymEnv(gym.Env):
         obs, self._state, reward, term, trunc, metrics = self._step(k, self._state, action)
         obs, reward, term, trunc, metrics = jax.device_get((obs, reward, term, trunc, metrics))
         info = {k: float(v) for k, v in metrics.items()}
-        return np.asarray(obs, np.float32), float(reward), bool(term), bool(trunc), info
+        return np.array(obs, np.float32), float(reward), bool(term), bool(trunc), info
 
     def render(self):
         """RGB image (H, W, 3) of the drone (and reference), or None without render_mode."""
@@ -189,7 +189,7 @@ class QuadjaxVectorEnv(VectorEnv):
         self._key, k = jax.random.split(self._key)
         obs, self._state = self._reset_all(k)
         self._needs_reset = jnp.zeros(self.num_envs, dtype=bool)
-        return np.asarray(obs, np.float32), {}
+        return np.array(obs, np.float32), {}
 
     def step(self, actions):
         """Step all drones with actions (num_envs, n)."""
@@ -222,4 +222,4 @@ class QuadjaxVectorEnv(VectorEnv):
             self._needs_reset = term | trunc
             obs, rew, term, trunc, metrics = jax.device_get((obs, rew, term, trunc, metrics))
             info = dict(metrics)
-        return np.asarray(obs, np.float32), np.asarray(rew, np.float64), term, trunc, info
+        return np.array(obs, np.float32), np.array(rew, np.float64), term, trunc, info

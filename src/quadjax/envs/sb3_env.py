@@ -1,0 +1,132 @@
+"""stable-baselines3 adapter: a natively batched ``VecEnv`` over quadjax drones.
+
+    from stable_baselines3 import PPO
+    from quadjax.envs.sb3_env import QuadjaxVecEnv
+
+    venv = QuadjaxVecEnv("hover", num_envs=256, randomization="default")
+    PPO("MlpPolicy", venv).learn(100_000)
+
+One jitted, vmapped call per step for all drones, one transfer to the device (the actions)
+and one back (observations, rewards, flags, terminal observations). Auto-reset happens in
+the same step, as SB3 expects: where an episode ended, ``obs`` is already the new episode's
+first observation, ``infos[i]["terminal_observation"]`` is the ended episode's last one,
+and ``infos[i]["TimeLimit.truncated"]`` says whether it ended on the time limit (so PPO
+bootstraps from the value of the terminal observation). ``infos[i]["episode"]`` carries
+``r`` (return), ``l`` (length) and ``t`` (wall time) for SB3's logger, as its Monitor does.
+For the single-env checker use ``quadjax.envs.gym_env.QuadjaxGymEnv``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import jax
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+
+from quadjax.envs.core import QuadEnv
+
+__all__ = ["QuadjaxVecEnv"]
+
+
+class QuadjaxVecEnv(VecEnv):
+    """``num_envs`` quadjax drones as one stable-baselines3 ``VecEnv``."""
+
+    render_mode = None
+
+    def __init__(self, task: str = "hover", num_envs: int = 1, seed: int = 0, **kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        self.quad_env = env = QuadEnv(task, **kwargs)
+        obs_space = spaces.Box(-np.inf, np.inf, (env.observation_size,), np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (env.action_size,), np.float32)
+        super().__init__(num_envs, obs_space, act_space)
+        n = num_envs
+        self._reset_all = jax.jit(lambda k: jax.vmap(env.reset)(jax.random.split(k, n)))
+        self._step_all = jax.jit(
+            lambda k, s, a: jax.vmap(env.step_autoreset)(jax.random.split(k, n), s, a)
+        )
+        self._key = jax.random.PRNGKey(seed)
+        self._state = None
+        self._actions = None
+        self._ep_return = np.zeros(n)
+        self._ep_length = np.zeros(n, dtype=np.int64)
+        self._t0 = time.time()
+
+    def seed(self, seed: int | None = None):
+        """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+            raise ValueError(f"seed: expected an int or None, got {seed!r}")
+        return super().seed(seed)
+
+    def reset(self) -> np.ndarray:
+        """Reset all drones and return their observations (num_envs, obs)."""
+        if self._seeds[0] is not None:
+            self._key = jax.random.PRNGKey(int(self._seeds[0]) % (2**32))
+            self._seeds = [None] * self.num_envs
+        self._key, k = jax.random.split(self._key)
+        obs, self._state = self._reset_all(k)
+        self._ep_return[:] = 0.0
+        self._ep_length[:] = 0
+        return np.array(obs, np.float32)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store actions (num_envs, n) for :meth:`step_wait`."""
+        actions = np.asarray(actions, dtype=np.float32)
+        expected = (self.num_envs,) + self.action_space.shape
+        if actions.shape != expected:
+            raise ValueError(f"actions: expected shape {expected}, got {actions.shape}")
+        self._actions = actions
+
+    def step_wait(self):
+        """Step every drone; returns ``(obs, rewards, dones, infos)``."""
+        if self._state is None:
+            raise RuntimeError("step() called before reset()")
+        self._key, k = jax.random.split(self._key)
+        obs, self._state, rew, term, trunc, final_obs, _ = self._step_all(
+            k, self._state, self._actions
+        )
+        obs, rew, term, trunc, final_obs = jax.device_get((obs, rew, term, trunc, final_obs))
+        rew = np.array(rew, np.float32)
+        dones = term | trunc
+        self._ep_return += rew
+        self._ep_length += 1
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            infos[i] = {
+                "terminal_observation": np.asarray(final_obs[i], np.float32),
+                "TimeLimit.truncated": bool(trunc[i] and not term[i]),
+                "episode": {
+                    "r": float(self._ep_return[i]),
+                    "l": int(self._ep_length[i]),
+                    "t": round(time.time() - self._t0, 6),
+                },
+            }
+        self._ep_return[dones] = 0.0
+        self._ep_length[dones] = 0
+        return np.array(obs, np.float32), rew, dones, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def _indices(self, indices):
+        return list(range(self.num_envs)) if indices is None else list(np.atleast_1d(indices))
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        """Attribute of the (shared) task env, once per index."""
+        return [getattr(self.quad_env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Not supported: the batch shares one compiled task."""
+        raise AttributeError("set_attr: quadjax drones share one compiled task; rebuild the env")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        """Call a method of the shared task env, once per index."""
+        fn = getattr(self.quad_env, method_name)
+        return [fn(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        """No gymnasium wrappers are involved."""
+        return [False] * len(self._indices(indices))
