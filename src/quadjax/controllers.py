@@ -1,21 +1,33 @@
 """Baseline controllers: pure JAX, batched by broadcasting or vmap, differentiable.
 
-``geometric_control`` is the SE(3) tracking controller of Lee, Leok & McClamroch (2010),
-"Geometric tracking control of a quadrotor UAV on SE(3)", acting through the vehicle's
-allocation matrix (:func:`quadjax.wrench_to_omega`), so it flies any rotor layout.
+- ``geometric_control``: the SE(3) tracking controller of Lee, Leok & McClamroch (2010),
+  "Geometric tracking control of a quadrotor UAV on SE(3)", acting through the vehicle's
+  allocation matrix (:func:`quadjax.wrench_to_omega`), so it flies any rotor layout.
+- ``lqr_hover`` / ``lqr_control``: infinite-horizon LQR about hover on a 12-dimensional
+  tangent-space error state (position, rotation vector, body velocity, body rates).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import QUAT, RATE, VEL, wrench_to_omega
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
 
-__all__ = ["GeometricGains", "default_gains", "geometric_control"]
+__all__ = [
+    "GeometricGains",
+    "LQRGains",
+    "default_gains",
+    "error_state",
+    "geometric_control",
+    "lqr_control",
+    "lqr_hover",
+    "solve_dare",
+]
 
 
 class GeometricGains(NamedTuple):
@@ -92,3 +104,122 @@ def geometric_control(
     moment = moment.at[..., 2].set(jnp.clip(moment[..., 2], -yaw_cap, yaw_cap))
     wrench = jnp.concatenate([thrust[..., None], moment], axis=-1)
     return wrench_to_omega(wrench, params)
+
+
+# ----------------------------------------------------------------------------------- LQR
+
+
+def error_state(x, pos_ref=(0.0, 0.0, 0.0)):
+    """12-dimensional tangent-space error of a 13-state about level hover at ``pos_ref``.
+
+    ``[p - p_ref (3), theta (3), v (3), w (3)]`` where theta is the rotation vector of q
+    (log map; q and -q give the same theta), so the unit-norm constraint never enters the
+    linear model. Shapes (..., 13+) -> (..., 12).
+    """
+    q = x[..., QUAT]
+    q = jnp.where(q[..., :1] < 0, -q, q)
+    vec = q[..., 1:4]
+    s = jnp.linalg.norm(vec, axis=-1, keepdims=True)
+    angle = 2.0 * jnp.arctan2(s, q[..., :1])
+    # angle / s -> 2 as s -> 0; a safe division keeps gradients finite at hover.
+    scale = jnp.where(s > 1e-9, angle / jnp.where(s > 1e-9, s, 1.0), 2.0)
+    theta = scale * vec
+    dp = x[..., 0:3] - jnp.asarray(pos_ref, dtype=x.dtype)
+    return jnp.concatenate([dp, theta, x[..., VEL], x[..., RATE]], axis=-1)
+
+
+def _tangent_linearization(params: QuadParams):
+    """Continuous-time (A, B) of the 12-dimensional error state about hover."""
+    from quadjax.dynamics import dynamics, hover_omega, hover_state
+
+    x0 = hover_state(params.replace(motor_dynamics=False) if params.motor_dynamics else params)
+    u0 = hover_omega(params)
+    if params.motor_dynamics:
+        params = params.replace(motor_dynamics=False)
+    E = jnp.zeros((13, 12), dtype=x0.dtype)
+    E = E.at[0:3, 0:3].set(jnp.eye(3)).at[4:7, 3:6].set(0.5 * jnp.eye(3))
+    E = E.at[7:13, 6:12].set(jnp.eye(6))
+    L = E.T.at[3:6, 4:7].set(2.0 * jnp.eye(3))  # theta_dot = 2 q_vec_dot at identity
+    A13 = jax.jacfwd(dynamics, 0)(x0, u0, params)
+    B13 = jax.jacfwd(dynamics, 1)(x0, u0, params)
+    return L @ A13 @ E, L @ B13, u0
+
+
+def solve_dare(A, B, Q, R, iters: int = 40):
+    """Stabilising solution P of the discrete algebraic Riccati equation (doubling method).
+
+    Structure-preserving doubling converges quadratically; 40 doublings cover horizons of
+    2^40 steps. Pure JAX, so it jit-compiles and differentiates.
+    """
+    G = B @ jnp.linalg.solve(R, B.T)
+    eye = jnp.eye(A.shape[0], dtype=A.dtype)
+
+    def body(_, carry):
+        Ak, Gk, Hk = carry
+        W = eye + Gk @ Hk
+        WinvA = jnp.linalg.solve(W, Ak)
+        WinvG = jnp.linalg.solve(W, Gk)
+        return Ak @ WinvA, Gk + Ak @ WinvG @ Ak.T, Hk + Ak.T @ Hk @ WinvA
+
+    _, _, P = jax.lax.fori_loop(0, iters, body, (A, G, Q))
+    return 0.5 * (P + P.T)
+
+
+class LQRGains(NamedTuple):
+    """Discrete-time LQR about hover: ``u = u_hover - K @ error_state(x)``."""
+
+    K: jax.Array
+    """Feedback gain (n, 12), rad/s per unit of error."""
+    u_hover: jax.Array
+    """Hover rotor speeds (n,), rad/s."""
+    dt: float
+    """Control period the gain was designed for, s."""
+
+
+def lqr_hover(params: QuadParams, Q=None, R=None, dt: float = 0.01) -> LQRGains:
+    """Infinite-horizon discrete LQR gain about hover on the 12-dimensional error state.
+
+    Args:
+        params: one vehicle.
+        Q: (12, 12) state weight, symmetric positive semi-definite (default: position 10,
+            attitude 1, velocity 1, rates 0.1).
+        R: (n, n) input weight on rotor-speed deviations, positive definite (default:
+            identity / omega_hover^2, i.e. relative deviations).
+        dt: control period, s (zero-order hold discretisation by the matrix exponential).
+
+    Raises:
+        ValueError: wrong shapes, or Q not PSD / R not PD.
+    """
+    if params.batch_shape:
+        raise ValueError("params: lqr_hover takes one vehicle; vmap it for a batch")
+    A, B, u0 = _tangent_linearization(params)
+    n = B.shape[1]
+    dtype = A.dtype
+    if Q is None:
+        Q = jnp.diag(jnp.array([10.0] * 3 + [1.0] * 3 + [1.0] * 3 + [0.1] * 3, dtype))
+    if R is None:
+        R = jnp.eye(n, dtype=dtype) / (u0[0] ** 2)
+    Q = jnp.asarray(Q, dtype)
+    R = jnp.asarray(R, dtype)
+    if Q.shape != (12, 12):
+        raise ValueError(f"Q: expected shape (12, 12), got {Q.shape}")
+    if R.shape != (n, n):
+        raise ValueError(f"R: expected shape ({n}, {n}), got {R.shape}")
+    if not isinstance(Q, jax.core.Tracer):
+        if not (jnp.allclose(Q, Q.T) and jnp.linalg.eigvalsh(Q).min() >= -1e-9 * jnp.abs(Q).max()):
+            raise ValueError("Q: must be symmetric positive semi-definite")
+        if not (jnp.allclose(R, R.T) and jnp.linalg.eigvalsh(R).min() > 0):
+            raise ValueError("R: must be symmetric positive definite")
+    # Zero-order-hold discretisation.
+    M = jnp.zeros((12 + n, 12 + n), dtype).at[:12, :12].set(A).at[:12, 12:].set(B)
+    Md = jax.scipy.linalg.expm(M * dt)
+    Ad, Bd = Md[:12, :12], Md[:12, 12:]
+    P = solve_dare(Ad, Bd, Q, R)
+    K = jnp.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    return LQRGains(K=K, u_hover=u0, dt=dt)
+
+
+def lqr_control(x, gains: LQRGains, params: QuadParams, pos_ref=(0.0, 0.0, 0.0)):
+    """Rotor speeds of the LQR hover controller, clipped to the motor limits."""
+    u = gains.u_hover - error_state(x, pos_ref) @ gains.K.T
+    return jnp.clip(u, params.omega_min[..., None], params.omega_max[..., None])

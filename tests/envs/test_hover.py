@@ -148,3 +148,24 @@ def test_unknown_option_and_wrong_action_shape():
     _, s = hover.reset(jax.random.PRNGKey(0), P, CFG)
     with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
         hover.step(jax.random.PRNGKey(0), s, jnp.zeros(6), CFG)
+
+
+def test_lqr_hover_controller_settles_from_default_distribution():
+    from quadjax.controllers import lqr_control, lqr_hover
+
+    env = QuadEnv("hover")
+    gains = lqr_hover(env.params)
+    obs, s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(11), 64))
+
+    def body(s, key):
+        w = jax.vmap(lambda x: lqr_control(x, gains, env.params))(s.x)
+        a = hover.omega_to_action(w, env.params, 1.0, s.u_hover)
+        _, s2, r, term, trunc, _ = jax.vmap(env.step)(jax.random.split(key, 64), s, a)
+        return s2, (term, s2.x)
+
+    keys = jax.random.split(jax.random.PRNGKey(2), env.episode_steps)
+    _, (term, xs) = jax.jit(lambda s: jax.lax.scan(body, s, keys))(s)
+    pos_err = np.linalg.norm(np.asarray(xs[-100:, :, 0:3]), axis=-1)
+    speed = np.linalg.norm(np.asarray(xs[-100:, :, 7:10]), axis=-1)
+    success = (~np.asarray(term).any(0)) & (pos_err.max(0) < 0.05) & (speed.max(0) < 0.1)
+    assert success.mean() >= 0.95
