@@ -85,7 +85,7 @@ def test_nan_state_is_isolated_and_reset():
     k_step = jax.vmap(lambda k: jax.random.split(k)[0])(keys)
     ref = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(k_step, s, jnp.zeros((4, 4)), CFG)
     keep = np.array([0, 1, 3])
-    np.testing.assert_allclose(s2.x[keep], ref[1].x[keep])
+    np.testing.assert_allclose(s2.x[keep], ref[1].x[keep], rtol=1e-5, atol=1e-6)
 
 
 def test_random_actions_stay_finite_for_many_steps():

@@ -77,13 +77,16 @@ class QuadjaxBraxEnv(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         """One control step; refreshes the auto-reset state Brax's wrapper will use."""
-        rng, k_step, k_reset = jax.random.split(state.info["rng"], 3)
+        info = dict(state.info)
+        refresh = "first_obs" in info  # wrapped by brax's AutoResetWrapper
+        # Split keys only for what consumes randomness (splitting costs at 64k drones).
+        k_step = k_reset = info["rng"]
+        if refresh or self.quad_env.config.obs_noise > 0:
+            info["rng"], k_step, k_reset = jax.random.split(info["rng"], 3)
         obs, s, reward, terminated, _, metrics = self.quad_env.step(
             k_step, state.pipeline_state, action
         )
-        info = dict(state.info)
-        info["rng"] = rng
-        if "first_obs" in info:  # wrapped by brax's AutoResetWrapper
+        if refresh:
             obs0, fresh = self.quad_env.reset(k_reset)
             info["first_obs"] = obs0
             info["first_pipeline_state"] = fresh

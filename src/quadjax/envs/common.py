@@ -72,9 +72,13 @@ def omega_to_action(omega, params: QuadParams, thrust_range: float = 1.0, u_hove
 def advance(x, u, params: QuadParams, control_dt: float, substeps: int):
     """Hold rotor command u for one control period, with ``substeps`` RK4 steps."""
     dt = control_dt / substeps
-    for _ in range(substeps):
-        x = sim_step(x, u, params, dt)
-    return x
+
+    def body(x, _):
+        return sim_step(x, u, params, dt), None
+
+    # A loop, not unrolled Python: its result is materialised once, so XLA does not
+    # re-derive the whole RK4 chain inside every observation and reward kernel.
+    return jax.lax.scan(body, x, None, length=substeps)[0]
 
 
 def check_number(name: str, value, *, low=None, high=None, strict_low=False, integer=False):

@@ -118,6 +118,12 @@ class QuadEnv:
 
     def step(self, key, state, action):
         """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
+        if self.randomization is None:
+            # Every drone flies the nominal vehicle: hand the physics the shared constant
+            # parameters, not the per-drone copies in the (vmapped) state. XLA then derives
+            # the coefficients once instead of per drone and step (about 1.7x faster).
+            out = self.task.step(key, state._replace(params=self.params), action, self.config)
+            return (out[0], out[1]._replace(params=state.params), *out[2:])
         return self.task.step(key, state, action, self.config)
 
     def step_autoreset(self, key, state, action):
