@@ -17,7 +17,7 @@ from quadjax.envs import hover, track
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.params import QuadParams, load_params
 
-__all__ = ["TASKS", "QuadEnv", "make"]
+__all__ = ["TASKS", "QuadEnv", "make", "where_rows"]
 
 TASKS = {"hover": (hover, hover.HoverConfig), "track": (track, track.TrackConfig)}
 
@@ -139,6 +139,43 @@ class QuadEnv:
         done = terminated | truncated
         state = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, new)
         return jnp.where(done, obs0, obs), state, reward, terminated, truncated, obs, metrics
+
+    # -- batched helpers (for vector-env adapters) ---------------------------------------
+    def reset_batch(self, key, num_envs: int):
+        """Reset ``num_envs`` drones: ``(obs, states)`` with a leading batch axis."""
+        return jax.vmap(self.reset)(jax.random.split(key, num_envs))
+
+    def step_autoreset_batch(self, key, states, actions):
+        """:meth:`step_autoreset` for a whole batch (leading axis).
+
+        Resets are computed only on steps where some episode ended (a ``lax.cond``), not
+        on every step.
+
+        Returns ``(obs, states, reward, terminated, truncated, final_obs, metrics)``.
+        """
+        n = actions.shape[0]
+        k_step, k_reset = jax.random.split(key)
+        obs, new, reward, terminated, truncated, metrics = jax.vmap(self.step)(
+            jax.random.split(k_step, n), states, actions
+        )
+        done = terminated | truncated
+
+        def with_resets(args):
+            obs, new = args
+            obs0, fresh = self.reset_batch(k_reset, n)
+            return where_rows(done, obs0, obs), where_rows(done, fresh, new)
+
+        obs_out, states = jax.lax.cond(done.any(), with_resets, lambda args: args, (obs, new))
+        return obs_out, states, reward, terminated, truncated, obs, metrics
+
+
+def where_rows(mask, a, b):
+    """Per-row select over pytrees with a leading batch axis."""
+
+    def pick(x, y):
+        return jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y)
+
+    return jax.tree_util.tree_map(pick, a, b)
 
 
 def make(task: str = "hover", **kwargs: Any) -> QuadEnv:

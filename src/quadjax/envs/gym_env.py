@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from quadjax.envs.core import QuadEnv
+from quadjax.envs.core import QuadEnv, where_rows
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv"]
 
@@ -148,29 +148,34 @@ class QuadjaxVectorEnv(VectorEnv):
         n = num_envs
 
         def reset_all(key):
-            return jax.vmap(env.reset)(jax.random.split(key, n))
+            key, k = jax.random.split(key)
+            return key, *env.reset_batch(k, n)
 
         def step_same(key, state, action):
-            keys = jax.random.split(key, n)
-            return jax.vmap(env.step_autoreset)(keys, state, action)
+            key, k = jax.random.split(key)
+            return key, *env.step_autoreset_batch(k, state, action)
 
         def step_next(key, state, action, needs_reset):
-            k_step, k_reset = jax.random.split(key)
+            # NextStep: drones whose episode ended on the previous call are reset now
+            # (their action is ignored, reward 0, not done); the others step.
+            key, k_step, k_reset = jax.random.split(key, 3)
             obs, new, reward, term, trunc, metrics = jax.vmap(env.step)(
                 jax.random.split(k_step, n), state, action
             )
-            obs0, fresh = jax.vmap(env.reset)(jax.random.split(k_reset, n))
-            pick = lambda a, b: jnp.where(  # noqa: E731
-                needs_reset.reshape(needs_reset.shape + (1,) * (a.ndim - 1)), a, b
-            )
-            state = jax.tree_util.tree_map(pick, fresh, new)
-            obs = pick(obs0, obs)
+
+            def with_resets(args):
+                obs, new = args
+                obs0, fresh = env.reset_batch(k_reset, n)
+                return where_rows(needs_reset, obs0, obs), where_rows(needs_reset, fresh, new)
+
+            obs, state = jax.lax.cond(needs_reset.any(), with_resets, lambda a: a, (obs, new))
             zero = jnp.zeros_like(term)
             reward = jnp.where(needs_reset, 0.0, reward)
             term, trunc = jnp.where(needs_reset, zero, term), jnp.where(needs_reset, zero, trunc)
             metrics = {k: jnp.where(needs_reset, 0.0, v) for k, v in metrics.items()}
-            return obs, state, reward, term, trunc, metrics
+            return key, obs, state, reward, term, trunc, metrics
 
+        # Keys advance inside the compiled calls: one dispatch per step.
         self._reset_all = jax.jit(reset_all)
         self._step_same = jax.jit(step_same)
         self._step_next = jax.jit(step_next)
@@ -186,8 +191,7 @@ class QuadjaxVectorEnv(VectorEnv):
             self._key = _seed_key(seed)
         elif self._key is None:
             self._key = _seed_key(int(np.random.default_rng().integers(2**31)))
-        self._key, k = jax.random.split(self._key)
-        obs, self._state = self._reset_all(k)
+        self._key, obs, self._state = self._reset_all(self._key)
         self._needs_reset = jnp.zeros(self.num_envs, dtype=bool)
         return np.array(obs, np.float32), {}
 
@@ -200,10 +204,9 @@ class QuadjaxVectorEnv(VectorEnv):
             raise ValueError(
                 f"actions: expected shape {self.action_space.shape}, got {actions.shape}"
             )
-        self._key, k = jax.random.split(self._key)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
-            obs, self._state, rew, term, trunc, final_obs, metrics = self._step_same(
-                k, self._state, actions
+            self._key, obs, self._state, rew, term, trunc, final_obs, metrics = self._step_same(
+                self._key, self._state, actions
             )
             obs, rew, term, trunc, final_obs, metrics = jax.device_get(
                 (obs, rew, term, trunc, final_obs, metrics)
@@ -216,8 +219,8 @@ class QuadjaxVectorEnv(VectorEnv):
                 info["final_info"] = {**metrics, **{f"_{k}": done for k in metrics}}
                 info["_final_info"] = done
         else:
-            obs, self._state, rew, term, trunc, metrics = self._step_next(
-                k, self._state, actions, self._needs_reset
+            self._key, obs, self._state, rew, term, trunc, metrics = self._step_next(
+                self._key, self._state, actions, self._needs_reset
             )
             self._needs_reset = term | trunc
             obs, rew, term, trunc, metrics = jax.device_get((obs, rew, term, trunc, metrics))

@@ -44,10 +44,18 @@ class QuadjaxVecEnv(VecEnv):
         act_space = spaces.Box(-1.0, 1.0, (env.action_size,), np.float32)
         super().__init__(num_envs, obs_space, act_space)
         n = num_envs
-        self._reset_all = jax.jit(lambda k: jax.vmap(env.reset)(jax.random.split(k, n)))
-        self._step_all = jax.jit(
-            lambda k, s, a: jax.vmap(env.step_autoreset)(jax.random.split(k, n), s, a)
-        )
+
+        def reset_all(key):
+            key, k = jax.random.split(key)
+            return key, *env.reset_batch(k, n)
+
+        def step_all(key, states, actions):
+            key, k = jax.random.split(key)
+            return key, *env.step_autoreset_batch(k, states, actions)
+
+        # Keys advance inside the compiled calls: one dispatch per step.
+        self._reset_all = jax.jit(reset_all)
+        self._step_all = jax.jit(step_all)
         self._key = jax.random.PRNGKey(seed)
         self._state = None
         self._actions = None
@@ -66,8 +74,7 @@ class QuadjaxVecEnv(VecEnv):
         if self._seeds[0] is not None:
             self._key = jax.random.PRNGKey(int(self._seeds[0]) % (2**32))
             self._seeds = [None] * self.num_envs
-        self._key, k = jax.random.split(self._key)
-        obs, self._state = self._reset_all(k)
+        self._key, obs, self._state = self._reset_all(self._key)
         self._ep_return[:] = 0.0
         self._ep_length[:] = 0
         return np.array(obs, np.float32)
@@ -84,9 +91,8 @@ class QuadjaxVecEnv(VecEnv):
         """Step every drone; returns ``(obs, rewards, dones, infos)``."""
         if self._state is None:
             raise RuntimeError("step() called before reset()")
-        self._key, k = jax.random.split(self._key)
-        obs, self._state, rew, term, trunc, final_obs, _ = self._step_all(
-            k, self._state, self._actions
+        self._key, obs, self._state, rew, term, trunc, final_obs, _ = self._step_all(
+            self._key, self._state, self._actions
         )
         obs, rew, term, trunc, final_obs = jax.device_get((obs, rew, term, trunc, final_obs))
         rew = np.array(rew, np.float32)
@@ -115,8 +121,9 @@ class QuadjaxVecEnv(VecEnv):
         return list(range(self.num_envs)) if indices is None else list(np.atleast_1d(indices))
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        """Attribute of the (shared) task env, once per index."""
-        return [getattr(self.quad_env, attr_name)] * len(self._indices(indices))
+        """Attribute of the (shared) task env (or of this VecEnv), once per index."""
+        owner = self.quad_env if hasattr(self.quad_env, attr_name) else self
+        return [getattr(owner, attr_name)] * len(self._indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         """Not supported: the batch shares one compiled task."""
