@@ -24,6 +24,7 @@ __all__ = [
     "default_gains",
     "error_state",
     "geometric_control",
+    "geometric_wrench",
     "lqr_control",
     "lqr_hover",
     "solve_dare",
@@ -50,7 +51,7 @@ def _vee(M):
     return jnp.stack([M[..., 2, 1], M[..., 0, 2], M[..., 1, 0]], axis=-1)
 
 
-def geometric_control(
+def geometric_wrench(
     x,
     params: QuadParams,
     pos_ref=(0.0, 0.0, 0.0),
@@ -59,7 +60,7 @@ def geometric_control(
     yaw_ref=0.0,
     gains: GeometricGains | None = None,
 ):
-    """Rotor speeds (..., n) that steer state x towards a reference on SE(3).
+    """Body wrench (thrust N, tau_x, tau_y, tau_z N m), (..., 4), of the SE(3) controller.
 
     Args:
         x: state (..., 13) (extra rotor-speed entries are ignored).
@@ -70,7 +71,7 @@ def geometric_control(
         gains: :class:`GeometricGains`.
 
     Returns:
-        Rotor speed commands (rad/s), within the motor limits.
+        The commanded wrench; :func:`geometric_control` turns it into rotor speeds.
     """
     g = default_gains() if gains is None else gains
     m = params.mass[..., None]
@@ -102,7 +103,24 @@ def geometric_control(
     # what the current thrust can give, so saturating rotors never costs roll and pitch.
     yaw_cap = g.yaw_share * params.k_drag / params.k_thrust * jnp.maximum(thrust, 0.0)
     moment = moment.at[..., 2].set(jnp.clip(moment[..., 2], -yaw_cap, yaw_cap))
-    wrench = jnp.concatenate([thrust[..., None], moment], axis=-1)
+    return jnp.concatenate([thrust[..., None], moment], axis=-1)
+
+
+def geometric_control(
+    x,
+    params: QuadParams,
+    pos_ref=(0.0, 0.0, 0.0),
+    vel_ref=(0.0, 0.0, 0.0),
+    acc_ref=(0.0, 0.0, 0.0),
+    yaw_ref=0.0,
+    gains: GeometricGains | None = None,
+):
+    """Rotor speeds (..., n) that steer state x towards a reference on SE(3).
+
+    Arguments as :func:`geometric_wrench`; the wrench goes through the allocation
+    inverse, clipped to the motor limits.
+    """
+    wrench = geometric_wrench(x, params, pos_ref, vel_ref, acc_ref, yaw_ref, gains)
     return wrench_to_omega(wrench, params)
 
 

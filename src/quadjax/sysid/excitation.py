@@ -1,0 +1,103 @@
+"""Exciting flights for identification: multi-sine wrench perturbations around hover.
+
+A free-flying multicopter is unstable, so excitation is added to a stabilising controller's
+command: a sum of sinusoids on the thrust and each torque axis, on disjoint interleaved
+frequency sets (so the axes stay separable), with Schroeder phases (low crest factor).
+:func:`simulate_excited_flight` flies it in quadjax and logs it like a real drone would.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.controllers import geometric_wrench
+from quadjax.dynamics import hover_omega, hover_state, wrench_to_omega
+from quadjax.params import QuadParams
+from quadjax.sim import step
+
+__all__ = ["multisine", "simulate_excited_flight", "add_measurement_noise", "NOISE"]
+
+NOISE = {"position": 1e-3, "quaternion": 1e-3, "velocity": 1e-2, "rate": 1e-2}
+"""Default measurement noise (standard deviations): m, -, m/s, rad/s."""
+
+
+def multisine(t, channels=4, f_min=0.2, f_max=4.0, per_channel=6, seed=0):
+    """Unit-amplitude multi-sines (len(t), channels) on disjoint, interleaved frequencies.
+
+    Frequencies: ``channels * per_channel`` log-spaced values in [f_min, f_max] Hz, dealt
+    round-robin to the channels; Schroeder phases; each channel scaled to peak 1.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    freqs = np.geomspace(f_min, f_max, channels * per_channel)
+    rng = np.random.default_rng(seed)
+    out = np.zeros((len(t), channels))
+    for c in range(channels):
+        f = freqs[c::channels]
+        k = np.arange(1, len(f) + 1)
+        phase = -np.pi * k * (k - 1) / len(f) + rng.uniform(0, 2 * np.pi)
+        sig = np.sin(2 * np.pi * f[None, :] * t[:, None] + phase[None, :]).sum(axis=1)
+        out[:, c] = sig / np.max(np.abs(sig))
+    return out
+
+
+def simulate_excited_flight(
+    params: QuadParams,
+    duration: float = 10.0,
+    rate: float = 200.0,
+    amplitude: float = 0.3,
+    physics_substeps: int = 5,
+    seed: int = 0,
+):
+    """Closed-loop hover with multi-sine wrench excitation, logged at ``rate`` Hz.
+
+    The SE(3) controller holds the origin; the excitation adds ``amplitude`` x (hover
+    thrust) on the thrust axis (``amplitude`` may also be 4 values: thrust, roll, pitch,
+    yaw) and ``amplitude`` x (one rotor's hover thrust x arm) on roll
+    and pitch, ``amplitude`` x (the rotors' total hover drag torque) on yaw. Rotor speeds
+    are held between samples (zero-order hold) and physics runs at ``rate *
+    physics_substeps`` Hz (RK4).
+
+    Returns:
+        ``(t, xs, us)`` as NumPy arrays: times (T,), true states (T, 13), rotor speeds (T, n).
+    """
+    n_samples = int(round(duration * rate))
+    t = np.arange(n_samples) / rate
+    exc = jnp.asarray(multisine(t, seed=seed), dtype=params.mass.dtype)
+    w_h = hover_omega(params)
+    f_rotor = params.k_thrust * w_h[0] ** 2
+    scale = jnp.stack(
+        [
+            params.mass * params.gravity,
+            f_rotor * params.arm_length,
+            f_rotor * params.arm_length,
+            params.num_rotors * params.k_drag * w_h[0] ** 2,
+        ]
+    )
+    dt = 1.0 / (rate * physics_substeps)
+    amp = jnp.broadcast_to(jnp.asarray(amplitude, dtype=exc.dtype), (4,))
+
+    def body(x, e):
+        wrench = geometric_wrench(x, params) + amp * scale * e
+        u = wrench_to_omega(wrench, params)
+        x_next = x
+        for _ in range(physics_substeps):
+            x_next = step(x_next, u, params, dt)
+        return x_next, (x, u)
+
+    _, (xs, us) = jax.jit(lambda x0, e: jax.lax.scan(body, x0, e))(hover_state(params), exc)
+    return t, np.asarray(xs, dtype=np.float64), np.asarray(us, dtype=np.float64)
+
+
+def add_measurement_noise(xs, seed=0, noise=None):
+    """Add Gaussian noise to logged states (quaternions renormalised); see :data:`NOISE`."""
+    noise = {**NOISE, **(noise or {})}
+    rng = np.random.default_rng(seed)
+    xs = np.array(xs, dtype=np.float64)
+    xs[:, 0:3] += rng.normal(0, noise["position"], xs[:, 0:3].shape)
+    xs[:, 3:7] += rng.normal(0, noise["quaternion"], xs[:, 3:7].shape)
+    xs[:, 3:7] /= np.linalg.norm(xs[:, 3:7], axis=1, keepdims=True)
+    xs[:, 7:10] += rng.normal(0, noise["velocity"], xs[:, 7:10].shape)
+    xs[:, 10:13] += rng.normal(0, noise["rate"], xs[:, 10:13].shape)
+    return xs

@@ -1,0 +1,403 @@
+"""Fit physical parameters to a flight log by gradient descent through the model (optax).
+
+Method: filtered equation error. Over each sampling interval the rotor speeds are held, so
+the measured change of body velocity and body rates (and rotor speeds, if logged) divided
+by dt is matched by ``quadjax.dynamics`` at the interval's midpoint state; both sequences
+are smoothed by the same Savitzky-Golay filter (noise reduction, no lag between them).
+The loss is the mean squared difference, each state row scaled by the spread of its
+measured derivative. Parameters are optimised as logarithms (positivity, and relative
+steps for values from 1e-10 to 1) with L-BFGS (optax, zoom line search).
+
+Why this and not multiple shooting: the loss needs no integration and no nuisance
+initial states per window, is nearly quadratic in log-parameters (L-BFGS converges in
+tens of iterations), and the smoothing makes 200 Hz data with realistic noise fit to well
+under 1 %. The kinematic rows (position, attitude) carry no parameters and are left out.
+
+Uncertainty: Gauss-Newton / Fisher information of the residuals, computed on samples one
+filter window apart (nearly independent), gives a relative standard deviation per
+parameter. Directions of the information matrix with a large standard deviation are
+reported as non-identifiable combinations (e.g. yaw motion alone fixes only
+k_drag / Izz).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from quadjax.dynamics import dynamics
+from quadjax.params import QuadParams
+from quadjax.sysid.data import Flight, check_flight
+
+__all__ = [
+    "FITTABLE",
+    "FitReport",
+    "IdentifiabilityWarning",
+    "fit",
+    "loss_function",
+    "savgol_kernels",
+]
+
+FITTABLE = ("k_thrust", "k_drag", "inertia", "mass", "rotor_inertia", "motor_tau")
+_NAMES = {"inertia": ("Ixx", "Iyy", "Izz")}
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data do not determine a parameter, or only a combination of parameters."""
+
+
+@dataclasses.dataclass
+class FitReport:
+    """What :func:`fit` did and how well the data determine the result."""
+
+    fitted: dict[str, Any]
+    """Fitted values (floats; inertia as [Ixx, Iyy, Izz])."""
+    initial: dict[str, Any]
+    """Initial guesses, same layout."""
+    relative_change: dict[str, Any]
+    """fitted / initial - 1."""
+    relative_std: dict[str, Any]
+    """1-sigma relative uncertainty from the Fisher information (log-parameter space)."""
+    initial_loss: float
+    final_loss: float
+    iterations: int
+    converged: bool
+    message: str
+    wall_time_s: float
+    samples_used: int
+    samples_dropped: int
+    """Rows with non-finite values, and samples whose filter window touches them."""
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    method: str = "savitzky-golay equation error, L-BFGS on log-parameters"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python view (JSON-serialisable)."""
+        return dataclasses.asdict(self)
+
+
+def savgol_kernels(half_window: int, order: int, dt: float):
+    """Savitzky-Golay smoothing and first-derivative kernels (2k+1 taps, centred)."""
+    k = np.arange(-half_window, half_window + 1, dtype=np.float64)
+    V = np.vander(k, order + 1, increasing=True)  # columns 1, k, k^2, ...
+    pinv = np.linalg.pinv(V)
+    return pinv[0], pinv[1] / dt
+
+
+def _filter(cols, kernel):
+    """Centred FIR filter of each column of (T, m) -> (T, m) ('same' length)."""
+    kern = jnp.asarray(kernel[::-1], dtype=cols.dtype)
+    return jax.vmap(lambda c: jnp.convolve(c, kern, mode="same"), in_axes=1, out_axes=1)(cols)
+
+
+def _unpack(theta: dict, params0: QuadParams) -> QuadParams:
+    return params0.replace(**{k: jnp.exp(v) for k, v in theta.items()})
+
+
+def _labels(fit_names):
+    out = []
+    for name in fit_names:
+        out += list(_NAMES.get(name, (name,)))
+    return out
+
+
+def _as_py(theta, fit_names):
+    return {k: np.exp(np.asarray(theta[k], dtype=np.float64)).tolist() for k in fit_names}
+
+
+def fit(
+    t,
+    xs,
+    us,
+    params0: QuadParams,
+    fit: tuple[str, ...] = ("k_thrust", "k_drag", "inertia"),
+    **kwargs: Any,
+) -> tuple[QuadParams, FitReport]:
+    """Identify physical parameters from a flight log.
+
+    Args:
+        t: (T,) sample times, s, uniform.
+        xs: (T, 13) logged states ([p, q_wxyz, v_body, w_body]), or (T, 13 + n) with
+            measured rotor speeds (needed to fit ``motor_tau``).
+        us: (T, n) rotor speeds (commands with motor dynamics), rad/s, held between samples.
+        params0: initial guess; parameters not in ``fit`` are taken as known.
+        fit: names among ``FITTABLE`` ("inertia" = the three diagonal entries).
+        **kwargs: ``half_window`` (Savitzky-Golay half window in samples, default ~40 ms),
+            ``poly_order`` (3), ``max_iter`` (200), ``tol`` (1e-12: stop when the loss
+            changes by less than this, relative, over 5 iterations), ``seed`` (0; the
+            method is deterministic), ``warn`` (True: emit
+            :class:`IdentifiabilityWarning` for poorly determined directions).
+
+    The fit always runs in float64 (weakly identified directions move the loss by less
+    than float32 resolves); the returned parameters have ``params0``'s dtype.
+
+    Returns:
+        ``(params, report)``: the fitted :class:`QuadParams` and a :class:`FitReport`.
+
+    Raises:
+        ValueError: bad data (see :func:`quadjax.sysid.check_flight`), unknown names in
+            ``fit``, a guess of 0 for a fitted parameter, or data that do not fit params0.
+    """
+    unknown_kw = set(kwargs) - {"half_window", "poly_order", "max_iter", "tol", "seed", "warn"}
+    if unknown_kw:
+        raise ValueError(f"fit: unknown options {sorted(unknown_kw)}")
+    dtype = params0.mass.dtype
+    with jax.enable_x64(True):
+        p64 = jax.tree_util.tree_map(lambda a: jnp.asarray(np.asarray(a), jnp.float64), params0)
+        fitted, report = _fit64(t, xs, us, p64, fit, **kwargs)
+        fitted = jax.tree_util.tree_map(np.asarray, fitted)
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), fitted), report
+
+
+class _Problem(NamedTuple):
+    flight: Flight
+    fit: tuple
+    params0: QuadParams
+    residuals: Any
+    loss: Any
+    theta0: dict
+    mask: np.ndarray
+    weight: Any
+    rows: list
+    noise_kernel: np.ndarray
+    n_used: int
+
+
+def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
+    """Validate inputs and build the (jit-able) residual and loss of the fit."""
+    flight = t if isinstance(t, Flight) else check_flight(t, xs, us)
+    fit = tuple(fit)
+    unknown = [f for f in fit if f not in FITTABLE]
+    if unknown or not fit or len(set(fit)) != len(fit):
+        raise ValueError(
+            f"fit: unknown or repeated names {unknown or list(fit)}; choose from {FITTABLE}"
+        )
+    if params0.batch_shape:
+        raise ValueError("params0: give one parameter set")
+    n = params0.num_rotors
+    if flight.us.shape[1] != n:
+        raise ValueError(f"us: {flight.us.shape[1]} rotor columns but params0 has {n} rotors")
+    rotor_states = flight.xs.shape[1] == 13 + n
+    if "motor_tau" in fit and not rotor_states:
+        raise ValueError("fit: motor_tau needs logged rotor speeds (xs with 13 + n columns)")
+    params0 = dataclasses.replace(params0, motor_dynamics=rotor_states)
+    for name in fit:
+        if not np.all(np.asarray(getattr(params0, name)) > 0):
+            raise ValueError(f"{name}: the initial guess must be > 0 to be fitted")
+
+    dt = flight.dt
+    k = half_window if half_window is not None else max(3, int(round(0.04 / dt)))
+    if 2 * k + 1 > len(flight.t) // 4:
+        raise ValueError(f"half_window: {k} samples is too long for {len(flight.t)} samples")
+    smooth, _ = savgol_kernels(k, poly_order, dt)
+    # The measurement noise reaches the residual through (smoothing * first difference).
+    noise_kernel = np.convolve(smooth, [1.0, -1.0]) / dt
+    dtype = params0.mass.dtype
+    # Work on the T-1 sampling intervals: rotor speeds are held over an interval, so the
+    # exact state change over it is matched by the model at the interval midpoint (a
+    # model evaluated at the samples would pair each state with the wrong half of the
+    # input's zero-order hold and bias weakly identified parameters).
+    bad = ~flight.valid
+    bad_iv = bad[:-1] | bad[1:]
+    window_bad = np.convolve(bad_iv.astype(float), np.ones(2 * k + 1), mode="same") > 0
+    mask = ~window_bad
+    mask[:k] = False
+    mask[-k:] = False
+    if mask.sum() < 10 * len(fit):
+        raise ValueError(f"xs: only {mask.sum()} usable samples after dropping non-finite rows")
+    x_clean = np.where(flight.valid[:, None], flight.xs, 0.0)
+    x_clean[~flight.valid, 3] = 1.0  # a harmless unit quaternion in dropped rows
+    x_mid = 0.5 * (x_clean[:-1] + x_clean[1:])
+    x_mid[:, 3:7] /= np.linalg.norm(x_mid[:, 3:7], axis=1, keepdims=True)
+    u_clean = np.where(flight.valid[:, None], flight.us, 0.0)
+    X = jnp.asarray(x_mid, dtype)
+    U = jnp.asarray(u_clean[:-1], dtype)
+    rows = list(range(7, 13)) + (list(range(13, 13 + n)) if rotor_states else [])
+    diffs = np.diff(x_clean[:, rows], axis=0) / dt
+    measured = _filter(jnp.asarray(diffs, dtype), smooth)
+    mask_j = jnp.asarray(mask)
+    scale = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0) + 1e-9
+    weight = mask_j[:, None] / scale[None, :]
+    n_used = int(mask.sum())
+
+    def residuals(theta):
+        p = _unpack(theta, params0)
+        model = jax.vmap(dynamics, in_axes=(0, 0, None))(X, U, p)[:, rows]
+        return (measured - _filter(model, smooth)) * weight
+
+    def loss(theta):
+        r = residuals(theta)
+        return jnp.sum(r * r) / (n_used * len(rows))
+
+    theta0 = {name: jnp.log(jnp.asarray(getattr(params0, name), dtype)) for name in fit}
+    return _Problem(
+        flight, fit, params0, residuals, loss, theta0, mask, weight, rows, noise_kernel, n_used
+    )
+
+
+def loss_function(
+    t, xs, us, params0, fit=("k_thrust", "k_drag", "inertia"), half_window=None, poly_order=3
+):
+    """The fit's loss as a function of log-parameters, and the initial log-parameters.
+
+    ``loss(theta)`` with ``theta = {name: log(value)}``: for gradient checks, custom
+    optimisers or plotting the loss landscape. Same validation as :func:`fit`.
+    """
+    prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order)
+    return prob.loss, prob.theta0
+
+
+def _fit64(
+    t,
+    xs,
+    us,
+    params0: QuadParams,
+    fit: tuple[str, ...],
+    *,
+    half_window: int | None = None,
+    poly_order: int = 3,
+    max_iter: int = 200,
+    tol: float = 1e-12,
+    seed: int = 0,
+    warn: bool = True,
+) -> tuple[QuadParams, FitReport]:
+    """:func:`fit` in float64 (called inside ``jax.enable_x64``)."""
+    del seed  # deterministic
+    prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order)
+    flight, fit, params0, residuals, loss = (
+        prob.flight,
+        prob.fit,
+        prob.params0,
+        prob.residuals,
+        prob.loss,
+    )
+    theta0, mask, weight, rows, noise_kernel = (
+        prob.theta0,
+        prob.mask,
+        prob.weight,
+        prob.rows,
+        prob.noise_kernel,
+    )
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def update(theta, state):
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(theta, updates), state, value, optax.tree.norm(grad)
+
+    t0 = time.perf_counter()
+    state = opt.init(theta0)
+    theta = theta0
+    initial_loss = float(loss(theta0))
+    best = (initial_loss, theta0)
+    history = [initial_loss]
+    converged, message, iterations = False, "iteration limit reached", 0
+    while iterations < max_iter:
+        iterations += 1
+        new_theta, state, value, gnorm = update(theta, state)
+        value = float(value)
+        if not math.isfinite(value) or not all(
+            bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(new_theta)
+        ):
+            message = "diverged: the loss or parameters became non-finite; best iterate kept"
+            break
+        theta = new_theta
+        if value < best[0]:
+            best = (value, theta)
+        history.append(value)
+        if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
+            converged, message = True, "loss converged"
+            break
+        if float(gnorm) < 1e-12:
+            converged, message = True, "gradient vanished"
+            break
+    theta = best[1]
+    final_loss = float(loss(theta))
+    if final_loss > initial_loss:
+        converged, message = False, "diverged: no iterate improved on the initial guess"
+    wall = time.perf_counter() - t0
+
+    # Uncertainty: Gauss-Newton sandwich. The residual noise is the measurement noise
+    # passed through the derivative filter D (correlated over a window), so
+    # Cov = A^-1 B A^-1 with A = J^T J and B = sum_rows sigma_row^2 (D^T J)^T (D^T J).
+    flat0, unravel = jax.flatten_util.ravel_pytree(theta)
+    J = np.asarray(
+        jax.jacfwd(lambda f: residuals(unravel(f)))(flat0), dtype=np.float64
+    )  # (T, rows, p)
+    r = np.asarray(residuals(theta), dtype=np.float64)  # (T, rows)
+    w = np.asarray(weight, dtype=np.float64)
+    sum_d2 = float(np.sum(noise_kernel**2))
+    A = np.einsum("trp,trq->pq", J, J)
+    B = np.zeros_like(A)
+    for ch in range(len(rows)):
+        m = mask
+        # white measurement-noise variance of this row, in the row's own units
+        sigma2 = float(np.mean(r[m, ch] ** 2) / (np.mean(w[m, ch] ** 2) * sum_d2))
+        WJ = w[:, ch, None] * J[:, ch, :]  # D^T W^2 J~ = D^T W J
+        G = np.stack(
+            [np.convolve(WJ[:, j], noise_kernel, mode="same") for j in range(J.shape[2])], 1
+        )
+        B += sigma2 * G.T @ G
+    A_inv = np.linalg.pinv(A)
+    cov = A_inv @ B @ A_inv
+    order = sorted(fit)  # ravel_pytree flattens a dict in sorted-key order
+    labels = _labels(order)
+    rel_std_flat = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    # Directions the data do not pin down: tiny curvature of the loss (relative to the
+    # best-determined direction) or a large standard deviation.
+    a_evals = np.linalg.eigvalsh(A)
+    notes = []
+    for var, vec in zip(evals, evecs.T, strict=True):
+        std = math.sqrt(max(var, 0.0))
+        if std > 0.05:  # 5 % (1-sigma) along this log-parameter direction
+            parts = [(labels[i], vec[i]) for i in np.argsort(-np.abs(vec)) if abs(vec[i]) > 0.2]
+            combo = " * ".join(f"{name}^{c:+.2f}" for name, c in parts)
+            notes.append(
+                f"not identifiable from this data: the combination {combo} is only known to"
+                f" {100 * min(std, 1e3):.3g} % (1-sigma); other combinations are well fixed"
+            )
+    if a_evals.min() <= 1e-12 * a_evals.max() and not notes:
+        notes.append("not identifiable from this data: the information matrix is singular")
+    if warn:
+        for note in notes:
+            warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
+    # Regroup per-name values.
+    rel_std: dict[str, Any] = {}
+    offset = 0
+    for name in order:
+        size = int(np.size(theta[name]))
+        vals = rel_std_flat[offset : offset + size].tolist()
+        rel_std[name] = vals if np.ndim(theta[name]) else vals[0]
+        offset += size
+    fitted = _as_py(theta, fit)
+    initial = _as_py(theta0, fit)
+    change = {
+        name: (np.asarray(fitted[name]) / np.asarray(initial[name]) - 1).tolist() for name in fit
+    }
+    report = FitReport(
+        fitted=fitted,
+        initial=initial,
+        relative_change=change,
+        relative_std=rel_std,
+        initial_loss=initial_loss,
+        final_loss=final_loss,
+        iterations=iterations,
+        converged=converged,
+        message=message,
+        wall_time_s=wall,
+        samples_used=prob.n_used,
+        samples_dropped=int(flight.dropped),
+        warnings=notes,
+    )
+    fitted_params = dataclasses.replace(_unpack(theta, params0), motor_dynamics=False)
+    return fitted_params, report
