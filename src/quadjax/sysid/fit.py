@@ -4,9 +4,10 @@ Method: filtered equation error. Over each sampling interval the rotor speeds ar
 the measured change of body velocity and body rates (and rotor speeds, if logged) divided
 by dt is matched by ``quadjax.dynamics`` at the interval's midpoint state; both sequences
 are smoothed by the same Savitzky-Golay filter (noise reduction, no lag between them).
-The loss is the mean squared difference, each state row scaled by the spread of its
-measured derivative. Parameters are optimised as logarithms (positivity, and relative
-steps for values from 1e-10 to 1) with L-BFGS (optax, zoom line search).
+The loss is the mean squared difference, each group of rows (velocity, rates, rotor
+speeds) scaled by the largest spread of its measured derivatives. Parameters are
+optimised as logarithms (positivity, and relative steps for values from 1e-10 to 1) with
+L-BFGS (optax, zoom line search), in float64.
 
 Why this and not multiple shooting: the loss needs no integration and no nuisance
 initial states per window, is nearly quadratic in log-parameters (L-BFGS converges in
@@ -223,7 +224,13 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
     diffs = np.diff(x_clean[:, rows], axis=0) / dt
     measured = _filter(jnp.asarray(diffs, dtype), smooth)
     mask_j = jnp.asarray(mask)
-    scale = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0) + 1e-9
+    # One scale per group of rows (velocity, rates, rotor speeds): the largest spread of
+    # the measured derivative in the group, so an axis the flight did not excite is not
+    # blown up into a well-determined one.
+    spread = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0)
+    groups = [slice(0, 3), slice(3, 6)] + ([slice(6, 6 + n)] if rotor_states else [])
+    scale = jnp.concatenate([jnp.full(g.stop - g.start, spread[g].max()) for g in groups])
+    scale = scale + 1e-12
     weight = mask_j[:, None] / scale[None, :]
     n_used = int(mask.sum())
 
@@ -352,22 +359,26 @@ def _fit64(
     order = sorted(fit)  # ravel_pytree flattens a dict in sorted-key order
     labels = _labels(order)
     rel_std_flat = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
-    # Directions the data do not pin down: tiny curvature of the loss (relative to the
-    # best-determined direction) or a large standard deviation.
-    a_evals = np.linalg.eigvalsh(A)
+    # Directions the data do not pin down, from the eigenvectors of the information A:
+    # information many orders of magnitude below the best-determined direction (true even
+    # for noise-free data), or a large standard deviation along the direction.
+    a_evals, a_evecs = np.linalg.eigh(A)
     notes = []
-    for var, vec in zip(evals, evecs.T, strict=True):
-        std = math.sqrt(max(var, 0.0))
-        if std > 0.05:  # 5 % (1-sigma) along this log-parameter direction
+    for lam, vec in zip(a_evals, a_evecs.T, strict=True):
+        std = math.sqrt(max(float(vec @ cov @ vec), 0.0))
+        weak = lam < 1e-7 * a_evals.max()
+        if weak or std > 0.05:
             parts = [(labels[i], vec[i]) for i in np.argsort(-np.abs(vec)) if abs(vec[i]) > 0.2]
             combo = " * ".join(f"{name}^{c:+.2f}" for name, c in parts)
-            notes.append(
-                f"not identifiable from this data: the combination {combo} is only known to"
-                f" {100 * min(std, 1e3):.3g} % (1-sigma); other combinations are well fixed"
+            how = (
+                f"carries {lam / a_evals.max():.1e} of the best direction's information"
+                if weak
+                else f"is only known to {100 * min(std, 1e3):.3g} % (1-sigma)"
             )
-    if a_evals.min() <= 1e-12 * a_evals.max() and not notes:
-        notes.append("not identifiable from this data: the information matrix is singular")
+            notes.append(
+                f"not identifiable from this data: the combination {combo} {how};"
+                " other combinations are well fixed"
+            )
     if warn:
         for note in notes:
             warnings.warn(note, IdentifiabilityWarning, stacklevel=2)

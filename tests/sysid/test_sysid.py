@@ -1,0 +1,172 @@
+import json
+
+import jax
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+import quadjax as qj
+from quadjax import sysid
+from quadjax.sysid.__main__ import main as cli
+
+P = qj.load_params("crazyflie_x")
+GUESS = P.replace(
+    k_thrust=P.k_thrust * 1.3, k_drag=P.k_drag * 0.7, inertia=P.inertia * np.array([1.3, 0.7, 1.3])
+)
+
+
+@pytest.fixture(scope="module")
+def flight10():
+    return sysid.simulate_excited_flight(P, duration=10.0, rate=200.0)
+
+
+def _errors(fp):
+    rel = lambda a, b: float(np.max(np.abs(np.asarray(a) / np.asarray(b) - 1)))  # noqa: E731
+    return {
+        "k_thrust": rel(fp.k_thrust, P.k_thrust),
+        "Ixx_Iyy": rel(fp.inertia[:2], P.inertia[:2]),
+        "kd_over_Izz": rel(fp.k_drag / fp.inertia[2], P.k_drag / P.inertia[2]),
+    }
+
+
+def test_recovery_on_noise_free_data(flight10):
+    t, xs, us = flight10
+    fp, rep = sysid.fit(t, xs, us, GUESS)
+    assert rep.converged and rep.final_loss < 1e-5 * rep.initial_loss
+    assert max(_errors(fp).values()) < 1e-4
+    assert abs(float(fp.inertia[2] / P.inertia[2]) - 1) < 1e-3
+
+
+def test_recovery_under_realistic_noise_within_one_percent(flight10):
+    t, xs, us = flight10
+    noisy = sysid.add_measurement_noise(xs, seed=1)
+    fp, rep = sysid.fit(t, noisy, us, GUESS)
+    err = _errors(fp)
+    assert max(err.values()) < 0.01, err
+    assert rep.wall_time_s < 30
+    # The reported uncertainty is of the right size: within 5 sigma of the actual error.
+    assert err["k_thrust"] < 5 * rep.relative_std["k_thrust"] + 1e-6
+    assert err["Ixx_Iyy"] < 5 * max(rep.relative_std["inertia"][:2])
+    assert set(rep.fitted) == {"k_thrust", "k_drag", "inertia"} and rep.iterations > 0
+
+
+def test_loss_gradient_matches_finite_differences(x64, flight10):
+    t, xs, us = flight10
+    guess64 = jax.tree_util.tree_map(lambda a: jax.numpy.asarray(np.asarray(a), "float64"), GUESS)
+    loss, theta0 = sysid.loss_function(t[:400], xs[:400], us[:400], guess64)
+    assert theta0["k_thrust"].dtype == np.float64
+    check_grads(loss, (theta0,), order=1, modes=("rev",), atol=1e-6, rtol=1e-5)
+
+
+def test_yaw_only_flight_warns_that_only_kdrag_over_izz_is_known():
+    t, xs, us = sysid.simulate_excited_flight(P, 6.0, 200.0, amplitude=(0.2, 0.0, 0.0, 0.5))
+    guess = P.replace(k_drag=P.k_drag * 1.3, inertia=P.inertia * 1.2)
+    with pytest.warns(sysid.IdentifiabilityWarning) as record:
+        fp, rep = sysid.fit(t, xs, us, guess, fit=("k_drag", "inertia"))
+    text = " ".join(str(w.message) for w in record)
+    assert "k_drag" in text and "Izz" in text
+    ratio = float(fp.k_drag / fp.inertia[2] / (P.k_drag / P.inertia[2]))
+    assert abs(ratio - 1) < 1e-3  # the ratio itself is well determined
+    assert rep.warnings
+
+
+def test_round_trip_data_fit_yaml_load(tmp_path, flight10):
+    t, xs, us = flight10
+    for suffix in (".npz", ".csv"):
+        data = tmp_path / f"flight{suffix}"
+        sysid.save_flight(data, t, sysid.add_measurement_noise(xs), us)
+        out = tmp_path / f"fitted{suffix}.yaml"
+        report = tmp_path / f"report{suffix}.json"
+        code = cli(
+            [
+                "fit",
+                str(data),
+                "--params",
+                "crazyflie_x",
+                "--out",
+                str(out),
+                "--report",
+                str(report),
+            ]
+        )
+        assert code == 0
+        fitted = qj.load_params(out)
+        assert abs(float(fitted.k_thrust / P.k_thrust) - 1) < 0.01
+        assert json.loads(report.read_text())["converged"] is True
+        # never overwrites silently
+        with pytest.raises(SystemExit, match="exists"):
+            cli(["fit", str(data), "--params", "crazyflie_x", "--out", str(out)])
+
+
+def test_cli_simulate_and_bad_data(tmp_path, capsys):
+    path = tmp_path / "sim.npz"
+    assert cli(["simulate", str(path), "--params", "crazyflie_x", "--duration", "1"]) == 0
+    assert sysid.load_flight(path).t.shape == (200,)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,px\n0,0\n")
+    assert (
+        cli(["fit", str(bad), "--params", "crazyflie_x", "--out", str(tmp_path / "o.yaml")]) == 2
+    )
+    assert "columns" in capsys.readouterr().err
+
+
+def _short():
+    t, xs, us = sysid.simulate_excited_flight(P, 2.0, 200.0)
+    return t, xs, us
+
+
+def test_bad_inputs_are_rejected():
+    t, xs, us = _short()
+    with pytest.raises(ValueError, match="mismatched lengths"):
+        sysid.fit(t[:-1], xs, us, GUESS)
+    t2 = t.copy()
+    t2[10] = t2[9]
+    with pytest.raises(ValueError, match="duplicated"):
+        sysid.fit(t2, xs, us, GUESS)
+    t3 = t.copy()
+    t3[10], t3[11] = t3[11], t3[10]
+    with pytest.raises(ValueError, match="strictly increasing"):
+        sysid.fit(t3, xs, us, GUESS)
+    with pytest.raises(ValueError, match="uniform"):
+        sysid.fit(t * np.linspace(1, 1.2, len(t)), xs, us, GUESS)
+    us_neg = us.copy()
+    us_neg[5, 0] = -10
+    with pytest.raises(ValueError, match="rotor speeds must be >= 0"):
+        sysid.fit(t, xs, us_neg, GUESS)
+    with pytest.raises(ValueError, match="unknown or repeated names"):
+        sysid.fit(t, xs, us, GUESS, fit=("k_thrust", "wingspan"))
+    with pytest.raises(ValueError, match="motor_tau needs logged rotor speeds"):
+        sysid.fit(t, xs, us, GUESS, fit=("motor_tau",))
+    with pytest.raises(ValueError, match="rotor_inertia: the initial guess must be > 0"):
+        sysid.fit(
+            t, xs, us, GUESS.replace(rotor_inertia=GUESS.rotor_inertia * 0), fit=("rotor_inertia",)
+        )
+    with pytest.raises(ValueError, match="unknown options"):
+        sysid.fit(t, xs, us, GUESS, learning_rate=0.1)
+    with pytest.raises(ValueError, match="rotor columns"):
+        sysid.fit(t, xs, us[:, :3], GUESS)
+
+
+def test_nan_rows_are_dropped_and_reported():
+    t, xs, us = _short()
+    xs = xs.copy()
+    xs[100:103, 8] = np.nan
+    fp, rep = sysid.fit(t, xs, us, GUESS)
+    assert rep.samples_dropped == 3 and np.isfinite(float(fp.k_thrust))
+    assert rep.samples_used < len(t) - 3
+
+
+def test_non_convergence_is_reported_not_hidden():
+    t, xs, us = _short()
+    fp, rep = sysid.fit(t, xs, us, GUESS, max_iter=1)
+    assert not rep.converged and "iteration limit" in rep.message
+    assert np.isfinite(float(fp.k_thrust))
+
+
+def test_excitation_signal_properties():
+    t = np.arange(20000) / 200.0  # 100 s
+    e = sysid.multisine(t)
+    assert e.shape == (20000, 4) and np.allclose(np.abs(e).max(0), 1.0)
+    # channels are nearly uncorrelated over a long window (disjoint frequencies)
+    c = np.corrcoef(e.T)
+    assert np.max(np.abs(c - np.eye(4))) < 0.1
