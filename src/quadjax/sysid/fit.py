@@ -77,6 +77,10 @@ class FitReport:
     samples_dropped: int
     """Rows with non-finite values, and samples whose filter window touches them."""
     warnings: list[str] = dataclasses.field(default_factory=list)
+    loss_history: list[float] = dataclasses.field(default_factory=list)
+    """Loss at the initial guess and after every iteration."""
+    param_history: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    """Parameter values at the initial guess and after every iteration."""
     method: str = "savitzky-golay equation error, L-BFGS on log-parameters"
 
     def to_dict(self) -> dict[str, Any]:
@@ -307,6 +311,7 @@ def _fit64(
     initial_loss = float(loss(theta0))
     best = (initial_loss, theta0)
     history = [initial_loss]
+    param_history = [_as_py(theta0, fit)]
     converged, message, iterations = False, "iteration limit reached", 0
     while iterations < max_iter:
         iterations += 1
@@ -318,6 +323,7 @@ def _fit64(
             message = "diverged: the loss or parameters became non-finite; best iterate kept"
             break
         theta = new_theta
+        param_history.append(_as_py(theta, fit))
         if value < best[0]:
             best = (value, theta)
         history.append(value)
@@ -409,6 +415,8 @@ def _fit64(
         samples_used=prob.n_used,
         samples_dropped=int(flight.dropped),
         warnings=notes,
+        loss_history=history,
+        param_history=param_history,
     )
     fitted_params = dataclasses.replace(_unpack(theta, params0), motor_dynamics=False)
     return fitted_params, report
