@@ -14,6 +14,9 @@ from quadjax.sim import step as sim_step
 
 __all__ = [
     "EnvState",
+    "TaskConfig",
+    "apply_action",
+    "finish_step",
     "action_to_omega",
     "omega_to_action",
     "sanitize_action",
@@ -102,3 +105,104 @@ def config_from_dict(cls, data: dict[str, Any], what: str):
     if unknown:
         raise ValueError(f"{what} config: unknown options {sorted(unknown)}")
     return cls(**data)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Options every task shares: control, initial-state spread, reward.
+
+    Subclasses add their own and may change defaults. Frozen and hashable: safe as a jit
+    static argument.
+    """
+
+    control_dt: float = 0.01
+    """Control period, s (100 Hz)."""
+    substeps: int = 2
+    """RK4 physics sub-steps per control step."""
+    episode_seconds: float = 5.0
+    """Episode length before truncation, s."""
+    pos_range: float = 0.2
+    """Initial position offset: uniform in [-pos_range, pos_range]^3 around the start, m."""
+    max_tilt_deg: float = 90.0
+    """Initial tilt: uniform in [0, max_tilt_deg] degrees about a random horizontal axis."""
+    vel_range: float = 1.0
+    """Initial world velocity offset: uniform in [-vel_range, vel_range]^3, m/s."""
+    rate_range: float = 1.0
+    """Initial body rates: uniform in [-rate_range, rate_range]^3, rad/s."""
+    max_pos_error: float = 0.6
+    """Termination distance from the target / reference, m."""
+    thrust_range: float = 1.0
+    """a_i = +-1 maps to (1 +- thrust_range) x hover thrust per rotor (0 < . <= 1)."""
+    obs_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to every observation entry."""
+    w_pos: float = 2.0
+    """Reward weight of the position error norm, 1/m."""
+    w_vel: float = 0.2
+    """Reward weight of the speed (hover) or velocity error (track), s/m."""
+    w_rate: float = 0.05
+    """Reward weight of the body-rate norm, s/rad."""
+    w_action: float = 0.05
+    """Reward weight of the squared action."""
+    alive_bonus: float = 1.0
+    """Reward per step for staying in the episode."""
+    crash_penalty: float = 10.0
+    """Reward on the step that terminates is minus this."""
+
+    def __post_init__(self):
+        for name in ("control_dt", "episode_seconds", "max_pos_error", "thrust_range"):
+            check_number(name, getattr(self, name), low=0.0, strict_low=True)
+        check_number("thrust_range", self.thrust_range, high=1.0)
+        check_number("substeps", self.substeps, low=1, integer=True)
+        check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
+        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
+            check_number(name, getattr(self, name), low=0.0)
+        for name in ("w_rate", "w_action", "alive_bonus", "crash_penalty"):
+            check_number(name, getattr(self, name), low=0.0)
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode."""
+        return int(round(self.episode_seconds / self.control_dt))
+
+    @classmethod
+    def from_dict(cls, data):
+        """Build from a mapping (e.g. YAML); unknown keys raise ``ValueError``."""
+        return config_from_dict(cls, data, cls.__name__.removesuffix("Config").lower())
+
+
+def apply_action(state: EnvState, action, config: TaskConfig):
+    """Check and map the action, then fly one control period.
+
+    Returns ``(a, new_state, finite)``: the sanitised action, the advanced state (step
+    count + 1) and whether the new drone state is finite.
+    """
+    p = state.params
+    n = p.num_rotors
+    if jnp.shape(action) != (n,):
+        raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
+    a = sanitize_action(action, state.x.dtype)
+    u = action_to_omega(a, p, config.thrust_range, state.u_hover)
+    x = advance(state.x, u, p, config.control_dt, config.substeps)
+    new = state._replace(x=x, last_action=a, t=state.t + 1)
+    return a, new, jnp.all(jnp.isfinite(x))
+
+
+def finish_step(new: EnvState, a, finite, terminated, pos_error, vel_error, obs, config):
+    """Truncation, reward and NaN-safe outputs shared by the tasks.
+
+    Returns ``(obs, state, reward, terminated, truncated, metrics)``; on a non-finite state
+    the observation is zeros and the reward ``-crash_penalty``.
+    """
+    terminated = terminated | ~finite
+    truncated = (~terminated) & (new.t >= config.episode_steps)
+    cost = (
+        config.w_pos * pos_error
+        + config.w_vel * vel_error
+        + config.w_rate * jnp.linalg.norm(new.x[10:13])
+        + config.w_action * jnp.sum(a * a)
+    )
+    reward = jnp.where(terminated, -config.crash_penalty, config.alive_bonus - cost)
+    reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
+    obs = jnp.where(finite, obs, 0.0)
+    metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
+    return obs, new, reward, terminated, truncated, metrics

@@ -29,12 +29,12 @@ import jax.numpy as jnp
 from quadjax.dynamics import QUAT, RATE, VEL, hover_omega, hover_state
 from quadjax.envs.common import (
     EnvState,
+    TaskConfig,
     action_to_omega,
-    advance,
+    apply_action,
     check_number,
-    config_from_dict,
+    finish_step,
     omega_to_action,
-    sanitize_action,
 )
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
@@ -53,70 +53,20 @@ __all__ = [
 
 
 @dataclasses.dataclass(frozen=True)
-class HoverConfig:
-    """Static configuration of the hover task (hashable: safe as a jit static argument)."""
+class HoverConfig(TaskConfig):
+    """Static configuration of the hover task (shared options: :class:`TaskConfig`)."""
 
-    control_dt: float = 0.01
-    """Control period, s (100 Hz)."""
-    substeps: int = 2
-    """RK4 physics sub-steps per control step."""
-    episode_seconds: float = 5.0
-    """Episode length before truncation, s."""
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Target position in the world frame, m."""
     p_at_target: float = 0.1
     """Probability that an episode starts at the target, at rest."""
-    pos_range: float = 0.2
-    """Initial position offset: uniform in [-pos_range, pos_range]^3, m."""
-    max_tilt_deg: float = 90.0
-    """Initial tilt: uniform in [0, max_tilt_deg] degrees."""
-    vel_range: float = 1.0
-    """Initial world velocity: uniform in [-vel_range, vel_range]^3, m/s."""
-    rate_range: float = 1.0
-    """Initial body rates: uniform in [-rate_range, rate_range]^3, rad/s."""
-    max_pos_error: float = 0.6
-    """Terminate when any |position error| component exceeds this, m."""
-    thrust_range: float = 1.0
-    """a_i = +-1 maps to (1 +- thrust_range) x hover thrust per rotor (0 < . <= 1)."""
-    obs_noise: float = 0.0
-    """Standard deviation of Gaussian noise added to every observation entry."""
-    w_pos: float = 2.0
-    """Reward weight of the position error norm, 1/m."""
-    w_vel: float = 0.2
-    """Reward weight of the speed, s/m."""
-    w_rate: float = 0.05
-    """Reward weight of the body-rate norm, s/rad."""
-    w_action: float = 0.05
-    """Reward weight of the squared action."""
-    alive_bonus: float = 1.0
-    """Reward per step for staying in the episode."""
-    crash_penalty: float = 10.0
-    """Reward on the step that terminates is minus this."""
 
     def __post_init__(self):
-        for name in ("control_dt", "episode_seconds", "max_pos_error", "thrust_range"):
-            check_number(name, getattr(self, name), low=0.0, strict_low=True)
-        check_number("thrust_range", self.thrust_range, high=1.0)
-        check_number("substeps", self.substeps, low=1, integer=True)
+        super().__post_init__()
         check_number("p_at_target", self.p_at_target, low=0.0, high=1.0)
-        check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
-        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
-            check_number(name, getattr(self, name), low=0.0)
-        for name in ("w_rate", "w_action", "alive_bonus", "crash_penalty"):
-            check_number(name, getattr(self, name), low=0.0)
         if len(self.target) != 3:
             raise ValueError(f"target: expected 3 coordinates, got {self.target!r}")
         object.__setattr__(self, "target", tuple(float(t) for t in self.target))
-
-    @property
-    def episode_steps(self) -> int:
-        """Control steps per episode."""
-        return int(round(self.episode_seconds / self.control_dt))
-
-    @classmethod
-    def from_dict(cls, data) -> HoverConfig:
-        """Build from a mapping (e.g. YAML); unknown keys raise ``ValueError``."""
-        return config_from_dict(cls, data, "hover")
 
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
@@ -185,27 +135,9 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()):
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.
     """
-    p = state.params
-    n = p.num_rotors
-    if jnp.shape(action) != (n,):
-        raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
-    a = sanitize_action(action, state.x.dtype)
-    u = action_to_omega(a, p, config.thrust_range, state.u_hover)
-    x = advance(state.x, u, p, config.control_dt, config.substeps)
-    new = state._replace(x=x, last_action=a, t=state.t + 1)
-    finite = jnp.all(jnp.isfinite(x))
-    err = x[0:3] - state.ref
-    pos_error = jnp.linalg.norm(err)
-    terminated = (~finite) | jnp.any(jnp.abs(err) > config.max_pos_error)
-    truncated = (~terminated) & (new.t >= config.episode_steps)
-    cost = (
-        config.w_pos * pos_error
-        + config.w_vel * jnp.linalg.norm(x[VEL])
-        + config.w_rate * jnp.linalg.norm(x[RATE])
-        + config.w_action * jnp.sum(a * a)
-    )
-    reward = jnp.where(terminated, -config.crash_penalty, config.alive_bonus - cost)
-    reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
-    obs = jnp.where(finite, observation(new, config, key), 0.0)
-    metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
-    return obs, new, reward, terminated, truncated, metrics
+    a, new, finite = apply_action(state, action, config)
+    err = new.x[0:3] - state.ref
+    terminated = jnp.any(jnp.abs(err) > config.max_pos_error)
+    speed = jnp.linalg.norm(new.x[VEL])
+    obs = observation(new, config, key)
+    return finish_step(new, a, finite, terminated, jnp.linalg.norm(err), speed, obs, config)

@@ -25,14 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import QUAT, RATE, VEL, hover_omega
-from quadjax.envs.common import (
-    EnvState,
-    action_to_omega,
-    advance,
-    check_number,
-    config_from_dict,
-    sanitize_action,
-)
+from quadjax.envs.common import EnvState, TaskConfig, apply_action, check_number, finish_step
 from quadjax.envs.hover import random_pose
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
@@ -69,8 +62,8 @@ class Reference(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
-class TrackConfig:
-    """Static configuration of the tracking task."""
+class TrackConfig(TaskConfig):
+    """Static configuration of the tracking task (shared options: :class:`TaskConfig`)."""
 
     trajectory: str = "figure8"
     """"figure8", "circle", "random", or "mixed" (one of the three per episode)."""
@@ -86,55 +79,22 @@ class TrackConfig:
     """Random trajectories: acceleration bound per axis, m/s^2."""
     lookahead: tuple[int, ...] = (10, 20, 30)
     """Future reference points in the observation, in control steps ahead."""
-    control_dt: float = 0.01
-    """Control period, s."""
-    substeps: int = 2
-    """RK4 physics sub-steps per control step."""
+    # Different defaults from the hover task: start on the reference, moving with it.
     episode_seconds: float = 6.0
-    """Episode length before truncation, s."""
     pos_range: float = 0.05
-    """Initial position offset from r(0), m."""
     max_tilt_deg: float = 10.0
-    """Initial tilt, degrees."""
     vel_range: float = 0.1
-    """Initial velocity offset from r'(0), m/s."""
     rate_range: float = 0.1
-    """Initial body rates, rad/s."""
     max_pos_error: float = 1.0
-    """Terminate when the position error norm exceeds this, m."""
-    thrust_range: float = 1.0
-    """Action scale around hover thrust (see :func:`action_to_omega`)."""
-    obs_noise: float = 0.0
-    """Standard deviation of Gaussian observation noise."""
-    w_pos: float = 2.0
-    """Reward weight of the position error, 1/m."""
-    w_vel: float = 0.2
-    """Reward weight of the velocity error, s/m."""
-    w_rate: float = 0.05
-    """Reward weight of the body-rate norm, s/rad."""
-    w_action: float = 0.05
-    """Reward weight of the squared action."""
-    alive_bonus: float = 1.0
-    """Reward per step for staying in the episode."""
-    crash_penalty: float = 10.0
-    """Reward on the terminating step is minus this."""
 
     def __post_init__(self):
+        super().__post_init__()
         if self.trajectory not in TRAJECTORIES:
             raise ValueError(
                 f"trajectory: unknown {self.trajectory!r}; expected one of {TRAJECTORIES}"
             )
-        for name in ("scale", "period", "max_speed", "max_acc", "control_dt"):
+        for name in ("scale", "period", "max_speed", "max_acc"):
             check_number(name, getattr(self, name), low=0.0, strict_low=True)
-        for name in ("episode_seconds", "max_pos_error", "thrust_range"):
-            check_number(name, getattr(self, name), low=0.0, strict_low=True)
-        check_number("thrust_range", self.thrust_range, high=1.0)
-        check_number("substeps", self.substeps, low=1, integer=True)
-        check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
-        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
-            check_number(name, getattr(self, name), low=0.0)
-        for name in ("w_rate", "w_action", "alive_bonus", "crash_penalty"):
-            check_number(name, getattr(self, name), low=0.0)
         if len(self.center) != 3:
             raise ValueError(f"center: expected 3 coordinates, got {self.center!r}")
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
@@ -142,16 +102,6 @@ class TrackConfig:
         for h in look:
             check_number("lookahead", h, low=1, integer=True)
         object.__setattr__(self, "lookahead", look)
-
-    @property
-    def episode_steps(self) -> int:
-        """Control steps per episode."""
-        return int(round(self.episode_seconds / self.control_dt))
-
-    @classmethod
-    def from_dict(cls, data) -> TrackConfig:
-        """Build from a mapping (e.g. YAML); unknown keys raise ``ValueError``."""
-        return config_from_dict(cls, data, "track")
 
 
 def _ref(center, rows, dtype):
@@ -267,28 +217,11 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
 
 def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
     """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
-    p = state.params
-    n = p.num_rotors
-    if jnp.shape(action) != (n,):
-        raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
-    a = sanitize_action(action, state.x.dtype)
-    u = action_to_omega(a, p, config.thrust_range, state.u_hover)
-    x = advance(state.x, u, p, config.control_dt, config.substeps)
-    new = state._replace(x=x, last_action=a, t=state.t + 1)
-    finite = jnp.all(jnp.isfinite(x))
+    a, new, finite = apply_action(state, action, config)
+    x = new.x
     pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
     pos_error = jnp.linalg.norm(x[0:3] - pos_r)
     vel_error = jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
-    terminated = (~finite) | (pos_error > config.max_pos_error)
-    truncated = (~terminated) & (new.t >= config.episode_steps)
-    cost = (
-        config.w_pos * pos_error
-        + config.w_vel * vel_error
-        + config.w_rate * jnp.linalg.norm(x[RATE])
-        + config.w_action * jnp.sum(a * a)
-    )
-    reward = jnp.where(terminated, -config.crash_penalty, config.alive_bonus - cost)
-    reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
-    obs = jnp.where(finite, observation(new, config, key), 0.0)
-    metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
-    return obs, new, reward, terminated, truncated, metrics
+    terminated = pos_error > config.max_pos_error
+    obs = observation(new, config, key)
+    return finish_step(new, a, finite, terminated, pos_error, vel_error, obs, config)
