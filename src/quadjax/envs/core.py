@@ -17,7 +17,7 @@ from quadjax.envs import hover, track
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.params import QuadParams, load_params
 
-__all__ = ["TASKS", "QuadEnv", "make", "where_rows"]
+__all__ = ["TASKS", "QuadEnv", "batch_functions", "check_num_envs", "make", "where_rows"]
 
 TASKS = {"hover": (hover, hover.HoverConfig), "track": (track, track.TrackConfig)}
 
@@ -167,6 +167,31 @@ class QuadEnv:
 
         obs_out, states = jax.lax.cond(done.any(), with_resets, lambda args: args, (obs, new))
         return obs_out, states, reward, terminated, truncated, obs, metrics
+
+
+def check_num_envs(num_envs) -> int:
+    """Validate a batch size for the vector adapters."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+    return num_envs
+
+
+def batch_functions(env: QuadEnv, num_envs: int):
+    """Jitted ``reset_all(key)`` and ``step_all(key, states, actions)`` for vector adapters.
+
+    Same-step auto-reset for ``num_envs`` drones; both return the advanced key first, so
+    an adapter needs one dispatch per call.
+    """
+
+    def reset_all(key):
+        key, k = jax.random.split(key)
+        return key, *env.reset_batch(k, num_envs)
+
+    def step_all(key, states, actions):
+        key, k = jax.random.split(key)
+        return key, *env.step_autoreset_batch(k, states, actions)
+
+    return jax.jit(reset_all), jax.jit(step_all)
 
 
 def where_rows(mask, a, b):

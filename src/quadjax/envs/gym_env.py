@@ -30,9 +30,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from quadjax.envs.core import QuadEnv, where_rows
+from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, where_rows
 
-__all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv"]
+__all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
 
 
 def _seed_key(seed) -> jax.Array:
@@ -43,7 +43,8 @@ def _seed_key(seed) -> jax.Array:
     return jax.random.PRNGKey(int(seed) % (2**32))
 
 
-def _spaces(env: QuadEnv):
+def env_spaces(env: QuadEnv):
+    """Single-drone observation and action spaces (float32 boxes)."""
     obs = spaces.Box(-np.inf, np.inf, (env.observation_size,), np.float32)
     act = spaces.Box(-1.0, 1.0, (env.action_size,), np.float32)
     return obs, act
@@ -62,7 +63,7 @@ class QuadjaxGymEnv(gym.Env):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         self.quad_env = QuadEnv(task, **kwargs)
         self.render_mode = render_mode
-        self.observation_space, self.action_space = _spaces(self.quad_env)
+        self.observation_space, self.action_space = env_spaces(self.quad_env)
         self._reset = jax.jit(self.quad_env.reset)
         self._step = jax.jit(self.quad_env.step)
         self._key = None
@@ -126,8 +127,7 @@ class QuadjaxVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs: Any,
     ):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError as err:
@@ -140,20 +140,12 @@ class QuadjaxVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.render_mode = render_mode
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
-        self.single_observation_space, self.single_action_space = _spaces(env)
+        self.single_observation_space, self.single_action_space = env_spaces(env)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, (num_envs, env.observation_size), np.float32
         )
         self.action_space = spaces.Box(-1.0, 1.0, (num_envs, env.action_size), np.float32)
         n = num_envs
-
-        def reset_all(key):
-            key, k = jax.random.split(key)
-            return key, *env.reset_batch(k, n)
-
-        def step_same(key, state, action):
-            key, k = jax.random.split(key)
-            return key, *env.step_autoreset_batch(k, state, action)
 
         def step_next(key, state, action, needs_reset):
             # NextStep: drones whose episode ended on the previous call are reset now
@@ -176,8 +168,7 @@ class QuadjaxVectorEnv(VectorEnv):
             return key, obs, state, reward, term, trunc, metrics
 
         # Keys advance inside the compiled calls: one dispatch per step.
-        self._reset_all = jax.jit(reset_all)
-        self._step_same = jax.jit(step_same)
+        self._reset_all, self._step_same = batch_functions(env, n)
         self._step_next = jax.jit(step_next)
         self._key = None
         self._state = None

@@ -23,10 +23,10 @@ from typing import Any
 
 import jax
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from quadjax.envs.core import QuadEnv
+from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs
+from quadjax.envs.gym_env import env_spaces
 
 __all__ = ["QuadjaxVecEnv"]
 
@@ -37,30 +37,16 @@ class QuadjaxVecEnv(VecEnv):
     render_mode = None
 
     def __init__(self, task: str = "hover", num_envs: int = 1, seed: int = 0, **kwargs: Any):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         self.quad_env = env = QuadEnv(task, **kwargs)
-        obs_space = spaces.Box(-np.inf, np.inf, (env.observation_size,), np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (env.action_size,), np.float32)
+        obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
-        n = num_envs
-
-        def reset_all(key):
-            key, k = jax.random.split(key)
-            return key, *env.reset_batch(k, n)
-
-        def step_all(key, states, actions):
-            key, k = jax.random.split(key)
-            return key, *env.step_autoreset_batch(k, states, actions)
-
-        # Keys advance inside the compiled calls: one dispatch per step.
-        self._reset_all = jax.jit(reset_all)
-        self._step_all = jax.jit(step_all)
+        self._reset_all, self._step_all = batch_functions(env, num_envs)
         self._key = jax.random.PRNGKey(seed)
         self._state = None
         self._actions = None
-        self._ep_return = np.zeros(n)
-        self._ep_length = np.zeros(n, dtype=np.int64)
+        self._ep_return = np.zeros(num_envs)
+        self._ep_length = np.zeros(num_envs, dtype=np.int64)
         self._t0 = time.time()
 
     def seed(self, seed: int | None = None):
