@@ -15,6 +15,7 @@ from quadjax.sim import step as sim_step
 __all__ = [
     "EnvState",
     "TaskConfig",
+    "new_episode",
     "apply_action",
     "finish_step",
     "action_to_omega",
@@ -44,6 +45,18 @@ class EnvState(NamedTuple):
 
     With domain randomisation the true physics in ``params`` differ; the action mapping,
     like a real flight controller's, only knows the nominal vehicle."""
+
+
+def new_episode(x, params: QuadParams, ref, nominal: QuadParams | None = None) -> EnvState:
+    """Episode state at step 0: no previous action, action mapping on ``nominal``."""
+    return EnvState(
+        x=x,
+        params=params,
+        last_action=jnp.zeros(params.num_rotors, dtype=x.dtype),
+        t=jnp.zeros((), jnp.int32),
+        ref=ref,
+        u_hover=hover_omega(params if nominal is None else nominal),
+    )
 
 
 def sanitize_action(action, dtype):

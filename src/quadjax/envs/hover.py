@@ -34,6 +34,7 @@ from quadjax.envs.common import (
     apply_action,
     check_number,
     finish_step,
+    new_episode,
     omega_to_action,
 )
 from quadjax.params import QuadParams
@@ -117,15 +118,7 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     x = random_pose(k_pose, params, target, config)
     at_target = jax.random.uniform(k_at, ()) < config.p_at_target
     x = jnp.where(at_target, hover_state(params, target), x)
-    zero = jnp.zeros(params.num_rotors, dtype=x.dtype)
-    state = EnvState(
-        x=x,
-        params=params,
-        last_action=zero,
-        t=jnp.zeros((), jnp.int32),
-        ref=target,
-        u_hover=hover_omega(params if nominal is None else nominal),
-    )
+    state = new_episode(x, params, target, nominal)
     return observation(state, config, k_obs), state
 
 

@@ -24,8 +24,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from quadjax.dynamics import QUAT, RATE, VEL, hover_omega
-from quadjax.envs.common import EnvState, TaskConfig, apply_action, check_number, finish_step
+from quadjax.dynamics import QUAT, RATE, VEL
+from quadjax.envs.common import (
+    EnvState,
+    TaskConfig,
+    apply_action,
+    check_number,
+    finish_step,
+    new_episode,
+)
 from quadjax.envs.hover import random_pose
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
@@ -203,15 +210,7 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
     x = random_pose(k_pose, params, pos0, config)
     R = quat_to_rotmat(x[QUAT])
     x = x.at[VEL].add(R.T @ vel0)
-    zero = jnp.zeros(params.num_rotors, dtype=dtype)
-    state = EnvState(
-        x=x,
-        params=params,
-        last_action=zero,
-        t=jnp.zeros((), jnp.int32),
-        ref=ref,
-        u_hover=hover_omega(params if nominal is None else nominal),
-    )
+    state = new_episode(x, params, ref, nominal)
     return observation(state, config, k_obs), state
 
 
