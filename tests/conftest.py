@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import jax
 import pytest
 
@@ -24,3 +27,12 @@ def make_params(frame="+", **kw):
     )
     base.update(kw)
     return qj.QuadParams.create(**base)
+
+
+def run_on_two_host_devices(code: str, marker: str) -> None:
+    """Run ``code`` in a fresh Python with 2 forced host devices; it must print ``marker``."""
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert marker in res.stdout, res.stderr[-3000:]

@@ -1,12 +1,10 @@
-import subprocess
-import sys
 import textwrap
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import make_params
+from conftest import make_params, run_on_two_host_devices
 from jax.test_util import check_grads
 
 import quadjax as qj
@@ -231,11 +229,7 @@ def test_rollout_sharded_on_two_host_devices():
         print("SHARDED_OK")
         """
     )
-    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
-    res = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
-    )
-    assert "SHARDED_OK" in res.stdout, res.stderr[-3000:]
+    run_on_two_host_devices(code, "SHARDED_OK")
 
 
 def test_rollout_sharded_rejects_uneven_batch():

@@ -1,5 +1,3 @@
-import subprocess
-import sys
 import textwrap
 
 import jax
@@ -13,6 +11,7 @@ from brax import envs  # noqa: E402
 from brax.envs.wrappers import training as brax_training  # noqa: E402
 from brax.training.agents.ppo import networks as ppo_networks  # noqa: E402
 from brax.training.agents.ppo import train as ppo  # noqa: E402
+from conftest import run_on_two_host_devices  # noqa: E402
 
 import quadjax.envs.brax_env  # noqa: E402, F401
 
@@ -91,8 +90,4 @@ def test_env_step_on_two_host_devices():
         print("MULTI_OK")
         """
     )
-    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
-    res = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
-    )
-    assert "MULTI_OK" in res.stdout, res.stderr[-3000:]
+    run_on_two_host_devices(code, "MULTI_OK")

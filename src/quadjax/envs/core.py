@@ -12,12 +12,21 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from quadjax.envs import hover, track
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.params import QuadParams, load_params
 
-__all__ = ["TASKS", "QuadEnv", "batch_functions", "check_num_envs", "make", "where_rows"]
+__all__ = [
+    "TASKS",
+    "QuadEnv",
+    "batch_functions",
+    "check_num_envs",
+    "checked_actions",
+    "make",
+    "where_rows",
+]
 
 TASKS = {"hover": (hover, hover.HoverConfig), "track": (track, track.TrackConfig)}
 
@@ -167,6 +176,21 @@ class QuadEnv:
 
         obs_out, states = jax.lax.cond(done.any(), with_resets, lambda args: args, (obs, new))
         return obs_out, states, reward, terminated, truncated, obs, metrics
+
+
+def checked_actions(state, actions, shape: tuple, name: str = "actions"):
+    """Actions as float32 NumPy of exactly ``shape``; a clear error otherwise.
+
+    Raises:
+        RuntimeError: ``state`` is None (step before reset).
+        ValueError: wrong shape.
+    """
+    if state is None:
+        raise RuntimeError("step() called before reset()")
+    actions = np.asarray(actions, dtype=np.float32)
+    if actions.shape != tuple(shape):
+        raise ValueError(f"{name}: expected shape {tuple(shape)}, got {actions.shape}")
+    return actions
 
 
 def check_num_envs(num_envs) -> int:

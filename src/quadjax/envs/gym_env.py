@@ -30,7 +30,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, where_rows
+from quadjax.envs.core import (
+    QuadEnv,
+    batch_functions,
+    check_num_envs,
+    checked_actions,
+    where_rows,
+)
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
 
@@ -83,13 +89,7 @@ class QuadjaxGymEnv(gym.Env):
 
     def step(self, action):
         """Advance one control step."""
-        if self._state is None:
-            raise RuntimeError("step() called before reset()")
-        action = np.asarray(action, dtype=np.float32)
-        if action.shape != self.action_space.shape:
-            raise ValueError(
-                f"action: expected shape {self.action_space.shape}, got {action.shape}"
-            )
+        action = checked_actions(self._state, action, self.action_space.shape, "action")
         self._key, k = jax.random.split(self._key)
         obs, self._state, reward, term, trunc, metrics = self._step(k, self._state, action)
         obs, reward, term, trunc, metrics = jax.device_get((obs, reward, term, trunc, metrics))
@@ -188,13 +188,7 @@ class QuadjaxVectorEnv(VectorEnv):
 
     def step(self, actions):
         """Step all drones with actions (num_envs, n)."""
-        if self._state is None:
-            raise RuntimeError("step() called before reset()")
-        actions = np.asarray(actions, dtype=np.float32)
-        if actions.shape != self.action_space.shape:
-            raise ValueError(
-                f"actions: expected shape {self.action_space.shape}, got {actions.shape}"
-            )
+        actions = checked_actions(self._state, actions, self.action_space.shape)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
             self._key, obs, self._state, rew, term, trunc, final_obs, metrics = self._step_same(
                 self._key, self._state, actions

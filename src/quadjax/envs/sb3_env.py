@@ -25,7 +25,7 @@ import jax
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs
+from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, checked_actions
 from quadjax.envs.gym_env import env_spaces
 
 __all__ = ["QuadjaxVecEnv"]
@@ -67,16 +67,11 @@ class QuadjaxVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store actions (num_envs, n) for :meth:`step_wait`."""
-        actions = np.asarray(actions, dtype=np.float32)
         expected = (self.num_envs,) + self.action_space.shape
-        if actions.shape != expected:
-            raise ValueError(f"actions: expected shape {expected}, got {actions.shape}")
-        self._actions = actions
+        self._actions = checked_actions(self._state, actions, expected)
 
     def step_wait(self):
         """Step every drone; returns ``(obs, rewards, dones, infos)``."""
-        if self._state is None:
-            raise RuntimeError("step() called before reset()")
         self._key, obs, self._state, rew, term, trunc, final_obs, _ = self._step_all(
             self._key, self._state, self._actions
         )
