@@ -17,6 +17,7 @@ __all__ = [
     "TaskConfig",
     "new_episode",
     "apply_action",
+    "integrate_error",
     "finish_step",
     "action_to_omega",
     "omega_to_action",
@@ -45,6 +46,10 @@ class EnvState(NamedTuple):
 
     With domain randomisation the true physics in ``params`` differ; the action mapping,
     like a real flight controller's, only knows the nominal vehicle."""
+    err_int: jax.Array
+    """Time integral of the position error since the episode start (3, world, m s),
+    clipped to +-``integral_limit``; observed when the task's ``integral_obs`` is on, so a
+    memoryless policy can cancel steady offsets (integral action)."""
 
 
 def new_episode(x, params: QuadParams, ref, nominal: QuadParams | None = None) -> EnvState:
@@ -56,7 +61,15 @@ def new_episode(x, params: QuadParams, ref, nominal: QuadParams | None = None) -
         t=jnp.zeros((), jnp.int32),
         ref=ref,
         u_hover=hover_omega(params if nominal is None else nominal),
+        err_int=jnp.zeros(3, dtype=x.dtype),
     )
+
+
+def integrate_error(state: EnvState, err, config: TaskConfig) -> EnvState:
+    """Add one control period of position error ``err`` (3,) to ``state.err_int``."""
+    lim = config.integral_limit
+    err = jnp.nan_to_num(err, nan=0.0, posinf=lim, neginf=-lim)
+    return state._replace(err_int=jnp.clip(state.err_int + err * config.control_dt, -lim, lim))
 
 
 def sanitize_action(action, dtype):
@@ -148,6 +161,11 @@ class TaskConfig:
     """a_i = +-1 maps to (1 +- thrust_range) x hover thrust per rotor (0 < . <= 1)."""
     obs_noise: float = 0.0
     """Standard deviation of Gaussian noise added to every observation entry."""
+    integral_obs: bool = False
+    """Append the position-error integral (3, m s) to the observation: lets a policy
+    without memory hold position on a vehicle heavier or weaker than nominal."""
+    integral_limit: float = 0.5
+    """Anti-windup clip of the error integral, m s."""
     w_pos: float = 2.0
     """Reward weight of the position error norm, 1/m."""
     w_vel: float = 0.2
@@ -156,6 +174,11 @@ class TaskConfig:
     """Reward weight of the body-rate norm, s/rad."""
     w_action: float = 0.05
     """Reward weight of the squared action."""
+    w_pos_fine: float = 0.0
+    """Weight of a precision bonus ``w_pos_fine * exp(-|e| / pos_fine_scale)`` (e: the
+    position error): a sharp peak at the target that rewards the last centimetres."""
+    pos_fine_scale: float = 0.05
+    """Length scale of the precision bonus, m."""
     alive_bonus: float = 1.0
     """Reward per step for staying in the episode."""
     crash_penalty: float = 10.0
@@ -169,7 +192,11 @@ class TaskConfig:
         check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
         for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
             check_number(name, getattr(self, name), low=0.0)
-        for name in ("w_rate", "w_action", "alive_bonus", "crash_penalty"):
+        check_number("pos_fine_scale", self.pos_fine_scale, low=0.0, strict_low=True)
+        check_number("integral_limit", self.integral_limit, low=0.0, strict_low=True)
+        if not isinstance(self.integral_obs, bool):
+            raise ValueError(f"integral_obs: must be true or false, got {self.integral_obs!r}")
+        for name in ("w_rate", "w_action", "w_pos_fine", "alive_bonus", "crash_penalty"):
             check_number(name, getattr(self, name), low=0.0)
 
     @property
@@ -214,7 +241,10 @@ def finish_step(new: EnvState, a, finite, terminated, pos_error, vel_error, obs,
         + config.w_rate * jnp.linalg.norm(new.x[10:13])
         + config.w_action * jnp.sum(a * a)
     )
-    reward = jnp.where(terminated, -config.crash_penalty, config.alive_bonus - cost)
+    bonus = config.alive_bonus
+    if config.w_pos_fine:
+        bonus = bonus + config.w_pos_fine * jnp.exp(-pos_error / config.pos_fine_scale)
+    reward = jnp.where(terminated, -config.crash_penalty, bonus - cost)
     reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
     obs = jnp.where(finite, obs, 0.0)
     metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}

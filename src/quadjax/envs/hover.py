@@ -12,7 +12,8 @@ An episode terminates when any position-error component exceeds 0.6 m or the sta
 being finite, and is truncated after 5 s at 100 Hz control.
 
 Observation (18 + n): position error p - target (3, world, m), rotation matrix R(q)
-row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n).
+row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n);
+with ``integral_obs`` also the position-error integral (3, m s).
 
 Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`). Non-finite
 action entries are replaced by 0 (hover) and the rest clipped to [-1, 1], so no NaN enters
@@ -34,6 +35,7 @@ from quadjax.envs.common import (
     apply_action,
     check_number,
     finish_step,
+    integrate_error,
     new_episode,
     omega_to_action,
 )
@@ -72,7 +74,7 @@ class HoverConfig(TaskConfig):
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     """Length of the hover observation vector."""
-    return 18 + num_rotors
+    return 18 + num_rotors + (3 if config is not None and config.integral_obs else 0)
 
 
 def random_pose(key, params: QuadParams, center, config):
@@ -101,7 +103,8 @@ def observation(state: EnvState, config: HoverConfig, key=None):
     x = state.x
     R = quat_to_rotmat(x[QUAT])
     err = x[0:3] - state.ref
-    obs = jnp.concatenate([err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action])
+    parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action]
+    obs = jnp.concatenate(parts + ([state.err_int] if config.integral_obs else []))
     if key is not None and config.obs_noise > 0:
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
@@ -130,6 +133,7 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()):
     """
     a, new, finite = apply_action(state, action, config)
     err = new.x[0:3] - state.ref
+    new = integrate_error(new, err, config)
     terminated = jnp.any(jnp.abs(err) > config.max_pos_error)
     speed = jnp.linalg.norm(new.x[VEL])
     obs = observation(new, config, key)

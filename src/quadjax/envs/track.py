@@ -12,8 +12,10 @@ after ``episode_seconds``.
 
 Observation (18 + n + 3 H): position error p - r(t) (3), rotation matrix (9), velocity
 error v_world - r'(t) (3), body rates (3), last action (n), then for each look-ahead
-step h in ``lookahead``: r(t + h dt) - p (3). Reward: ``alive_bonus - w_pos |e_p| -
-w_vel |e_v| - w_rate |w| - w_action |a|^2``; ``-crash_penalty`` on termination.
+step h in ``lookahead``: r(t + h dt) - p (3); with ``integral_obs`` the position-error
+integral (3, m s) last. Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
+w_action |a|^2`` (plus the optional precision bonus ``w_pos_fine exp(-|e_p| /
+pos_fine_scale)``); ``-crash_penalty`` on termination.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from quadjax.envs.common import (
     apply_action,
     check_number,
     finish_step,
+    integrate_error,
     new_episode,
 )
 from quadjax.envs.hover import random_pose
@@ -163,7 +166,7 @@ def reference(ref: Reference, t):
 def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
     """Length of the tracking observation vector."""
     config = TrackConfig() if config is None else config
-    return 18 + num_rotors + 3 * len(config.lookahead)
+    return 18 + num_rotors + 3 * len(config.lookahead) + (3 if config.integral_obs else 0)
 
 
 def observation(state: EnvState, config: TrackConfig, key=None):
@@ -173,9 +176,9 @@ def observation(state: EnvState, config: TrackConfig, key=None):
     pos_r, vel_r, _ = reference(state.ref, t)
     R = quat_to_rotmat(x[QUAT])
     ahead = [reference(state.ref, t + h * config.control_dt)[0] - x[0:3] for h in config.lookahead]
-    obs = jnp.concatenate(
-        [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action, *ahead]
-    )
+    parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action]
+    parts += ahead + ([state.err_int] if config.integral_obs else [])
+    obs = jnp.concatenate(parts)
     if key is not None and config.obs_noise > 0:
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
@@ -219,6 +222,7 @@ def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
     a, new, finite = apply_action(state, action, config)
     x = new.x
     pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
+    new = integrate_error(new, x[0:3] - pos_r, config)
     pos_error = jnp.linalg.norm(x[0:3] - pos_r)
     vel_error = jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
     terminated = pos_error > config.max_pos_error
