@@ -5,13 +5,34 @@ import pytest
 from quadjax import demo
 
 
-def test_demo_writes_plot_and_summary(tmp_path, capsys):
+def test_demo_trains_evaluates_and_reports(tmp_path, capsys):
     out = tmp_path / "run"
-    assert demo.main(["--drones", "8", "--seconds", "3", "--out", str(out)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["all_finite"] and summary["final_position_error_m"]["max"] < 0.05
-    assert (out / "trajectories.png").stat().st_size > 10_000
-    assert "trajectories.png" in capsys.readouterr().out
+    tiny = [
+        "--set",
+        "ppo.num_timesteps=400",
+        "--set",
+        "ppo.num_envs=8",
+        "--set",
+        "ppo.batch_size=8",
+        "--set",
+        "ppo.num_minibatches=2",
+        "--set",
+        "ppo.unroll_length=5",
+        "--set",
+        "ppo.num_evals=2",
+        "--set",
+        "ppo.num_eval_envs=8",
+        "--set",
+        "env.options.episode_seconds=0.3",
+    ]
+    assert demo.main(["--out", str(out), "--episodes", "4", "--quiet", *tiny]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["episodes"] == 4 and report["baseline"]["episodes"] == 4
+    for name in ("report_flights.png", "report_paths.png", "report.gif"):
+        assert (out / name).stat().st_size > 1000
+    assert (out / "train" / "config.yaml").exists()
+    printed = capsys.readouterr().out
+    assert "report.json" in printed and "geometric" in printed and "report.gif" in printed
 
 
 def test_demo_never_overwrites_a_run_folder(tmp_path):
@@ -19,5 +40,11 @@ def test_demo_never_overwrites_a_run_folder(tmp_path):
     out.mkdir()
     (out / "keep.txt").write_text("precious")
     with pytest.raises(SystemExit, match="already exists"):
-        demo.main(["--drones", "2", "--out", str(out)])
+        demo.main(["--out", str(out)])
     assert (out / "keep.txt").read_text() == "precious"
+
+
+def test_demo_bad_override_is_a_clear_error(tmp_path):
+    with pytest.raises(SystemExit, match="unknown keys"):
+        demo.main(["--out", str(tmp_path / "r"), "--set", "ppo.bogus=1"])
+    assert not (tmp_path / "r").exists()

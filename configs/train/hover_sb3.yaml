@@ -1,0 +1,30 @@
+# stable-baselines3 PPO on the batched QuadjaxVecEnv, hover task, nominal physics.
+# python train/ppo_sb3.py --config configs/train/hover_sb3.yaml --out runs/hover_sb3
+trainer: sb3
+task: hover
+seed: 0
+env:
+  params: crazyflie_x
+  randomization: null
+  options:
+    w_pos_fine: 1.0
+network:
+  policy_hidden: [32, 32]
+  value_hidden: [64, 64]
+  activation: tanh
+  init_noise_std: 0.5
+ppo:                          # stable_baselines3.PPO arguments (+ budget, envs, checkpoints)
+  num_timesteps: 8000000
+  num_envs: 512
+  num_checkpoints: 8
+  n_steps: 32
+  batch_size: 4096
+  n_epochs: 4
+  learning_rate: 0.001
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.001
+  clip_range: 0.2
+eval:
+  episodes: 1000
+  seed: 12345

@@ -1,0 +1,295 @@
+"""Training configuration: one YAML file per run, validated before anything trains.
+
+A config has these sections (``configs/train/*.yaml``)::
+
+    trainer: brax            # "brax" (brax.training.agents.ppo) or "sb3" (stable-baselines3)
+    task: hover              # "hover" or "track"
+    seed: 0
+    env:                     # the QuadEnv the policy trains on
+      params: crazyflie_x    # preset name or YAML path
+      randomization: default # null, a name in configs/randomization, or a YAML path
+      motor_dynamics: null   # null keeps the vehicle's own setting
+      options: {}            # task options (HoverConfig / TrackConfig fields)
+    network:
+      policy_hidden: [32, 32]
+      value_hidden: [64, 64]
+      activation: tanh       # tanh | relu | silu | elu
+      init_noise_std: 0.5    # initial action noise (std of the Gaussian)
+    ppo: {...}               # the trainer's own PPO arguments, by their own names
+    eval:
+      episodes: 1000         # evaluation episodes (train/evaluate.py's default)
+      seed: 12345
+
+``ppo`` keys are those of ``brax.training.agents.ppo.train.train`` (scalars only) or of
+``stable_baselines3.PPO`` plus ``num_timesteps``, ``num_envs`` and ``num_checkpoints``;
+each value must have the type of the trainer's own default. Unknown keys anywhere raise
+``ValueError`` naming them. Overrides use dotted keys with YAML values: ``ppo.learning_rate=3e-4``.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that also reads ``3e-4`` as a number (YAML 1.1 needs ``3.0e-4``)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def _load_yaml(text: str):
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
+__all__ = [
+    "ACTIVATIONS",
+    "TRAINERS",
+    "apply_overrides",
+    "check_config",
+    "load_config",
+    "save_config",
+]
+
+TRAINERS = ("brax", "sb3")
+ACTIVATIONS = ("tanh", "relu", "silu", "elu")
+
+_DEFAULTS: dict[str, Any] = {
+    "trainer": None,
+    "task": "hover",
+    "seed": 0,
+    "env": {"params": "crazyflie_x", "randomization": None, "motor_dynamics": None, "options": {}},
+    "network": {
+        "policy_hidden": [32, 32],
+        "value_hidden": [64, 64],
+        "activation": "tanh",
+        "init_noise_std": 0.5,
+    },
+    "ppo": {},
+    "eval": {"episodes": 1000, "seed": 12345},
+}
+
+# Brax ppo.train arguments a YAML file may set: its scalar options. The rest (environment,
+# network_factory, callbacks, checkpoint paths) belong to quadjax's trainer.
+_BRAX_OWNED = {
+    "environment",
+    "eval_env",
+    "network_factory",
+    "progress_fn",
+    "policy_params_fn",
+    "randomization_fn",
+    "wrap_env_fn",
+    "save_checkpoint_path",
+    "restore_checkpoint_path",
+    "restore_params",
+    "restore_value_fn",
+    "seed",
+    "vision",
+    "augment_pixels",
+}
+# stable-baselines3 PPO arguments a YAML file may set, besides num_timesteps / num_envs.
+_SB3_KEYS = (
+    "learning_rate",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "gamma",
+    "gae_lambda",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "target_kl",
+    "normalize_advantage",
+)
+
+
+def _brax_ppo_defaults() -> dict[str, Any]:
+    from brax.training.agents.ppo import train as brax_ppo
+
+    out = {}
+    for name, p in inspect.signature(brax_ppo.train).parameters.items():
+        if name in _BRAX_OWNED or p.default is inspect.Parameter.empty:
+            if name == "num_timesteps":
+                out[name] = 0
+            continue
+        if p.default is None or isinstance(p.default, bool | int | float | str):
+            out[name] = p.default
+    return out
+
+
+def _sb3_ppo_defaults() -> dict[str, Any]:
+    from stable_baselines3 import PPO
+
+    sig = inspect.signature(PPO.__init__).parameters
+    out = {"num_timesteps": 0, "num_envs": 1, "num_checkpoints": 5}
+    out.update({k: sig[k].default for k in _SB3_KEYS})
+    return out
+
+
+def _type_ok(value, default) -> bool:
+    if default is None:  # optional numbers (max_grad_norm, target_kl, episode_length)
+        return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, type(default))
+
+
+def _check_keys(section: str, data, allowed) -> None:
+    if not isinstance(data, dict):
+        raise ValueError(f"{section}: expected a mapping, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ValueError(f"{section}: unknown keys {unknown}; allowed: {sorted(allowed)}")
+
+
+def _positive_int(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+
+
+def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Fill defaults and validate a config mapping; returns the resolved config.
+
+    Raises:
+        ValueError: unknown keys, wrong types, bad values (the message names the key).
+    """
+    _check_keys("config", cfg, _DEFAULTS)
+    out = copy.deepcopy(_DEFAULTS)
+    for key, value in cfg.items():
+        if isinstance(_DEFAULTS[key], dict):
+            _check_keys(key, value, _DEFAULTS[key] if key != "ppo" else value)
+            out[key].update(copy.deepcopy(value))
+        else:
+            out[key] = value
+    if out["trainer"] not in TRAINERS:
+        raise ValueError(f"trainer: expected one of {list(TRAINERS)}, got {out['trainer']!r}")
+    from quadjax.envs.core import TASKS
+
+    if out["task"] not in TASKS:
+        raise ValueError(f"task: expected one of {sorted(TASKS)}, got {out['task']!r}")
+    if isinstance(out["seed"], bool) or not isinstance(out["seed"], int):
+        raise ValueError(f"seed: expected an integer, got {out['seed']!r}")
+
+    net = out["network"]
+    for name in ("policy_hidden", "value_hidden"):
+        sizes = net[name]
+        if not isinstance(sizes, list | tuple) or not sizes:
+            raise ValueError(f"network.{name}: expected a list of layer sizes, got {sizes!r}")
+        for s in sizes:
+            _positive_int(f"network.{name}", s)
+        net[name] = [int(s) for s in sizes]
+    if net["activation"] not in ACTIVATIONS:
+        raise ValueError(
+            f"network.activation: expected one of {list(ACTIVATIONS)}, got {net['activation']!r}"
+        )
+    std = net["init_noise_std"]
+    if isinstance(std, bool) or not isinstance(std, int | float) or not std > 0:
+        raise ValueError(f"network.init_noise_std: expected a number > 0, got {std!r}")
+
+    defaults = _brax_ppo_defaults() if out["trainer"] == "brax" else _sb3_ppo_defaults()
+    _check_keys(f"ppo ({out['trainer']})", out["ppo"], defaults)
+    for key, value in out["ppo"].items():
+        if not _type_ok(value, defaults[key]):
+            want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
+            raise ValueError(f"ppo.{key}: expected {want}, got {value!r}")
+    if "num_timesteps" not in out["ppo"]:
+        raise ValueError("ppo.num_timesteps: required (the training budget in env steps)")
+    _positive_int("ppo.num_timesteps", out["ppo"]["num_timesteps"])
+    if out["trainer"] == "sb3":
+        _positive_int("ppo.num_envs", out["ppo"].setdefault("num_envs", 1))
+        _positive_int("ppo.num_checkpoints", out["ppo"].setdefault("num_checkpoints", 5))
+
+    _positive_int("eval.episodes", out["eval"]["episodes"])
+    if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):
+        raise ValueError(f"eval.seed: expected an integer, got {out['eval']['seed']!r}")
+
+    env = out["env"]
+    if not isinstance(env["options"], dict):
+        raise ValueError(f"env.options: expected a mapping, got {env['options']!r}")
+    make_env(out)  # builds the env: the task and vehicle options are validated here
+    return out
+
+
+def make_env(cfg: dict[str, Any]):
+    """The :class:`~quadjax.envs.QuadEnv` a config trains on."""
+    from quadjax.envs.core import QuadEnv
+
+    env = cfg["env"]
+    return QuadEnv(
+        cfg["task"],
+        params=env["params"],
+        randomization=env["randomization"],
+        motor_dynamics=env["motor_dynamics"],
+        **env["options"],
+    )
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"config: no such file {str(path)!r}") from None
+    try:
+        return _load_yaml(text)
+    except yaml.YAMLError as e:
+        raise ValueError(f"config {str(path)!r}: not valid YAML ({e})") from None
+
+
+def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``section.key=value`` overrides (values parsed as YAML) to a raw config."""
+    cfg = copy.deepcopy(cfg)
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r}: expected KEY=VALUE, e.g. ppo.learning_rate=3e-4")
+        key, text = item.split("=", 1)
+        try:
+            value = _load_yaml(text)
+        except yaml.YAMLError as e:
+            raise ValueError(f"override {item!r}: value is not valid YAML ({e})") from None
+        node = cfg
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"override {item!r}: {part!r} is not a section")
+        node[parts[-1]] = value
+    return cfg
+
+
+def load_config(path: str | os.PathLike, overrides: list[str] = ()) -> dict[str, Any]:
+    """Read, override and validate a training config YAML file."""
+    raw = _read_yaml(Path(path))
+    if not isinstance(raw, dict):
+        raise ValueError(f"config {str(path)!r}: expected a mapping at the top level")
+    return check_config(apply_overrides(raw, list(overrides)))
+
+
+def save_config(cfg: dict[str, Any], path: str | os.PathLike) -> None:
+    """Write a resolved config as YAML, atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    os.replace(tmp, path)

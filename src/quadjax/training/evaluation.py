@@ -1,0 +1,176 @@
+"""Evaluate a policy and the classical baseline on the same episodes.
+
+``evaluate(env, act, episodes, seed)`` flies ``episodes`` full episodes (no auto-reset)
+in one jitted, vmapped ``lax.scan`` and returns per-episode metrics; :func:`summarize`
+turns them into the report's numbers. The baseline is the geometric SE(3) controller
+(:func:`quadjax.controllers.geometric_control`) on the NOMINAL vehicle, driving the env
+through the same action interface as the policy, so both face the same limits.
+
+Definitions (all over the episode's own time, metrics stop at a termination):
+
+- crash: the episode terminated (position error limit or non-finite state).
+- hover success: no crash, and over the last 1 s position error < 0.05 m and speed
+  < 0.1 m/s at every control step.
+- tracking success: no crash and tracking RMSE < ``TRACK_SUCCESS_RMSE_M``.
+- ``final_pos_error_m``: mean over non-crashed episodes of the final position error.
+- ``rmse_m``: mean over non-crashed episodes of the episode's position RMSE after the
+  first second (the initial transient from the random start is excluded).
+- ``control_effort``: mean squared action (per rotor, in action units [-1, 1]) over the
+  steps flown.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.dynamics import QUAT, VEL
+
+__all__ = [
+    "HOVER_SUCCESS",
+    "TRACK_SUCCESS_RMSE_M",
+    "baseline_action",
+    "evaluate",
+    "summarize",
+]
+
+HOVER_SUCCESS = {"pos_error_m": 0.05, "speed_m_s": 0.1, "window_s": 1.0}
+TRACK_SUCCESS_RMSE_M = 0.1
+
+
+def _ref_now(env, state, t_steps):
+    """Reference (pos, vel, acc) of a state's task at control step ``t_steps``."""
+    if env.task_name == "track":
+        from quadjax.envs.track import reference
+
+        return reference(state.ref, t_steps * env.config.control_dt)
+    z = jnp.zeros(3, state.x.dtype)
+    return state.ref, z, z
+
+
+def baseline_action(env):
+    """The classical controller as ``act(obs, state) -> action`` for ``env``."""
+    from quadjax.controllers import geometric_control
+    from quadjax.envs.common import omega_to_action
+
+    nominal = env.params
+    cfg = env.config
+
+    def act(obs, state):
+        # Aim at the reference of the step the action will be applied over.
+        pos_r, vel_r, acc_r = _ref_now(env, state, state.t + 1)
+        w = geometric_control(state.x, nominal, pos_r, vel_r, acc_r)
+        return omega_to_action(w, nominal, cfg.thrust_range, state.u_hover)
+
+    return act
+
+
+def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any]:
+    """Fly ``episodes`` episodes of ``env`` with ``act(obs, state) -> action``.
+
+    Args:
+        env: a :class:`~quadjax.envs.QuadEnv`.
+        act: the controller; a trained :class:`~quadjax.training.Policy` ``p`` is
+            ``lambda obs, state: p(obs)``.
+        episodes: number of episodes; the same ``seed`` gives the same initial states
+            and physics, so two controllers can be compared on identical episodes.
+        keep: also return the state trajectories of the first ``keep`` episodes.
+
+    Returns:
+        per-episode NumPy arrays: ``crashed``, ``success``, ``final_pos_error``,
+        ``rmse``, ``control_effort``, ``steps``; with ``keep``, ``traj`` (keep, T+1, 13+)
+        and ``ref_pos`` (keep, T+1, 3).
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
+    T = env.episode_steps
+    dt = env.config.control_dt
+    window = int(round(HOVER_SUCCESS["window_s"] / dt))
+    skip = min(int(round(1.0 / dt)), T - 1)
+
+    def one(key):
+        k_reset, k_run = jax.random.split(key)
+        obs, s = env.reset(k_reset)
+
+        def body(carry, k):
+            obs, s, alive = carry
+            a = act(obs, s)
+            obs2, s2, _, term, _, m = env.step(k, s, a)
+            flew = alive
+            alive = alive & ~term
+            speed = jnp.linalg.norm(s2.x[VEL])
+            effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2)
+            out = (m["pos_error"], speed, effort, flew, s2.x, _ref_now(env, s2, s2.t)[0])
+            return (obs2, s2, alive), out
+
+        keys = jax.random.split(k_run, T)
+        carry0 = (obs, s, jnp.array(True))
+        (_, _, alive), (err, speed, effort, flew, xs, refs) = jax.lax.scan(body, carry0, keys)
+        crashed = ~alive
+        last = slice(T - window, T)
+        hover_ok = jnp.all(err[last] < HOVER_SUCCESS["pos_error_m"]) & jnp.all(
+            speed[last] < HOVER_SUCCESS["speed_m_s"]
+        )
+        rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
+        if env.task_name == "hover":
+            success = alive & hover_ok
+        else:
+            success = alive & (rmse < TRACK_SUCCESS_RMSE_M)
+        n_flown = jnp.sum(flew)
+        out = {
+            "crashed": crashed,
+            "success": success,
+            "final_pos_error": err[-1],
+            "rmse": rmse,
+            "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
+            "steps": n_flown,
+        }
+        x0 = s.x
+        traj = jnp.concatenate([x0[None], xs])
+        ref_pos = jnp.concatenate([_ref_now(env, s, 0)[0][None], refs])
+        return out, traj, ref_pos
+
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+
+    @jax.jit
+    def run(keys):
+        out, traj, ref = jax.vmap(one)(keys)
+        return out, traj[:keep], ref[:keep]
+
+    out, traj, ref = jax.device_get(run(keys))
+    result = {k: np.asarray(v) for k, v in out.items()}
+    if keep:
+        result["traj"] = np.asarray(traj)
+        result["ref_pos"] = np.asarray(ref)
+    return result
+
+
+def _mean_or_none(values, mask):
+    return float(np.mean(values[mask])) if np.any(mask) else None
+
+
+def summarize(result: dict[str, Any], task: str) -> dict[str, Any]:
+    """Report numbers from :func:`evaluate`'s per-episode arrays."""
+    ok = ~result["crashed"]
+    out = {
+        "episodes": int(result["crashed"].size),
+        "success_rate": float(np.mean(result["success"])),
+        "crash_rate": float(np.mean(result["crashed"])),
+        "control_effort": float(np.mean(result["control_effort"])),
+    }
+    if task == "hover":
+        out["final_pos_error_m"] = _mean_or_none(result["final_pos_error"], ok)
+        if np.any(ok):
+            out["final_pos_error_median_m"] = float(np.median(result["final_pos_error"][ok]))
+    out["rmse_m"] = _mean_or_none(result["rmse"], ok)
+    return out
+
+
+def attitude_deg(traj) -> np.ndarray:
+    """Roll, pitch, yaw (degrees) along state trajectories (..., 13+)."""
+    from quadjax.rotations import euler_from_quat
+
+    return np.degrees(np.asarray(euler_from_quat(jnp.asarray(traj[..., QUAT]))))

@@ -1,0 +1,201 @@
+"""Trained policies as plain functions ``obs -> action``, from either trainer's checkpoint.
+
+    from quadjax.training import load_policy
+
+    policy = load_policy("runs/hover")      # a run folder (newest checkpoint) or a checkpoint
+    action = policy(obs)                    # (..., obs_size) -> (..., action_size), in [-1, 1]
+    env = policy.make_env()                 # the QuadEnv the policy was trained on
+
+The call is a pure JAX function (jit, vmap and ``lax.scan`` it), deterministic: the
+mean action of the Gaussian policy. Brax checkpoints rebuild Brax's own PPO networks;
+stable-baselines3 checkpoints are exported at save time to the weights of the SB3
+``MlpPolicy`` actor (no torch needed to fly them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.training.checkpoint import (
+    CheckpointError,
+    read_file,
+    read_meta,
+    resolve_checkpoint,
+)
+
+__all__ = ["Policy", "load_policy", "brax_networks", "brax_to_bytes", "brax_from_bytes"]
+
+_ACT = {"tanh": jnp.tanh, "relu": jax.nn.relu, "silu": jax.nn.silu, "elu": jax.nn.elu}
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """A deterministic trained policy. Call it on observations to get actions."""
+
+    fn: Any
+    """The pure function ``obs -> action``."""
+    meta: dict
+    """Checkpoint metadata: trainer, task, step, sizes, network and training config."""
+
+    def __call__(self, obs):
+        """Actions in [-1, 1] for observations (any leading batch shape)."""
+        return self.fn(obs)
+
+    @property
+    def trainer(self) -> str:
+        """The trainer that wrote the checkpoint: "brax" or "sb3"."""
+        return self.meta["trainer"]
+
+    @property
+    def task(self) -> str:
+        """The task the policy flies: "hover" or "track"."""
+        return self.meta["task"]
+
+    @property
+    def step(self) -> int:
+        """Environment steps trained when the checkpoint was written."""
+        return self.meta["step"]
+
+    def make_env(self, **overrides):
+        """The :class:`~quadjax.envs.QuadEnv` the policy was trained on.
+
+        Keyword arguments override entries of the config's ``env`` section, e.g.
+        ``randomization=None``.
+        """
+        from quadjax.training.config import make_env
+
+        cfg = dict(self.meta["config"])
+        cfg["env"] = {**cfg["env"], **overrides}
+        return make_env(cfg)
+
+
+def brax_networks(obs_size: int, action_size: int, network: dict):
+    """Brax PPO networks (observation normalisation on) for a config's ``network`` section."""
+    from brax.training.acme import running_statistics
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    return ppo_networks.make_ppo_networks(
+        obs_size,
+        action_size,
+        preprocess_observations_fn=running_statistics.normalize,
+        policy_hidden_layer_sizes=tuple(network["policy_hidden"]),
+        value_hidden_layer_sizes=tuple(network["value_hidden"]),
+        activation=_ACT[network["activation"]],
+        init_noise_std=float(network["init_noise_std"]),
+    )
+
+
+def _brax_template(meta: dict):
+    from brax.training.acme import running_statistics, specs
+
+    nets = brax_networks(meta["obs_size"], meta["action_size"], meta["network"])
+    key_p, key_v = jax.random.split(jax.random.PRNGKey(0))
+    norm = running_statistics.init_state(specs.Array((meta["obs_size"],), jnp.float32))
+    return nets, (norm, nets.policy_network.init(key_p), nets.value_network.init(key_v))
+
+
+def brax_to_bytes(params) -> bytes:
+    """Serialise Brax PPO params ``(normalizer, policy, value)``."""
+    from flax import serialization
+
+    return serialization.to_bytes(jax.device_get(params))
+
+
+def brax_from_bytes(meta: dict, data: bytes, where: str = "checkpoint"):
+    """Brax PPO params from :func:`brax_to_bytes` output, checked against ``meta``."""
+    from flax import serialization
+
+    _, template = _brax_template(meta)
+    try:
+        params = serialization.from_bytes(template, data)
+    except Exception as e:  # msgpack / structure errors: the file is not these params
+        raise CheckpointError(f"{where}: policy.msgpack is corrupt or mismatched ({e})") from None
+    shapes = jax.tree_util.tree_map(jnp.shape, template)
+    if jax.tree_util.tree_map(jnp.shape, params) != shapes:
+        raise CheckpointError(f"{where}: policy.msgpack does not match the network in meta.json")
+    return params
+
+
+def _brax_policy(meta: dict, data: bytes, where: str):
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    nets, _ = _brax_template(meta)
+    params = brax_from_bytes(meta, data, where)
+    inner = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
+    key = jax.random.PRNGKey(0)  # unused by the deterministic policy
+
+    def fn(obs):
+        return inner(jnp.asarray(obs, jnp.float32), key)[0]
+
+    return fn
+
+
+def sb3_to_bytes(model) -> bytes:
+    """Export an SB3 ``MlpPolicy`` actor (hidden layers + action head) as msgpack."""
+    from flax import serialization
+
+    pol = model.policy
+    layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")]
+    layers.append(pol.action_net)
+    weights = {
+        str(i): {
+            "w": m.weight.detach().cpu().numpy().T.astype(np.float32),
+            "b": m.bias.detach().cpu().numpy().astype(np.float32),
+        }
+        for i, m in enumerate(layers)
+    }
+    return serialization.msgpack_serialize(weights)
+
+
+def _sb3_policy(meta: dict, data: bytes, where: str):
+    from flax import serialization
+
+    try:
+        weights = serialization.msgpack_restore(data)
+        layers = [weights[str(i)] for i in range(len(weights))]
+        mats = [(jnp.asarray(lay["w"]), jnp.asarray(lay["b"])) for lay in layers]
+    except Exception as e:
+        raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
+    sizes = [meta["obs_size"], *meta["network"]["policy_hidden"], meta["action_size"]]
+    if [w.shape for w, _ in mats] != list(zip(sizes[:-1], sizes[1:], strict=True)):
+        raise CheckpointError(f"{where}: policy.msgpack does not match the network in meta.json")
+    act = _ACT[meta["network"]["activation"]]
+
+    def fn(obs):
+        h = jnp.asarray(obs, jnp.float32)
+        for w, b in mats[:-1]:
+            h = act(h @ w + b)
+        w, b = mats[-1]
+        return jnp.clip(h @ w + b, -1.0, 1.0)  # SB3 clips Box actions to the bounds
+
+    return fn
+
+
+def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str | None = None):
+    """Load a trained policy from a run folder (its newest checkpoint) or a checkpoint.
+
+    Args:
+        path: run folder or checkpoint folder.
+        trainer: if given, require this trainer ("brax" / "sb3").
+        task: if given, require this task ("hover" / "track").
+
+    Raises:
+        CheckpointError: missing, corrupt, or from another trainer / task.
+    """
+    ckpt = resolve_checkpoint(path)
+    meta = read_meta(ckpt, trainer, task)
+    data = read_file(ckpt, "policy.msgpack")
+    where = f"checkpoint {str(ckpt)!r}"
+    if meta["trainer"] == "brax":
+        fn = _brax_policy(meta, data, where)
+    elif meta["trainer"] == "sb3":
+        fn = _sb3_policy(meta, data, where)
+    else:
+        raise CheckpointError(f"{where}: unknown trainer {meta['trainer']!r}")
+    return Policy(fn=jax.jit(fn), meta={**meta, "path": str(ckpt)})

@@ -1,0 +1,82 @@
+"""Training progress: a console progress bar, TensorBoard scalars and a JSON-lines log."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RETURN_KEYS", "RunLogger"]
+
+# Where each trainer reports an episode return, and how the progress bar labels it: Brax's
+# evaluator (deterministic policy), Brax's training-episode log, SB3's episode buffer.
+RETURN_KEYS = (
+    ("eval/episode_reward", "eval_return"),
+    ("episode/sum_reward", "train_return"),
+    ("train/episode_return", "train_return"),
+)
+
+
+class RunLogger:
+    """Log training progress of one run to the console, ``tb/`` and ``progress.jsonl``.
+
+    Args:
+        run_dir: the run folder.
+        total_steps: training budget in env steps (the progress bar's end).
+        initial_steps: steps already trained (a resumed run).
+        show: draw the progress bar (steps, steps/s, eval return, ETA) on stderr.
+    """
+
+    def __init__(self, run_dir: Path, total_steps: int, initial_steps: int = 0, show=True):
+        from tensorboard.summary import Writer
+        from tqdm.auto import tqdm
+
+        self.run_dir = Path(run_dir)
+        self.t0 = time.time()
+        self.writer = Writer(str(self.run_dir / "tb"))
+        self.bar = tqdm(
+            total=total_steps,
+            initial=initial_steps,
+            unit="step",
+            unit_scale=True,
+            disable=not show,
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
+        self.step = initial_steps
+        self.last = {}
+
+    def log(self, step: int, metrics: dict) -> dict:
+        """Record metrics at env step ``step``; returns the JSON record written."""
+        record = {"step": int(step), "wall_s": round(time.time() - self.t0, 3)}
+        for k, v in metrics.items():
+            v = np.asarray(v)
+            if v.size == 1 and np.isfinite(v):
+                record[k] = float(v)
+                self.writer.add_scalar(k, float(v), int(step))
+        self.writer.flush()
+        with open(self.run_dir / "progress.jsonl", "a") as f:
+            f.write(json.dumps(record) + "\n")
+        self.bar.update(max(0, int(step) - self.step))
+        self.step = max(self.step, int(step))
+        post = {}
+        for key, label in RETURN_KEYS:
+            if key in record:
+                post[label] = f"{record[key]:.1f}"
+                break
+        for key in ("training/sps", "episode/sps"):
+            if key in record:
+                post["steps/s"] = f"{record[key]:.3g}"
+                break
+        if post:
+            self.bar.set_postfix(post, refresh=True)
+        self.last = record
+        return record
+
+    def close(self) -> None:
+        """Finish the progress bar and the TensorBoard file."""
+        self.bar.close()
+        self.writer.close()

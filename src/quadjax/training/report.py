@@ -1,0 +1,190 @@
+"""Evaluation reports: JSON numbers, PNG plots and a GIF, learned policy beside the baseline.
+
+``evaluate_run(run, episodes, json_path)`` is what ``train/evaluate.py`` runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadjax.training.evaluation import (
+    HOVER_SUCCESS,
+    TRACK_SUCCESS_RMSE_M,
+    attitude_deg,
+    baseline_action,
+    evaluate,
+    summarize,
+)
+from quadjax.training.policy import load_policy
+
+__all__ = ["evaluate_run", "parse_perturbation", "plot_flights", "write_json"]
+
+
+def parse_perturbation(items) -> dict[str, float]:
+    """``["mass=1.2", "k_thrust=0.8"]`` -> ``{"mass": 1.2, "k_thrust": 0.8}`` (checked)."""
+    from quadjax.envs.randomization import RANDOMIZABLE
+
+    out = {}
+    for item in items:
+        name, _, value = str(item).partition("=")
+        if name not in RANDOMIZABLE:
+            raise ValueError(f"--perturb {item!r}: expected NAME=FACTOR, NAME in {RANDOMIZABLE}")
+        try:
+            factor = float(value)
+        except ValueError:
+            raise ValueError(f"--perturb {item!r}: FACTOR must be a number") from None
+        if not factor > 0:
+            raise ValueError(f"--perturb {item!r}: FACTOR must be > 0")
+        out[name] = factor
+    return out
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write JSON atomically."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def evaluate_run(
+    run,
+    episodes: int | None = None,
+    json_path=None,
+    seed: int | None = None,
+    perturb: dict[str, float] | None = None,
+    plots: bool = True,
+    gif: bool = True,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Evaluate a run's policy and the baseline controller on the same episodes.
+
+    Args:
+        run: run folder (newest checkpoint) or checkpoint folder, from either trainer.
+        episodes: number of episodes (default: the config's ``eval.episodes``).
+        json_path: where to write the report (default ``RUN/eval/report.json``); plots and
+            the GIF go beside it as ``<stem>_flights.png``, ``<stem>_paths.png`` and
+            ``<stem>.gif``.
+        seed: episode seed (default: the config's ``eval.seed``).
+        perturb: fly fixed off-nominal physics, e.g. ``{"mass": 1.2, "k_thrust": 0.8}``
+            (factors on the nominal vehicle; controllers still assume the nominal one).
+            Without it the episodes use the run's training randomisation.
+        force: replace an existing report instead of refusing.
+
+    Returns:
+        the report: the policy's numbers at the top level, the baseline's under
+        ``"baseline"``.
+    """
+    policy = load_policy(run)
+    cfg = policy.meta["config"]
+    episodes = cfg["eval"]["episodes"] if episodes is None else episodes
+    seed = cfg["eval"]["seed"] if seed is None else seed
+    if json_path is None:
+        json_path = Path(policy.meta["path"]).parent.parent / "eval" / "report.json"
+    json_path = Path(json_path)
+    stem = json_path.with_suffix("")
+    outputs = [json_path]
+    if plots:
+        outputs += [Path(f"{stem}_flights.png"), Path(f"{stem}_paths.png")]
+    if gif:
+        outputs.append(Path(f"{stem}.gif"))
+    existing = [str(p) for p in outputs if p.exists()]
+    if existing and not force:
+        raise FileExistsError(f"report files exist: {existing}; pass --force to replace them")
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+
+    overrides = {}
+    if perturb:
+        overrides["randomization"] = {k: [v, v] for k, v in perturb.items()}
+    env = policy.make_env(**overrides)
+    keep = 4 if (plots or gif) else 0
+    learned = evaluate(env, lambda obs, s: policy(obs), episodes, seed, keep=keep)
+    classic = evaluate(env, baseline_action(env), episodes, seed, keep=keep)
+    report = {
+        "task": policy.task,
+        "trainer": policy.trainer,
+        "checkpoint": policy.meta["path"],
+        "trained_steps": policy.step,
+        "seed": seed,
+        "perturbation": perturb or None,
+        "randomization": cfg["env"]["randomization"] if not perturb else None,
+        **summarize(learned, policy.task),
+        "baseline": {"controller": "geometric", **summarize(classic, policy.task)},
+        "criteria": {
+            "hover_success": HOVER_SUCCESS,
+            "track_success_rmse_m": TRACK_SUCCESS_RMSE_M,
+        },
+    }
+    if plots:
+        plot_flights(learned, classic, env, stem)
+        report["plots"] = [f"{stem}_flights.png", f"{stem}_paths.png"]
+    if gif:
+        from quadjax.render import save_gif
+
+        traj = np.moveaxis(learned["traj"], 0, 1)  # (T, N, 13+)
+        ref = learned["ref_pos"][0] if policy.task == "track" else learned["ref_pos"][0, :1]
+        save_gif(traj, env.params, f"{stem}.gif", ref=ref, dt=env.config.control_dt)
+        report["gif"] = f"{stem}.gif"
+    write_json(json_path, report)
+    report["json"] = str(json_path)
+    return report
+
+
+def plot_flights(learned: dict, classic: dict, env, stem) -> None:
+    """Position and attitude vs time, and 3-D paths with the reference, for both."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dt = env.config.control_dt
+    T = learned["traj"].shape[1]
+    t = np.arange(T) * dt
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, (name, res) in enumerate((("policy", learned), ("geometric", classic))):
+        err = res["traj"][..., 0:3] - res["ref_pos"]
+        att = attitude_deg(res["traj"])
+        for k in range(err.shape[0]):
+            for i, c in enumerate("xyz"):
+                axes[0, col].plot(t, err[k, :, i], f"C{i}", lw=0.8, label=c if k == 0 else None)
+                label = ("roll", "pitch", "yaw")[i] if k == 0 else None
+                axes[1, col].plot(t, att[k, :, i], f"C{i}", lw=0.8, label=label)
+        axes[0, col].set_title(f"{name}: position error (m)")
+        axes[1, col].set_title(f"{name}: attitude (deg)")
+        axes[1, col].set_xlabel("t (s)")
+        axes[0, col].legend(loc="upper right", fontsize=8)
+        axes[1, col].legend(loc="upper right", fontsize=8)
+        axes[0, col].grid(alpha=0.3)
+        axes[1, col].grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, f"{stem}_flights.png")
+
+    fig = plt.figure(figsize=(10, 5))
+    for col, (name, res) in enumerate((("policy", learned), ("geometric", classic))):
+        ax = fig.add_subplot(1, 2, col + 1, projection="3d")
+        for k in range(res["traj"].shape[0]):
+            p = res["traj"][k, :, 0:3]
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=0.9)
+            ax.scatter(*p[0], s=8, c="k")
+        r = res["ref_pos"][0]
+        ax.plot(r[:, 0], r[:, 1], r[:, 2], "r--", lw=1.0, label="reference")
+        ax.set_title(f"{name}: 3-D paths")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, f"{stem}_paths.png")
+
+
+def _save(fig, path) -> None:
+    import matplotlib.pyplot as plt
+
+    tmp = f"{path}.tmp.png"
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)

@@ -1,0 +1,126 @@
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import run_on_two_host_devices
+from helpers import tiny_config
+
+pytest.importorskip("brax")
+
+from quadjax.training import CheckpointError, load_policy  # noqa: E402
+from quadjax.training.brax_ppo import train_brax  # noqa: E402
+from quadjax.training.checkpoint import latest_checkpoint  # noqa: E402
+from quadjax.training.report import evaluate_run  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def brax_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("brax") / "run"
+    summary = train_brax(tiny_config("brax"), run, show_progress=False)
+    return run, summary
+
+
+def test_run_folder_has_checkpoint_config_logs(brax_run):
+    run, summary = brax_run
+    assert summary["steps"] >= 400
+    assert (run / "config.yaml").exists() and (run / "train_summary.json").exists()
+    ckpts = sorted((run / "checkpoints").iterdir())
+    assert len(ckpts) == 2  # one per evaluation after the start (num_evals = 3)
+    assert all((c / "policy.msgpack").exists() and (c / "meta.json").exists() for c in ckpts)
+    lines = (run / "progress.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and "eval/episode_reward" in json.loads(lines[-1])
+    assert any((run / "tb").iterdir())  # TensorBoard event file
+
+
+def test_loaded_policy_matches_brax_inference(brax_run):
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    from quadjax.training.policy import brax_from_bytes, brax_networks
+
+    run, _ = brax_run
+    policy = load_policy(run)
+    assert policy.trainer == "brax" and policy.task == "hover"
+    meta = policy.meta
+    ckpt = latest_checkpoint(run)
+    params = brax_from_bytes(meta, (ckpt / "policy.msgpack").read_bytes())
+    nets = brax_networks(meta["obs_size"], meta["action_size"], meta["network"])
+    ref = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
+    env = policy.make_env()
+    obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 5))
+    want = ref(obs, jax.random.PRNGKey(1))[0]
+    got = policy(obs)
+    assert got.shape == (5, 4)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-6)
+    assert float(jnp.abs(got).max()) <= 1.0
+
+
+def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path):
+    import shutil
+
+    run, summary = brax_run
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_brax(tiny_config("brax"), run, show_progress=False)
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    more = train_brax(tiny_config("brax", num_timesteps=900), copy, resume=True)
+    assert more["steps"] > summary["steps"]
+    # the budget is reached: resuming again trains nothing
+    again = train_brax(tiny_config("brax", num_timesteps=900), copy, resume=True)
+    assert again["message"] == "budget already trained"
+    with pytest.raises(ValueError, match="task"):
+        train_brax(tiny_config("brax", task="track"), copy, resume=True)
+
+
+def test_evaluate_run_writes_report_with_baseline(brax_run, tmp_path):
+    run, _ = brax_run
+    path = tmp_path / "report.json"
+    report = evaluate_run(run, episodes=6, json_path=path)
+    data = json.loads(path.read_text())
+    for key in ("success_rate", "crash_rate", "final_pos_error_m", "episodes", "control_effort"):
+        assert key in data and key in data["baseline"]
+    assert data["episodes"] == data["baseline"]["episodes"] == 6
+    for name in ("report_flights.png", "report_paths.png", "report.gif"):
+        assert (tmp_path / name).stat().st_size > 1000
+    assert report["task"] == "hover"
+    with pytest.raises(FileExistsError, match="--force"):
+        evaluate_run(run, episodes=6, json_path=path)
+
+
+def test_corrupt_or_missing_checkpoints_are_clear_errors(brax_run, tmp_path):
+    import shutil
+
+    run, _ = brax_run
+    bad = tmp_path / "bad"
+    shutil.copytree(run, bad)
+    ckpt = latest_checkpoint(bad)
+    (ckpt / "policy.msgpack").write_bytes(b"\x00garbage")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_policy(bad)
+    (ckpt / "meta.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="meta.json is corrupt"):
+        load_policy(bad)
+    with pytest.raises(CheckpointError, match="no such run"):
+        load_policy(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_policy(tmp_path / "empty")
+    with pytest.raises(CheckpointError, match="'brax' trainer, not 'sb3'"):
+        load_policy(run, trainer="sb3")
+    with pytest.raises(CheckpointError, match="'hover' policy, not 'track'"):
+        load_policy(run, task="track")
+
+
+def test_brax_ppo_data_parallel_on_two_host_devices(tmp_path):
+    code = f"""
+import jax, json
+assert jax.local_device_count() == 2
+import sys; sys.path.insert(0, {str(tmp_path.parent)!r})
+from quadjax.training.brax_ppo import train_brax
+cfg = {json.dumps(tiny_config("brax"))}
+s = train_brax(cfg, {str(tmp_path / "run")!r}, show_progress=False)
+assert s["steps"] >= 400
+print("PPO_2DEV_OK")
+"""
+    run_on_two_host_devices(code, "PPO_2DEV_OK")

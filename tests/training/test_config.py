@@ -1,0 +1,71 @@
+from pathlib import Path
+
+import pytest
+from helpers import tiny_config
+
+from quadjax.training.config import apply_overrides, check_config, load_config
+
+CONFIGS = sorted((Path(__file__).parents[2] / "configs" / "train").glob("*.yaml"))
+
+
+def test_all_four_shipped_configs_exist_and_validate():
+    names = {p.name for p in CONFIGS}
+    assert {"hover_brax.yaml", "track_brax.yaml", "hover_sb3.yaml", "track_sb3.yaml"} <= names
+    for path in CONFIGS:
+        cfg = load_config(path)
+        assert cfg["trainer"] in path.name and cfg["task"] in path.name
+        assert cfg["ppo"]["num_timesteps"] > 0
+
+
+def test_overrides_parse_yaml_values_and_nest():
+    cfg = apply_overrides(tiny_config(), ["ppo.learning_rate=3e-4", "env.options.pos_range=0.1"])
+    assert cfg["ppo"]["learning_rate"] == 3e-4
+    assert cfg["env"]["options"]["pos_range"] == 0.1
+    assert check_config(cfg)["ppo"]["learning_rate"] == 3e-4
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        apply_overrides(tiny_config(), ["ppo.learning_rate"])
+
+
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        (lambda c: c.update(bogus=1), r"config: unknown keys \['bogus'\]"),
+        (lambda c: c["network"].update(layers=3), r"network: unknown keys \['layers'\]"),
+        (lambda c: c["ppo"].update(learning_rat=1e-3), "learning_rat"),
+        (lambda c: c["ppo"].update(num_envs="many"), r"ppo.num_envs: expected int"),
+        (lambda c: c["ppo"].update(learning_rate="fast"), r"ppo.learning_rate: expected float"),
+        (lambda c: c["ppo"].pop("num_timesteps"), "ppo.num_timesteps: required"),
+        (lambda c: c.update(trainer="rllib"), "trainer: expected one of"),
+        (lambda c: c.update(task="loop"), "task: expected one of"),
+        (lambda c: c["network"].update(activation="gelu"), "network.activation"),
+        (lambda c: c["network"].update(policy_hidden=[0]), "network.policy_hidden"),
+        (lambda c: c["env"]["options"].update(bogus=1), "unknown options"),
+        (lambda c: c["env"].update(params="no_such_drone"), "no_such_drone"),
+        (lambda c: c["eval"].update(episodes=0), "eval.episodes"),
+    ],
+)
+def test_bad_configs_name_the_problem(edit, match):
+    cfg = tiny_config()
+    edit(cfg)
+    with pytest.raises((ValueError, FileNotFoundError), match=match):
+        check_config(cfg)
+
+
+def test_sb3_keys_are_checked_against_sb3():
+    cfg = tiny_config("sb3")
+    check_config(cfg)
+    cfg["ppo"]["unroll_length"] = 10  # a Brax key
+    with pytest.raises(ValueError, match="unroll_length"):
+        check_config(cfg)
+
+
+def test_load_config_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trainer: [brax\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        load_config(bad)
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ValueError, match="mapping"):
+        load_config(bad)

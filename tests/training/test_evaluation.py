@@ -1,0 +1,49 @@
+import jax.numpy as jnp
+import pytest
+
+from quadjax.envs.core import QuadEnv
+from quadjax.training.evaluation import baseline_action, evaluate, summarize
+from quadjax.training.report import parse_perturbation
+
+
+def test_baseline_hovers_from_the_default_distribution():
+    env = QuadEnv("hover")
+    res = evaluate(env, baseline_action(env), episodes=64, seed=0)
+    s = summarize(res, "hover")
+    assert s["episodes"] == 64
+    # The geometric controller's transient leaves the 0.6 m box from a few of the hardest
+    # starts (90 deg tilt and 1 m/s); every episode it keeps ends within 1 mm.
+    assert s["success_rate"] >= 0.85 and s["crash_rate"] <= 0.15
+    assert s["success_rate"] + s["crash_rate"] == pytest.approx(1.0)
+    assert s["final_pos_error_m"] < 1e-3
+
+
+def test_a_falling_controller_crashes_and_never_succeeds():
+    env = QuadEnv("hover")
+    res = evaluate(env, lambda obs, s: -jnp.ones(4), episodes=16, seed=0)
+    s = summarize(res, "hover")
+    assert s["crash_rate"] == 1.0 and s["success_rate"] == 0.0
+    assert s["final_pos_error_m"] is None  # no episode survived
+    assert (res["steps"] < env.episode_steps).all()
+    assert s["control_effort"] == pytest.approx(1.0)
+
+
+def test_same_seed_same_episodes_and_tracking_rmse():
+    env = QuadEnv("track")
+    a = evaluate(env, baseline_action(env), episodes=4, seed=3, keep=2)
+    b = evaluate(env, baseline_action(env), episodes=4, seed=3, keep=2)
+    assert (a["traj"] == b["traj"]).all()
+    assert a["traj"].shape == (2, env.episode_steps + 1, 13)
+    s = summarize(a, "track")
+    assert s["crash_rate"] == 0.0 and s["rmse_m"] < 0.1 and s["success_rate"] >= 0.5
+
+
+def test_bad_evaluation_input():
+    env = QuadEnv("hover")
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate(env, baseline_action(env), episodes=0, seed=0)
+    assert parse_perturbation(["mass=1.2", "k_thrust=0.8"]) == {"mass": 1.2, "k_thrust": 0.8}
+    with pytest.raises(ValueError, match="NAME=FACTOR"):
+        parse_perturbation(["wings=2"])
+    with pytest.raises(ValueError, match="> 0"):
+        parse_perturbation(["mass=-1"])

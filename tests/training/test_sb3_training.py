@@ -1,0 +1,65 @@
+import shutil
+
+import jax
+import numpy as np
+import pytest
+from helpers import tiny_config
+
+pytest.importorskip("stable_baselines3")
+
+from quadjax.training import CheckpointError, load_policy  # noqa: E402
+from quadjax.training.checkpoint import latest_checkpoint  # noqa: E402
+from quadjax.training.report import evaluate_run  # noqa: E402
+from quadjax.training.sb3_ppo import train_sb3  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def sb3_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("sb3") / "run"
+    summary = train_sb3(tiny_config("sb3", task="track"), run, show_progress=False)
+    return run, summary
+
+
+def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
+    from stable_baselines3 import PPO
+
+    run, summary = sb3_run
+    assert summary["steps"] >= 256
+    ckpt = latest_checkpoint(run)
+    assert (ckpt / "sb3_model.zip").exists() and (run / "progress.jsonl").exists()
+    policy = load_policy(run)
+    assert policy.trainer == "sb3" and policy.task == "track"
+    model = PPO.load(ckpt / "sb3_model.zip", device="cpu")
+    env = policy.make_env()
+    obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 6))
+    obs = np.asarray(obs)
+    want, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(np.asarray(policy(obs)), want, rtol=1e-5, atol=1e-5)
+
+
+def test_sb3_resume_keeps_counting(sb3_run, tmp_path):
+    run, summary = sb3_run
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    more = train_sb3(tiny_config("sb3", task="track", num_timesteps=512), copy, resume=True)
+    assert more["steps"] >= 512 > summary["steps"]
+
+
+def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path):
+    from quadjax.training.brax_ppo import train_brax
+
+    run, _ = sb3_run
+    with pytest.raises(CheckpointError, match="'sb3' trainer, not 'brax'"):
+        load_policy(run, trainer="brax")
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    with pytest.raises(ValueError, match="trainer"):
+        train_brax(tiny_config("brax", task="track"), copy, resume=True)
+
+
+def test_evaluate_sb3_tracking_report(sb3_run, tmp_path):
+    run, _ = sb3_run
+    report = evaluate_run(run, episodes=4, json_path=tmp_path / "t.json", plots=False, gif=False)
+    assert report["task"] == "track" and report["episodes"] == 4
+    for key in ("success_rate", "crash_rate", "rmse_m", "episodes"):
+        assert key in report and key in report["baseline"]
