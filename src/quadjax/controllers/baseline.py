@@ -1,4 +1,4 @@
-"""Baseline controllers: pure JAX, batched by broadcasting or vmap, differentiable.
+"""Classical baseline controllers: pure JAX, batched by broadcasting or vmap, differentiable.
 
 - ``geometric_control``: the SE(3) tracking controller of Lee, Leok & McClamroch (2010),
   "Geometric tracking control of a quadrotor UAV on SE(3)", acting through the vehicle's
@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from quadjax.controllers.tangent import quat_log
 from quadjax.dynamics import QUAT, RATE, VEL, wrench_to_omega
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
@@ -132,16 +133,9 @@ def error_state(x, pos_ref=(0.0, 0.0, 0.0)):
 
     ``[p - p_ref (3), theta (3), v (3), w (3)]`` where theta is the rotation vector of q
     (log map; q and -q give the same theta), so the unit-norm constraint never enters the
-    linear model. Shapes (..., 13+) -> (..., 12).
+    linear model. Shapes (..., 13+) -> (..., 12). See :mod:`quadjax.controllers.tangent`.
     """
-    q = x[..., QUAT]
-    q = jnp.where(q[..., :1] < 0, -q, q)
-    vec = q[..., 1:4]
-    s = jnp.linalg.norm(vec, axis=-1, keepdims=True)
-    angle = 2.0 * jnp.arctan2(s, q[..., :1])
-    # angle / s -> 2 as s -> 0; a safe division keeps gradients finite at hover.
-    scale = jnp.where(s > 1e-9, angle / jnp.where(s > 1e-9, s, 1.0), 2.0)
-    theta = scale * vec
+    theta = quat_log(x[..., QUAT])
     dp = x[..., 0:3] - jnp.asarray(pos_ref, dtype=x.dtype)
     return jnp.concatenate([dp, theta, x[..., VEL], x[..., RATE]], axis=-1)
 
