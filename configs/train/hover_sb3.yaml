@@ -14,7 +14,7 @@ network:
   activation: tanh
   init_noise_std: 0.5
 ppo:                          # stable_baselines3.PPO arguments (+ budget, envs, checkpoints)
-  num_timesteps: 8000000
+  num_timesteps: 12000000
   num_envs: 512
   num_checkpoints: 8
   n_steps: 32

@@ -1,3 +1,4 @@
+import pickle
 import shutil
 
 import jax
@@ -33,7 +34,10 @@ def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
     env = policy.make_env()
     obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 6))
     obs = np.asarray(obs)
-    want, _ = model.predict(obs, deterministic=True)
+    # Observations are normalised as in training (VecNormalize statistics saved alongside).
+    stats = pickle.loads((ckpt / "vec_normalize.pkl").read_bytes())
+    want, _ = model.predict(stats.normalize_obs(obs), deterministic=True)
+    assert not np.allclose(stats.normalize_obs(obs), obs)
     np.testing.assert_allclose(np.asarray(policy(obs)), want, rtol=1e-5, atol=1e-5)
 
 

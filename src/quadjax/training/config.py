@@ -21,7 +21,8 @@ A config has these sections (``configs/train/*.yaml``)::
       seed: 12345
 
 ``ppo`` keys are those of ``brax.training.agents.ppo.train.train`` (scalars only) or of
-``stable_baselines3.PPO`` plus ``num_timesteps``, ``num_envs`` and ``num_checkpoints``;
+``stable_baselines3.PPO`` plus ``num_timesteps``, ``num_envs``, ``num_checkpoints`` and
+``normalize_observations`` (SB3's ``VecNormalize`` on observations, default true);
 each value must have the type of the trainer's own default. Unknown keys anywhere raise
 ``ValueError`` naming them. Overrides use dotted keys with YAML values: ``ppo.learning_rate=3e-4``.
 """
@@ -140,7 +141,7 @@ def _sb3_ppo_defaults() -> dict[str, Any]:
     from stable_baselines3 import PPO
 
     sig = inspect.signature(PPO.__init__).parameters
-    out = {"num_timesteps": 0, "num_envs": 1, "num_checkpoints": 5}
+    out = {"num_timesteps": 0, "num_envs": 1, "num_checkpoints": 5, "normalize_observations": True}
     out.update({k: sig[k].default for k in _SB3_KEYS})
     return out
 
@@ -221,6 +222,7 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     if out["trainer"] == "sb3":
         _positive_int("ppo.num_envs", out["ppo"].setdefault("num_envs", 1))
         _positive_int("ppo.num_checkpoints", out["ppo"].setdefault("num_checkpoints", 5))
+        out["ppo"].setdefault("normalize_observations", True)
 
     _positive_int("eval.episodes", out["eval"]["episodes"])
     if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):

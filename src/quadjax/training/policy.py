@@ -136,8 +136,12 @@ def _brax_policy(meta: dict, data: bytes, where: str):
     return fn
 
 
-def sb3_to_bytes(model) -> bytes:
-    """Export an SB3 ``MlpPolicy`` actor (hidden layers + action head) as msgpack."""
+def sb3_to_bytes(model, vec_normalize=None) -> bytes:
+    """Export an SB3 ``MlpPolicy`` actor (hidden layers + action head) as msgpack.
+
+    With ``vec_normalize`` (a ``VecNormalize``), its observation statistics go along, so
+    the exported function normalises observations exactly as in training.
+    """
     from flax import serialization
 
     pol = model.policy
@@ -150,6 +154,14 @@ def sb3_to_bytes(model) -> bytes:
         }
         for i, m in enumerate(layers)
     }
+    if vec_normalize is not None:
+        rms = vec_normalize.obs_rms
+        weights["obs_norm"] = {
+            "mean": np.asarray(rms.mean, np.float32),
+            "var": np.asarray(rms.var, np.float32),
+            "clip": np.float32(vec_normalize.clip_obs),
+            "eps": np.float32(vec_normalize.epsilon),
+        }
     return serialization.msgpack_serialize(weights)
 
 
@@ -158,8 +170,12 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
 
     try:
         weights = serialization.msgpack_restore(data)
+        norm = weights.pop("obs_norm", None)
         layers = [weights[str(i)] for i in range(len(weights))]
         mats = [(jnp.asarray(lay["w"]), jnp.asarray(lay["b"])) for lay in layers]
+        if norm is not None:
+            mean, var = jnp.asarray(norm["mean"]), jnp.asarray(norm["var"])
+            clip, eps = float(norm["clip"]), float(norm["eps"])
     except Exception as e:
         raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
     sizes = [meta["obs_size"], *meta["network"]["policy_hidden"], meta["action_size"]]
@@ -169,6 +185,8 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
 
     def fn(obs):
         h = jnp.asarray(obs, jnp.float32)
+        if norm is not None:  # SB3 VecNormalize: clip((obs - mean) / sqrt(var + eps))
+            h = jnp.clip((h - mean) / jnp.sqrt(var + eps), -clip, clip)
         for w, b in mats[:-1]:
             h = act(h @ w + b)
         w, b = mats[-1]

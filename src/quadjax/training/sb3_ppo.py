@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import pickle
 import time
 from typing import Any
 
@@ -34,12 +35,23 @@ def _torch_activation(name):
     return {"tanh": nn.Tanh, "relu": nn.ReLU, "silu": nn.SiLU, "elu": nn.ELU}[name]
 
 
+def _pickled_stats(venv) -> bytes:
+    """VecNormalize statistics without the wrapped env (SB3's own save does the same)."""
+    inner = venv.venv
+    venv.venv = None
+    try:
+        return pickle.dumps(venv)
+    finally:
+        venv.venv = inner
+
+
 def train_sb3(
     cfg: dict[str, Any], run_dir, resume: bool = False, show_progress: bool = True
 ) -> dict[str, Any]:
     """Train with SB3 PPO; returns a summary (steps, wall time, last logged metrics)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
     from quadjax.training.policy import sb3_to_bytes
@@ -58,8 +70,9 @@ def train_sb3(
     total = ppo_kw.pop("num_timesteps")
     num_envs = ppo_kw.pop("num_envs")
     n_ckpt = ppo_kw.pop("num_checkpoints")
+    normalize = ppo_kw.pop("normalize_observations")
     env_cfg = cfg["env"]
-    venv = QuadjaxVecEnv(
+    raw = QuadjaxVecEnv(
         cfg["task"],
         num_envs=num_envs,
         seed=cfg["seed"],
@@ -68,6 +81,13 @@ def train_sb3(
         motor_dynamics=env_cfg["motor_dynamics"],
         **env_cfg["options"],
     )
+    venv = raw
+    if normalize:  # running mean / variance of observations, as Brax's PPO does
+        if ckpt is not None:
+            venv = pickle.loads(read_file(ckpt, "vec_normalize.pkl"))
+            venv.set_venv(raw)
+        else:
+            venv = VecNormalize(raw, norm_obs=True, norm_reward=False, clip_obs=10.0)
     net = cfg["network"]
     if ckpt is not None:
         model = PPO.load(io.BytesIO(read_file(ckpt, "sb3_model.zip")), env=venv, device="cpu")
@@ -89,8 +109,8 @@ def train_sb3(
     meta = {
         "trainer": "sb3",
         "task": cfg["task"],
-        "obs_size": venv.quad_env.observation_size,
-        "action_size": venv.quad_env.action_size,
+        "obs_size": raw.quad_env.observation_size,
+        "action_size": raw.quad_env.action_size,
         "network": net,
         "config": cfg,
     }
@@ -102,7 +122,10 @@ def train_sb3(
     def save(step):
         buf = io.BytesIO()
         model.save(buf)
-        files = {"policy.msgpack": sb3_to_bytes(model), "sb3_model.zip": buf.getvalue()}
+        norm = venv if normalize else None
+        files = {"policy.msgpack": sb3_to_bytes(model, norm), "sb3_model.zip": buf.getvalue()}
+        if normalize:
+            files["vec_normalize.pkl"] = _pickled_stats(venv)
         write_checkpoint(run_dir, step, files, {**meta, "wall_s": time.time() - t_start})
 
     class Callback(BaseCallback):
