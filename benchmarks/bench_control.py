@@ -30,10 +30,59 @@ def timed(fn, *args):
     return out, time.perf_counter() - t
 
 
+def track_episodes(episodes, policy_run=None, seed=12345):
+    """MPC, the geometric controller and (optionally) a learned policy on the SAME
+    evaluation episodes of the tracking env (default figure-eight, default initial
+    distribution, 5 s). MPC runs at 50 Hz (0.5 s horizon, 2 iterations per step), the
+    others at the env's 100 Hz. RMSE after the first second, over non-crashed episodes."""
+    from quadjax.controllers import make_mpc
+    from quadjax.envs.core import QuadEnv
+    from quadjax.training.evaluation import baseline_action, evaluate, summarize
+
+    policy = None
+    if policy_run:
+        from quadjax.training import load_policy
+
+        policy = load_policy(policy_run, task="track")
+        env = policy.make_env()
+    else:
+        env = QuadEnv("track")
+    p = env.params
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    states = jax.vmap(lambda k: env.reset(jax.random.split(k)[0])[1])(keys)
+    H, dt = 25, 0.02
+    steps = int(round(env.config.episode_seconds / dt))
+    ts = jnp.arange(steps + H + 1) * dt
+
+    def refs(s):
+        pos, vel, _ = jax.vmap(lambda t: reference(s.ref, t))(ts)
+        return reference_states(pos, vel)
+
+    x_ref = jax.vmap(refs)(states)
+    run = jax.jit(jax.vmap(make_mpc(p, H, dt, steps, iters=2)))
+    res, t = timed(run, states.x, x_ref)
+    err = jnp.linalg.norm(res.xs[:, :, 0:3] - x_ref[:, : steps + 1, 0:3], axis=-1)
+    crashed = jnp.any(err > env.config.max_pos_error, axis=1)
+    rmse = jnp.sqrt(jnp.mean(err[:, int(round(1.0 / dt)) :] ** 2, axis=1))
+    mpc_rmse = float(jnp.mean(rmse[~crashed])) if bool(jnp.any(~crashed)) else float("nan")
+    print(f"tracking env, default figure-eight, {episodes} evaluation episodes (seed {seed}):")
+    print(
+        f"  MPC        rmse {mpc_rmse:.4f} m  crash {float(jnp.mean(crashed)):.3f}  "
+        f"({t:.1f} s for all, compile included)"
+    )
+    geo = summarize(evaluate(env, baseline_action(env), episodes, seed), "track")
+    print(f"  geometric  rmse {geo['rmse_m']:.4f} m  crash {geo['crash_rate']:.3f}")
+    if policy is not None:
+        lrn = summarize(evaluate(env, lambda o, s: policy(o), episodes, seed), "track")
+        print(f"  PPO policy rmse {lrn['rmse_m']:.4f} m  crash {lrn['crash_rate']:.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=1000)
     ap.add_argument("--horizon", type=int, default=100)
+    ap.add_argument("--track-episodes", type=int, default=64)
+    ap.add_argument("--policy", help="a tracking run folder: its policy joins the comparison")
     args = ap.parse_args()
     p = qj.load_params("crazyflie_x")
     H, dt = args.horizon, 0.02
@@ -94,6 +143,8 @@ def main():
         f"{one * n:.1f} s ({1 / one:.0f} solves/s) -> batched {one * n / warm_b:.1f}x; "
         f"{ok:.3f} end within 2 cm"
     )
+    if args.track_episodes:
+        track_episodes(args.track_episodes, args.policy)
 
 
 if __name__ == "__main__":

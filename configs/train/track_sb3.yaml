@@ -17,11 +17,11 @@ network:
 ppo:                          # stable_baselines3.PPO arguments (+ budget, envs, checkpoints)
   num_timesteps: 20000000
   num_envs: 512
-  num_checkpoints: 8
-  n_steps: 32
-  batch_size: 4096
-  n_epochs: 4
-  learning_rate: 0.001
+  num_checkpoints: 10
+  n_steps: 64
+  batch_size: 8192
+  n_epochs: 10
+  learning_rate: 0.0003
   gamma: 0.99
   gae_lambda: 0.95
   ent_coef: 0.001

@@ -29,7 +29,7 @@ from quadjax.controllers.ilqr import (
     quadratic_cost,
     reference_states,
 )
-from quadjax.controllers.mpc import MPCResult, mpc
+from quadjax.controllers.mpc import MPCResult, make_mpc, mpc
 
 __all__ = [
     "GeometricGains",
@@ -44,6 +44,7 @@ __all__ = [
     "ilqr",
     "lqr_control",
     "lqr_hover",
+    "make_mpc",
     "make_solver",
     "mpc",
     "quadratic_cost",

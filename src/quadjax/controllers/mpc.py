@@ -7,11 +7,19 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from quadjax.controllers.ilqr import QuadraticCost, _limits, _squash, check_problem, make_solver
+from quadjax.controllers.ilqr import (
+    QuadraticCost,
+    _limits,
+    _squash,
+    _unsquash,
+    check_problem,
+    make_solver,
+)
+from quadjax.dynamics import hover_omega
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
 
-__all__ = ["MPCResult", "mpc"]
+__all__ = ["MPCResult", "make_mpc", "mpc"]
 
 
 class MPCResult(NamedTuple):
@@ -25,6 +33,52 @@ class MPCResult(NamedTuple):
     """Cost of each step's plan (steps,)."""
     iterations: jax.Array
     """iLQR iterations each step used (steps,)."""
+
+
+def make_mpc(
+    params: QuadParams,
+    horizon: int,
+    dt: float,
+    steps: int,
+    cost: QuadraticCost | None = None,
+    u_limits=None,
+    iters: int = 2,
+    *,
+    plant: QuadParams | None = None,
+    sim_substeps: int = 4,
+    substeps: int = 1,
+    warm_start: bool = True,
+):
+    """A jitted closed-loop flight ``run(x0, x_ref) -> MPCResult`` (vmap it for batches).
+
+    Arguments as :func:`mpc`; validated once here.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps: expected an integer >= 1, got {steps!r}")
+    if isinstance(sim_substeps, bool) or not isinstance(sim_substeps, int) or sim_substeps < 1:
+        raise ValueError(f"sim_substeps: expected an integer >= 1, got {sim_substeps!r}")
+    plant = params if plant is None else plant
+    lo, hi = _limits(params, u_limits)
+    solve = make_solver(params, horizon, dt, cost, u_limits, iters, substeps)
+    n = params.num_rotors
+    w0 = _unsquash(jnp.broadcast_to(hover_omega(params), (horizon, n)), lo, hi)
+    h = dt / sim_substeps
+
+    def run(x0, x_ref):
+        def body(carry, k):
+            x, w = carry
+            ref = jax.lax.dynamic_slice_in_dim(x_ref, k, horizon + 1)
+            plan = solve(x, ref, w)
+            u = _squash(plan.w[0], lo, hi)
+            for _ in range(sim_substeps):
+                x = sim_step(x, u, plant, h)
+            w_next = jnp.concatenate([plan.w[1:], plan.w[-1:]]) if warm_start else w0
+            return (x, w_next), (x, u, plan.cost, plan.iterations)
+
+        _, (xs, us, c, it) = jax.lax.scan(body, (x0, w0), jnp.arange(steps))
+        return MPCResult(jnp.concatenate([x0[None], xs]), us, c, it)
+
+    return jax.jit(run)
 
 
 def mpc(
@@ -49,7 +103,8 @@ def mpc(
     ``x_ref`` (``iters`` iterations, warm-started from the previous plan shifted by one
     knot), applies the first rotor command for ``dt`` on the simulator (``sim_substeps``
     RK4 steps, on ``plant`` physics if given, e.g. a mismatched vehicle) and re-plans.
-    The whole closed loop is one jit-compiled ``lax.scan``.
+    The whole closed loop is one jit-compiled ``lax.scan``; :func:`make_mpc` gives the
+    compiled function itself (to vmap over many flights).
 
     Args:
         x0: initial state (nx,).
@@ -71,30 +126,17 @@ def mpc(
             f"states), got {x_ref.shape}"
         )
     check_problem(x0, x_ref[: horizon + 1], params, horizon, dt, substeps)
-    plant = params if plant is None else plant
-    lo, hi = _limits(params, u_limits)
-    solve = make_solver(params, horizon, dt, cost, u_limits, iters, substeps)
-    n = params.num_rotors
-    from quadjax.controllers.ilqr import _unsquash
-    from quadjax.dynamics import hover_omega
-
-    w0 = _unsquash(jnp.broadcast_to(hover_omega(params), (horizon, n)), lo, hi)
-    h = dt / sim_substeps
-
-    def body(carry, k):
-        x, w = carry
-        ref = jax.lax.dynamic_slice_in_dim(x_ref, k, horizon + 1)
-        plan = solve(x, ref, w)
-        u = _squash(plan.w[0], lo, hi)
-        for _ in range(sim_substeps):
-            x_next = sim_step(x, u, plant, h)
-            x = x_next
-        w_next = jnp.concatenate([plan.w[1:], plan.w[-1:]]) if warm_start else w0
-        return (x, w_next), (x, u, plan.cost, plan.iterations)
-
-    @jax.jit
-    def run(x0):
-        _, (xs, us, c, it) = jax.lax.scan(body, (x0, w0), jnp.arange(steps))
-        return MPCResult(jnp.concatenate([x0[None], xs]), us, c, it)
-
-    return run(jnp.asarray(x0, params.mass.dtype))
+    run = make_mpc(
+        params,
+        horizon,
+        dt,
+        steps,
+        cost,
+        u_limits,
+        iters,
+        plant=plant,
+        sim_substeps=sim_substeps,
+        substeps=substeps,
+        warm_start=warm_start,
+    )
+    return run(jnp.asarray(x0, params.mass.dtype), x_ref)
