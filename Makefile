@@ -16,8 +16,9 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# TF_CPP_MIN_LOG_LEVEL=3: silence XLA's C++ log (harmless compilation-cache notices).
 demo: $(STAMP)
-	$(PY) -m quadjax.demo
+	TF_CPP_MIN_LOG_LEVEL=3 $(PY) -m quadjax.demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

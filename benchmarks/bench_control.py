@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 import quadjax as qj
-from quadjax.controllers import make_solver, mpc, reference_states
+from quadjax.controllers import make_mpc, make_solver, reference_states
 from quadjax.controllers.ilqr import _limits, _unsquash
 from quadjax.envs.track import figure_eight, reference
 
@@ -112,19 +112,20 @@ def main():
         )
 
     steps = 100
-    Hm = 50
-    ts = jnp.arange(steps + Hm + 1) * dt
-    pos, vel, _ = jax.vmap(lambda t: reference(figure_eight(), t))(ts)
-    xr = reference_states(pos, vel)
-    run = lambda: mpc(xr[0], xr, p, Hm, dt, steps, iters=1)  # noqa: E731
-    timed(run)
-    res, t = timed(run)
-    e = jnp.linalg.norm(res.xs[:, 0:3] - pos[: steps + 1], axis=-1)
-    rmse = float(jnp.sqrt(jnp.mean(e**2)))
-    print(
-        f"closed-loop MPC, {Hm}-knot horizon, 1 iter/step: {steps / t:6.0f} steps/s "
-        f"({t / steps * 1e3:.2f} ms/step), figure-eight RMSE {rmse:.4f} m"
-    )
+    for Hm in (25, 50):
+        ts = jnp.arange(steps + Hm + 1) * dt
+        pos, vel, _ = jax.vmap(lambda t: reference(figure_eight(), t))(ts)
+        xr = reference_states(pos, vel)
+        run = make_mpc(p, Hm, dt, steps, iters=1)  # compiled once, flown twice
+        timed(run, xr[0], xr)
+        res, t = timed(run, xr[0], xr)
+        e = jnp.linalg.norm(res.xs[:, 0:3] - pos[: steps + 1], axis=-1)
+        rmse = float(jnp.sqrt(jnp.mean(e**2)))
+        print(
+            f"closed-loop MPC, {Hm}-knot ({Hm * dt:.1f} s) horizon, 1 iter/step: "
+            f"{steps / t:6.0f} steps/s ({t / steps * 1e3:.2f} ms/step), figure-eight RMSE "
+            f"{rmse:.4f} m"
+        )
 
     n = args.batch
     keys = jax.random.split(jax.random.PRNGKey(0), n)

@@ -2,9 +2,12 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import quadjax as qj
+from quadjax.rotations import quat_from_axis_angle
 
 
 @pytest.fixture
@@ -36,3 +39,40 @@ def run_on_two_host_devices(code: str, marker: str) -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
     )
     assert marker in res.stdout, res.stderr[-3000:]
+
+
+def random_states(key, params, n, max_tilt_deg=60.0):
+    """Scattered initial states around the origin: offsets, tilts, velocities, rates."""
+    max_tilt = np.deg2rad(max_tilt_deg)
+    k1, k2, k3, k4, k5 = jax.random.split(key, 5)
+    pos = jax.random.uniform(k1, (n, 3), minval=-0.5, maxval=0.5)
+    axis = jax.random.normal(k2, (n, 3)) * jnp.array([1.0, 1.0, 0.0]) + jnp.array([0, 0, 1e-6])
+    tilt = jax.random.uniform(k3, (n,), maxval=max_tilt)
+    quat = quat_from_axis_angle(axis, tilt)
+    vel = jax.random.uniform(k4, (n, 3), minval=-1.0, maxval=1.0)
+    rate = jax.random.uniform(k5, (n, 3), minval=-1.0, maxval=1.0)
+    return jnp.concatenate([pos, quat, vel, rate], axis=-1)
+
+
+def fly(x0, params, seconds, control_dt=0.01, substeps=4):
+    """Closed-loop geometric-controller flight to the origin: states (T, n, 13)."""
+    dt = control_dt / substeps
+
+    def physics(x, u):
+        for _ in range(substeps):
+            x = qj.step(x, u, params, dt)
+        return x
+
+    def body(x, _):
+        u = jax.vmap(lambda x: _geometric(x, params))(x)
+        x = jax.vmap(physics)(x, u)
+        return x, x
+
+    steps = int(round(seconds / control_dt))
+    return jax.lax.scan(body, x0, None, length=steps)[1]
+
+
+def _geometric(x, params):
+    from quadjax.controllers import geometric_control
+
+    return geometric_control(x, params)

@@ -1,10 +1,10 @@
 import jax
 import numpy as np
 import pytest
+from conftest import fly, random_states
 from PIL import Image
 
 import quadjax as qj
-from quadjax.demo import fly, random_states
 from quadjax.render import render_frame, save_gif
 
 

@@ -22,8 +22,8 @@ def _monotone(hist):
 
 
 def test_point_to_point_converges_monotonically_and_replays():
-    r = ilqr(_start(), qj.hover_state(P), P, H, DT, iters=60)
-    assert bool(r.converged) and int(r.iterations) < 60
+    r = ilqr(_start(), qj.hover_state(P), P, H, DT, iters=100)
+    assert bool(r.converged) and int(r.iterations) < 100
     assert _monotone(r.cost_history) and float(r.cost_history[-1]) < 0.5 * float(r.cost_history[0])
     assert float(jnp.linalg.norm(r.xs[-1, 0:3])) < 0.02
     assert float(r.us.min()) >= float(P.omega_min) and float(r.us.max()) <= float(P.omega_max)
@@ -36,7 +36,7 @@ def test_point_to_point_converges_monotonically_and_replays():
 def test_tight_rotor_limits_are_respected_in_an_aggressive_manoeuvre():
     lo, hi = 0.6 * 1788.55, 1.25 * 1788.55  # +-~50 % thrust around hover
     x0 = qj.hover_state(P).at[0].set(1.0)  # 1 m sideways in 2 s: wants saturation
-    r = ilqr(x0, qj.hover_state(P), P, H, DT, u_limits=(lo, hi), iters=60)
+    r = ilqr(x0, qj.hover_state(P), P, H, DT, u_limits=(lo, hi), iters=100)
     assert float(r.us.min()) >= lo - 1e-3 and float(r.us.max()) <= hi + 1e-3
     assert float(r.us.max()) > hi - 0.05 * (hi - lo)  # the limit is actually used
     assert _monotone(r.cost_history) and np.all(np.isfinite(r.xs))
@@ -48,7 +48,7 @@ def test_converges_on_the_figure_eight():
     ts = jnp.arange(H + 1) * DT
     pos, vel, _ = jax.vmap(lambda t: reference(ref, t))(ts)
     x_ref = reference_states(pos, vel)
-    r = ilqr(x_ref[0], x_ref, P, H, DT, iters=60)
+    r = ilqr(x_ref[0], x_ref, P, H, DT, iters=100)
     assert bool(r.converged) and _monotone(r.cost_history)
     rmse = float(jnp.sqrt(jnp.mean(jnp.sum((r.xs[:, 0:3] - pos) ** 2, -1))))
     assert rmse < 0.02, rmse

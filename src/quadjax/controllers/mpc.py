@@ -103,8 +103,9 @@ def mpc(
     ``x_ref`` (``iters`` iterations, warm-started from the previous plan shifted by one
     knot), applies the first rotor command for ``dt`` on the simulator (``sim_substeps``
     RK4 steps, on ``plant`` physics if given, e.g. a mismatched vehicle) and re-plans.
-    The whole closed loop is one jit-compiled ``lax.scan``; :func:`make_mpc` gives the
-    compiled function itself (to vmap over many flights).
+    The whole closed loop is one jit-compiled ``lax.scan``, compiled anew by each call;
+    :func:`make_mpc` gives the compiled function itself, to fly it again without
+    recompiling or to vmap it over many flights.
 
     Args:
         x0: initial state (nx,).
