@@ -14,9 +14,9 @@ network:
   activation: tanh
   init_noise_std: 0.5
 ppo:                          # stable_baselines3.PPO arguments (+ budget, envs, checkpoints)
-  num_timesteps: 30000000
+  num_timesteps: 9000000
   num_envs: 512
-  num_checkpoints: 10
+  num_checkpoints: 6
   n_steps: 64
   batch_size: 8192
   n_epochs: 10

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import json
 import shutil
 import tempfile
 import time
@@ -132,17 +131,7 @@ def train_brax(
             )
     finally:
         logger.close()
-    ckpt = latest_checkpoint(run_dir)
-    summary = {
-        "trainer": "brax",
-        "task": cfg["task"],
-        "steps": read_meta(ckpt)["step"],
-        "wall_s": round(time.time() - t_start, 2),
-        "checkpoint": str(ckpt),
-        "last_metrics": {k: v for k, v in logger.last.items() if k not in ("step",)},
-    }
-    (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
+    return logger.summary("brax", cfg["task"], t_start)
 
 
 @contextlib.contextmanager

@@ -76,6 +76,22 @@ class RunLogger:
         self.last = record
         return record
 
+    def summary(self, trainer: str, task: str, t_start: float) -> dict:
+        """Write and return ``train_summary.json``: steps, wall time, newest checkpoint."""
+        from quadjax.training.checkpoint import latest_checkpoint, read_meta
+
+        ckpt = latest_checkpoint(self.run_dir)
+        out = {
+            "trainer": trainer,
+            "task": task,
+            "steps": read_meta(ckpt)["step"],
+            "wall_s": round(time.time() - t_start, 2),
+            "checkpoint": str(ckpt),
+            "last_metrics": {k: v for k, v in self.last.items() if k != "step"},
+        }
+        (self.run_dir / "train_summary.json").write_text(json.dumps(out, indent=1))
+        return out
+
     def close(self) -> None:
         """Finish the progress bar and the TensorBoard file."""
         self.bar.close()

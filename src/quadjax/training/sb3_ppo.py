@@ -9,7 +9,6 @@ the resolved config, TensorBoard logs and ``progress.jsonl`` into the run folder
 from __future__ import annotations
 
 import io
-import json
 import math
 import pickle
 import time
@@ -17,10 +16,8 @@ from typing import Any
 
 from quadjax.training.brax_ppo import resume_state
 from quadjax.training.checkpoint import (
-    latest_checkpoint,
     new_run_dir,
     read_file,
-    read_meta,
     write_checkpoint,
 )
 from quadjax.training.config import check_config, save_config
@@ -156,14 +153,4 @@ def train_sb3(
     finally:
         logger.close()
     save(int(model.num_timesteps))
-    ckpt = latest_checkpoint(run_dir)
-    summary = {
-        "trainer": "sb3",
-        "task": cfg["task"],
-        "steps": read_meta(ckpt)["step"],
-        "wall_s": round(time.time() - t_start, 2),
-        "checkpoint": str(ckpt),
-        "last_metrics": {k: v for k, v in logger.last.items() if k != "step"},
-    }
-    (run_dir / "train_summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
+    return logger.summary("sb3", cfg["task"], t_start)
