@@ -117,16 +117,7 @@ def mpc(
     Raises:
         ValueError: bad sizes or limits (as :func:`ilqr`), or ``x_ref`` too short.
     """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps: expected an integer >= 1, got {steps!r}")
-    x_ref = jnp.asarray(x_ref, params.mass.dtype)
-    need = steps + horizon + 1
-    if x_ref.ndim != 2 or x_ref.shape[0] != need:
-        raise ValueError(
-            f"x_ref: expected shape ({need}, {params.state_dim}) (steps + horizon + 1 "
-            f"states), got {x_ref.shape}"
-        )
-    check_problem(x0, x_ref[: horizon + 1], params, horizon, dt, substeps)
+    # make_mpc validates steps, horizon, dt, limits and cost; then the flight's own inputs.
     run = make_mpc(
         params,
         horizon,
@@ -140,4 +131,12 @@ def mpc(
         substeps=substeps,
         warm_start=warm_start,
     )
+    x_ref = jnp.asarray(x_ref, params.mass.dtype)
+    need = steps + horizon + 1
+    if x_ref.ndim != 2 or x_ref.shape[0] != need:
+        raise ValueError(
+            f"x_ref: expected shape ({need}, {params.state_dim}) (steps + horizon + 1 "
+            f"states), got {x_ref.shape}"
+        )
+    check_problem(x0, x_ref[: horizon + 1], params, horizon, dt, substeps)
     return run(jnp.asarray(x0, params.mass.dtype), x_ref)
