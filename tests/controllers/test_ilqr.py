@@ -107,8 +107,8 @@ def test_hessians_of_dynamics_and_cost_match_finite_differences(x64):
     # Second derivatives are available by autodiff, like the Jacobians.
     P = qj.load_params("crazyflie_x")  # float64 inside the x64 fixture
     x, u = qj.hover_state(P).at[10:13].set(jnp.array([0.3, -0.2, 0.1])), qj.hover_omega(P) * 1.05
-    H_uu = jax.hessian(lambda u: qj.dynamics(x, u, P)[10:13])(u)  # (3, 4, 4)
-    jac = jax.jacfwd(lambda u: qj.dynamics(x, u, P)[10:13])
+    H_uu = jax.jit(jax.hessian(lambda u: qj.dynamics(x, u, P)[10:13]))(u)  # (3, 4, 4)
+    jac = jax.jit(jax.jacfwd(lambda u: qj.dynamics(x, u, P)[10:13]))
     h = 1e-2
     fd = jnp.stack([(jac(u + h * e) - jac(u - h * e)) / (2 * h) for e in jnp.eye(4)], axis=-1)
     np.testing.assert_allclose(H_uu, fd, rtol=1e-6, atol=1e-12)
@@ -120,7 +120,42 @@ def test_hessians_of_dynamics_and_cost_match_finite_differences(x64):
         return 0.5 * e @ cost.Q @ e
 
     xq = x.at[3:7].set(qj.quat_from_euler(0.2, 0.1, -0.3))
-    Hx = jax.hessian(c)(xq)
-    g = jax.grad(c)
+    Hx = jax.jit(jax.hessian(c))(xq)
+    g = jax.jit(jax.grad(c))
     fd = jnp.stack([(g(xq + 1e-5 * e) - g(xq - 1e-5 * e)) / 2e-5 for e in jnp.eye(13)], -1)
     np.testing.assert_allclose(Hx, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_solver_cost_derivatives_are_exact(x64):
+    # The closed-form tangent-space gradient and Hessian the solver uses (E'QE plus the log
+    # map's and the tanh's curvature) equal jax.grad / jax.hessian of the stage cost, far
+    # from the reference attitude where the curvature terms matter.
+    from quadjax.controllers.ilqr import _limits, _squash, stage_derivatives
+    from quadjax.controllers.tangent import difference, retract
+
+    P = qj.load_params("crazyflie_x")  # float64 inside the x64 fixture
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(12, 12))
+    cost = quadratic_cost(P, Q=A @ A.T / 12 + np.eye(12), R=np.diag([1e-6, 2e-6, 3e-6, 4e-6]))
+    lo, hi = _limits(P, None)
+    xr = qj.hover_state(P).at[3:7].set(qj.quat_from_euler(0.3, -0.2, 1.0))
+    x = jnp.asarray(rng.normal(size=13)).at[3:7].set(qj.quat_from_euler(-0.9, 0.6, -2.0))
+    w = jnp.asarray(rng.normal(size=4))
+
+    def stage(z):
+        e = difference(xr, retract(x, z[:12]))
+        du = _squash(w + z[12:], lo, hi) - cost.u_ref
+        return 0.5 * e @ cost.Q @ e + 0.5 * du @ cost.R @ du
+
+    z0 = jnp.zeros(16)
+    g, Hs = jax.jit(jax.grad(stage))(z0), jax.jit(jax.hessian(stage))(z0)
+    lx, lu, lxx, luu = jax.jit(stage_derivatives)(x, w, xr, cost, lo, hi)
+    np.testing.assert_allclose(lx, g[:12], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(lu, g[12:], rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(lxx, Hs[:12, :12], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(luu, Hs[12:, 12:], rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(Hs[12:, :12], 0.0, atol=1e-14)  # no cross term
+    # ...and a Gauss-Newton E'QE alone would not be: the curvature term matters here.
+    E = jax.jit(jax.jacfwd(lambda z: difference(xr, retract(x, z))))(jnp.zeros(12))
+    gauss_newton = E.T @ cost.Q @ E
+    assert np.abs(gauss_newton - lxx).max() > 1e-3 * np.abs(lxx).max()

@@ -14,9 +14,14 @@ Design choices:
 - **Tangent space.** Jacobians ``A_t, B_t`` are taken of
   ``dx -> difference(xbar_{t+1}, f(retract(xbar_t, dx), u))`` at 0 by forward-mode
   autodiff: the quaternion stays unit norm and the Riccati recursion works in 12
-  dimensions. Cost gradients and Hessians come from ``jax.grad`` / ``jax.hessian`` of the
-  cost in the same coordinates (the exact second derivatives of a quadratic cost in the
-  log map, not a Gauss-Newton approximation).
+  dimensions. Cost gradients and Hessians are the exact ones in the same coordinates,
+  not a Gauss-Newton approximation: ``E' Q E`` plus the curvature of the log map, which
+  only the attitude block has (a 3 x 3 ``jax.hessian``), and the tanh's curvature for the
+  controls (:func:`stage_derivatives`, checked against ``jax.hessian`` in the tests).
+- **Speed on a CPU.** The small matrix products of the Riccati recursion are written as
+  broadcast-multiply-sums and Q_uu is factorised by an unrolled Cholesky: XLA:CPU fuses
+  these into vectorised loops, where batched ``dot``/LAPACK calls of 12 x 12 and 4 x 4
+  matrices ran 2-3x slower (single problem and ``vmap``-ed batches alike).
 - **Rotor limits by a smooth change of variables.** The optimiser works on w with
   ``u = lo + (hi - lo) (1 + tanh w) / 2``: every iterate, and every line-search trial,
   respects the limits exactly; there is no active set to manage inside ``jit`` and the
@@ -40,14 +45,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.controllers.tangent import difference, retract
+from quadjax.controllers.tangent import difference, quat_exp, quat_log, retract
 from quadjax.dynamics import hover_omega, hover_state
 from quadjax.params import QuadParams
+from quadjax.rotations import quat_conjugate, quat_mul
 from quadjax.sim import step as sim_step
 
-__all__ = ["ILQRResult", "QuadraticCost", "ilqr", "quadratic_cost", "reference_states"]
+__all__ = [
+    "ILQRResult",
+    "QuadraticCost",
+    "ilqr",
+    "quadratic_cost",
+    "reference_states",
+    "stage_derivatives",
+]
 
-_ALPHAS = (1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003, 0.0)
+_ALPHAS = (1.0, 0.5, 0.25, 0.1, 0.03, 0.01)
 _REG_MAX = 1e6
 
 
@@ -192,6 +205,83 @@ def _squash(w, lo, hi):
 def _unsquash(u, lo, hi):
     r = jnp.clip((u - lo) / (hi - lo), 1e-4, 1.0 - 1e-4)
     return jnp.arctanh(2.0 * r - 1.0)
+
+
+def _mm(a, b):
+    """``a @ b`` for small matrices (b a matrix or a vector) as a fused multiply-sum."""
+    if b.ndim == 1:
+        return jnp.sum(a * b[None, :], axis=-1)
+    return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
+def _tmm(a, b):
+    """``a.T @ b`` for small matrices (b a matrix or a vector)."""
+    if b.ndim == 1:
+        return jnp.sum(a * b[:, None], axis=0)
+    return jnp.sum(a[:, :, None] * b[:, None, :], axis=0)
+
+
+def _cholesky_solve(M, rhs):
+    """Solve ``M X = rhs`` for a small symmetric ``M`` (n, n) by an unrolled Cholesky.
+
+    Returns ``(X, ok)``; ``ok`` is False when ``M`` is not positive definite (X is then
+    finite but meaningless).
+    """
+    n = M.shape[0]
+    L = [[None] * n for _ in range(n)]
+    ok = jnp.array(True)
+    for j in range(n):
+        s = M[j, j] - sum(L[j][k] * L[j][k] for k in range(j))
+        ok = ok & (s > 0)
+        L[j][j] = jnp.sqrt(jnp.where(s > 0, s, 1.0))
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    y = []
+    for i in range(n):
+        y.append((rhs[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
+    return jnp.stack(x), ok
+
+
+def tracking_derivatives(x_ref, xbar, Q):
+    """Gradient and exact Hessian of a tangent-space tracking cost: ``(g (d,), H (d, d))``.
+
+    The cost is ``1/2 e' Q e`` with ``e = difference(x_ref, retract(xbar, dx))``, derived
+    with respect to the tangent ``dx`` at 0.
+    ``e`` is affine in ``dx`` except for the attitude (the log map), so the Hessian is
+    ``E' Q E`` plus the attitude block's curvature weighted by ``(Q e)``.
+    """
+    d = Q.shape[0]
+    q_rel = quat_mul(quat_conjugate(x_ref[3:7]), xbar[3:7])
+
+    def e_att(theta):
+        return quat_log(quat_mul(q_rel, quat_exp(theta)))
+
+    th0 = jnp.zeros(3, xbar.dtype)
+    e = difference(x_ref, xbar)
+    E = jnp.eye(d, dtype=xbar.dtype).at[3:6, 3:6].set(jax.jacfwd(e_att)(th0))
+    Qe = _mm(Q, e)
+    H_att = jax.hessian(lambda th: Qe[3:6] @ e_att(th))(th0)
+    H = _tmm(E, _mm(Q, E)).at[3:6, 3:6].add(H_att)
+    return _tmm(E, Qe), H
+
+
+def stage_derivatives(x, w, x_ref, cost: QuadraticCost, lo, hi):
+    """Exact derivatives of the iLQR stage cost in the solver's coordinates.
+
+    The cost is ``1/2 e' Q e + 1/2 du' R du`` with the tangent error ``e`` at ``x`` and
+    ``du = squash(w) - u_ref`` (rotor speeds through the tanh limits). Returns
+    ``(l_x (d,), l_u (n,), l_xx (d, d), l_uu (n, n))``; the cross term is zero.
+    """
+    lx, lxx = tracking_derivatives(x_ref, x, cost.Q)
+    t = jnp.tanh(w)
+    s1 = (hi - lo) * 0.5 * (1.0 - t * t)  # du/dw
+    s2 = -(hi - lo) * t * (1.0 - t * t)  # d2u/dw2
+    Rdu = _mm(cost.R, _squash(w, lo, hi) - cost.u_ref)
+    luu = s1[:, None] * cost.R * s1[None, :] + jnp.diag(s2 * Rdu)
+    return lx, s1 * Rdu, lxx, luu
 
 
 def check_problem(x0, x_ref, params, horizon, dt, substeps):
@@ -341,59 +431,53 @@ def _solve(x0, x_ref, w0, *, params, cost, lo, hi, dt, reg_init, horizon, subste
         d = xs.shape[-1] - 1
 
         def per_knot(xbar, xnext, w_t, xr):
-            z0 = jnp.zeros(d + w_t.shape[0], xs.dtype)
-
             def fz(z):
-                return difference(xnext, f(retract(xbar, z[:d]), w_t + z[d:]))
+                # The barrier stops XLA from fusing the whole RK4 step into each element
+                # of the log map's output (it recomputed the step per element: 35x slower).
+                x = jax.lax.optimization_barrier(f(retract(xbar, z[:d]), w_t + z[d:]))
+                return difference(xnext, x)
 
-            J = jax.jacfwd(fz)(z0)
-
-            def lz(z):
-                return stage(retract(xbar, z[:d]), w_t + z[d:], xr)
-
-            g = jax.grad(lz)(z0)
-            H = jax.hessian(lz)(z0)
-            return J[:, :d], J[:, d:], g[:d], g[d:], H[:d, :d], H[d:, d:], H[d:, :d]
+            J = jax.jacfwd(fz)(jnp.zeros(d + w_t.shape[0], xs.dtype))
+            lx, lu, lxx, luu = stage_derivatives(xbar, w_t, xr, cost, lo, hi)
+            return J[:, :d], J[:, d:], lx, lu, lxx, luu
 
         out = jax.vmap(per_knot)(xs[:-1], xs[1:], w, x_ref[:-1])
-        zT = jnp.zeros(d, xs.dtype)
-        lT = lambda z: final(retract(xs[-1], z), x_ref[-1])  # noqa: E731
-        return out, jax.grad(lT)(zT), jax.hessian(lT)(zT)
+        vT, VT = tracking_derivatives(x_ref[-1], xs[-1], cost.Qf)
+        return out, vT, VT
 
     def backward(derivs, vT, VT, reg):
-        (A, B, lx, lu, lxx, luu, lux) = derivs
-        n = B.shape[-1]
-
         def body(carry, inp):
             Vx, Vxx, ok, dV1, dV2 = carry
-            A_t, B_t, lx_t, lu_t, lxx_t, luu_t, lux_t = inp
-            Qx = lx_t + A_t.T @ Vx
-            Qu = lu_t + B_t.T @ Vx
-            Qxx = lxx_t + A_t.T @ Vxx @ A_t
-            Quu = luu_t + B_t.T @ Vxx @ B_t
-            Qux = lux_t + B_t.T @ Vxx @ A_t
-            Quu_r = 0.5 * (Quu + Quu.T) + reg * jnp.eye(n, dtype=Quu.dtype)
-            L = jnp.linalg.cholesky(Quu_r)
-            ok = ok & jnp.all(jnp.isfinite(L))
-            L = jnp.where(jnp.isfinite(L), L, jnp.eye(n, dtype=L.dtype))
-            solve = lambda b: jax.scipy.linalg.cho_solve((L, True), b)  # noqa: E731
-            k = -solve(Qu)
-            K = -solve(Qux)
-            Vx = Qx + K.T @ Quu @ k + K.T @ Qu + Qux.T @ k
-            Vxx = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+            A_t, B_t, lx_t, lu_t, lxx_t, luu_t = inp
+            Qx = lx_t + _tmm(A_t, Vx)
+            Qu = lu_t + _tmm(B_t, Vx)
+            VA = _mm(Vxx, A_t)
+            Qxx = lxx_t + _tmm(A_t, VA)
+            Quu = luu_t + _tmm(B_t, _mm(Vxx, B_t))
+            Qux = _tmm(B_t, VA)  # the stage cost has no u-x cross term
+            Quu = 0.5 * (Quu + Quu.T)
+            n = Quu.shape[0]
+            X, ok_t = _cholesky_solve(
+                Quu + reg * jnp.eye(n, dtype=Quu.dtype), jnp.concatenate([Qu[:, None], Qux], 1)
+            )
+            ok = ok & ok_t & jnp.all(jnp.isfinite(X))
+            k, K = -X[:, 0], -X[:, 1:]
+            Quu_k = _mm(Quu, k)
+            Vx = Qx + _tmm(K, Quu_k) + _tmm(K, Qu) + _tmm(Qux, k)
+            Vxx = Qxx + _tmm(K, _mm(Quu, K)) + _tmm(K, Qux) + _tmm(Qux, K)
             Vxx = 0.5 * (Vxx + Vxx.T)
-            return (Vx, Vxx, ok, dV1 + k @ Qu, dV2 + 0.5 * k @ Quu @ k), (k, K)
+            return (Vx, Vxx, ok, dV1 + k @ Qu, dV2 + 0.5 * k @ Quu_k), (k, K)
 
         z = jnp.zeros((), vT.dtype)
         (_, _, ok, dV1, dV2), (k, K) = jax.lax.scan(
-            body, (vT, VT, jnp.array(True), z, z), (A, B, lx, lu, lxx, luu, lux), reverse=True
+            body, (vT, VT, jnp.array(True), z, z), derivs, reverse=True
         )
         return k, K, ok, dV1, dV2
 
     def forward(x0, xs, w, k, K, x_ref, alpha):
         def body(x, inp):
             xbar, w_t, k_t, K_t, xr = inp
-            w_new = w_t + alpha * k_t + K_t @ difference(xbar, x)
+            w_new = w_t + alpha * k_t + _mm(K_t, difference(xbar, x))
             return f(x, w_new), (x, w_new, stage(x, w_new, xr))
 
         xT, (xs_new, w_new, ls) = jax.lax.scan(body, x0, (xs[:-1], w, k, K, x_ref[:-1]))
@@ -421,7 +505,6 @@ def _solve(x0, x_ref, w0, *, params, cost, lo, hi, dt, reg_init, horizon, subste
         xs_t, w_t, J_t = trial
         expected = -(alphas * dV1 + alphas**2 * dV2)
         accept = ok & (J_t < J) & ((J - J_t) >= 0.1 * jnp.maximum(expected, 0.0))
-        accept = accept.at[-1].set(False)  # alpha = 0 is only the "no step" sentinel
         J_best = jnp.where(accept, J_t, jnp.inf)
         j = jnp.argmin(J_best)
         take = accept[j]
