@@ -1,6 +1,6 @@
 """iLQR and MPC speed on this machine (single core-ish CPU work; JAX uses what it gets).
 
-    python benchmarks/bench_control.py [--batch 1000]
+    python benchmarks/bench_control.py [--batch 1000] [--track-episodes 500] [--policy RUN]
 
 Prints, for the Crazyflie (X), a 2 s horizon at 50 Hz (100 knots):
 - one iLQR solve from a 0.5 m offset: cold (compilation included) and warm (compiled),
@@ -8,6 +8,8 @@ Prints, for the Crazyflie (X), a 2 s horizon at 50 Hz (100 knots):
 - a warm-started re-solve (the previous plan shifted by one knot, 1 and 3 iterations):
   the work of one MPC step, and the closed-loop MPC rate it allows;
 - a closed-loop MPC run (``mpc``): achieved control rate;
+- ``--track-episodes`` tracking-env evaluation episodes flown by MPC, the geometric
+  controller and (``--policy``) a learned policy;
 - ``--batch`` different initial states solved at once (``jax.vmap`` of the solver), vs
   the same number of single solves one after another (extrapolated from the warm time).
 """
@@ -77,11 +79,31 @@ def track_episodes(episodes, policy_run=None, seed=12345):
         print(f"  PPO policy rmse {lrn['rmse_m']:.4f} m  crash {lrn['crash_rate']:.3f}")
 
 
+def batched(p, H, dt, n, x_ref, w_hover):
+    """n different initial states solved at once (vmap) vs one after another."""
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    offs = jax.vmap(lambda k: jax.random.uniform(k, (3,), minval=-0.5, maxval=0.5))(keys)
+    X0 = jax.vmap(lambda o: qj.hover_state(p).at[0:3].set(o))(offs)
+    batch = jax.jit(jax.vmap(make_solver(p, H, dt, iters=20), in_axes=(0, None, None)))
+    rb, cold_b = timed(batch, X0, x_ref, w_hover)
+    rb, warm_b = timed(batch, X0, x_ref, w_hover)
+    solve20 = make_solver(p, H, dt, iters=20)
+    timed(solve20, X0[0], x_ref, w_hover)
+    _, one = timed(solve20, X0[0], x_ref, w_hover)
+    ok = float(jnp.mean(jnp.linalg.norm(rb.xs[:, -1, 0:3], axis=-1) < 0.02))
+    print(
+        f"batched: {n} initial states x 20 iterations: {warm_b:.2f} s "
+        f"({n / warm_b:.0f} solves/s; cold {cold_b:.1f} s); one at a time: "
+        f"{one * n:.1f} s ({1 / one:.0f} solves/s) -> batched {one * n / warm_b:.1f}x; "
+        f"{ok:.3f} end within 2 cm"
+    )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=1000)
     ap.add_argument("--horizon", type=int, default=100)
-    ap.add_argument("--track-episodes", type=int, default=64)
+    ap.add_argument("--track-episodes", type=int, default=500)
     ap.add_argument("--policy", help="a tracking run folder: its policy joins the comparison")
     args = ap.parse_args()
     p = qj.load_params("crazyflie_x")
@@ -112,7 +134,7 @@ def main():
         )
 
     steps = 100
-    for Hm in (25, 50):
+    for Hm in (25, 50, 100):
         ts = jnp.arange(steps + Hm + 1) * dt
         pos, vel, _ = jax.vmap(lambda t: reference(figure_eight(), t))(ts)
         xr = reference_states(pos, vel)
@@ -127,23 +149,8 @@ def main():
             f"{rmse:.4f} m"
         )
 
-    n = args.batch
-    keys = jax.random.split(jax.random.PRNGKey(0), n)
-    offs = jax.vmap(lambda k: jax.random.uniform(k, (3,), minval=-0.5, maxval=0.5))(keys)
-    X0 = jax.vmap(lambda o: qj.hover_state(p).at[0:3].set(o))(offs)
-    batch = jax.jit(jax.vmap(make_solver(p, H, dt, iters=20), in_axes=(0, None, None)))
-    rb, cold_b = timed(batch, X0, x_ref, w_hover)
-    rb, warm_b = timed(batch, X0, x_ref, w_hover)
-    solve20 = make_solver(p, H, dt, iters=20)
-    timed(solve20, X0[0], x_ref, w_hover)
-    _, one = timed(solve20, X0[0], x_ref, w_hover)
-    ok = float(jnp.mean(jnp.linalg.norm(rb.xs[:, -1, 0:3], axis=-1) < 0.02))
-    print(
-        f"batched: {n} initial states x 20 iterations: {warm_b:.2f} s "
-        f"({n / warm_b:.0f} solves/s; cold {cold_b:.1f} s); one at a time: "
-        f"{one * n:.1f} s ({1 / one:.0f} solves/s) -> batched {one * n / warm_b:.1f}x; "
-        f"{ok:.3f} end within 2 cm"
-    )
+    if args.batch:
+        batched(p, H, dt, args.batch, x_ref, w_hover)
     if args.track_episodes:
         track_episodes(args.track_episodes, args.policy)
 
