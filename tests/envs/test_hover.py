@@ -46,8 +46,9 @@ def test_holding_hover_at_target_is_rewarded_and_stable():
     cfg = hover.HoverConfig(p_at_target=1.0)
     obs, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
     np.testing.assert_allclose(s.x, qj.hover_state(P))
+    step = jax.jit(lambda s: hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg))
     for _ in range(50):
-        obs, s, r, term, trunc, _ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
+        obs, s, r, term, trunc, _ = step(s)
     assert not term and not trunc and float(r) > 0.99 and np.allclose(obs[:3], 0, atol=1e-4)
 
 

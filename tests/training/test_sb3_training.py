@@ -1,5 +1,6 @@
 import pickle
 import shutil
+import tempfile
 
 import jax
 import numpy as np
@@ -17,14 +18,22 @@ from quadjax.training.sb3_ppo import train_sb3  # noqa: E402
 @pytest.fixture(scope="module")
 def sb3_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("sb3") / "run"
-    summary = train_sb3(tiny_config("sb3", task="track"), run, show_progress=False)
-    return run, summary
+    scratch = tmp_path_factory.mktemp("tempdir")
+    with pytest.MonkeyPatch.context() as mp:  # where SB3's default logger writes
+        mp.setattr(tempfile, "tempdir", str(scratch))
+        mp.delenv("SB3_LOGDIR", raising=False)
+        summary = train_sb3(tiny_config("sb3", task="track"), run, show_progress=False)
+    return run, summary, scratch
+
+
+def test_sb3_training_writes_only_into_its_run_folder(sb3_run):
+    assert list(sb3_run[2].iterdir()) == []
 
 
 def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
     from stable_baselines3 import PPO
 
-    run, summary = sb3_run
+    run, summary, _ = sb3_run
     assert summary["steps"] >= 256
     ckpt = latest_checkpoint(run)
     assert (ckpt / "sb3_model.zip").exists() and (run / "progress.jsonl").exists()
@@ -42,7 +51,7 @@ def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
 
 
 def test_sb3_resume_keeps_counting(sb3_run, tmp_path):
-    run, summary = sb3_run
+    run, summary, _ = sb3_run
     copy = tmp_path / "copy"
     shutil.copytree(run, copy)
     more = train_sb3(tiny_config("sb3", task="track", num_timesteps=512), copy, resume=True)
@@ -52,7 +61,7 @@ def test_sb3_resume_keeps_counting(sb3_run, tmp_path):
 def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path):
     from quadjax.training.brax_ppo import train_brax
 
-    run, _ = sb3_run
+    run, _, _ = sb3_run
     with pytest.raises(CheckpointError, match="'sb3' trainer, not 'brax'"):
         load_policy(run, trainer="brax")
     copy = tmp_path / "copy"
@@ -62,7 +71,7 @@ def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path):
 
 
 def test_evaluate_sb3_tracking_report(sb3_run, tmp_path):
-    run, _ = sb3_run
+    run, _, _ = sb3_run
     report = evaluate_run(run, episodes=4, json_path=tmp_path / "t.json", plots=False, gif=False)
     assert report["task"] == "track" and report["episodes"] == 4
     for key in ("success_rate", "crash_rate", "rmse_m", "episodes"):

@@ -48,6 +48,7 @@ def train_sb3(
     """Train with SB3 PPO; returns a summary (steps, wall time, last logged metrics)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
@@ -148,6 +149,9 @@ def train_sb3(
                 save(n)
                 self.next_ckpt = (n // every + 1) * every
 
+    # SB3's own logger would make an empty SB3-<date> folder in the temp dir on every run;
+    # progress, TensorBoard and checkpoints are this trainer's job (RunLogger above).
+    model.set_logger(Logger(folder=None, output_formats=[]))
     try:
         model.learn(total - done, callback=Callback(), reset_num_timesteps=False)
     finally:
