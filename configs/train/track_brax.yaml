@@ -15,7 +15,7 @@ network:
   activation: tanh
   init_noise_std: 0.5
 ppo:
-  num_timesteps: 20000000
+  num_timesteps: 45000000
   num_envs: 512
   unroll_length: 20
   batch_size: 256
@@ -25,7 +25,7 @@ ppo:
   entropy_cost: 0.001
   discounting: 0.99
   normalize_observations: true
-  num_evals: 11
+  num_evals: 10
 eval:
   episodes: 1000
   seed: 12345
