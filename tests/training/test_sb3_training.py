@@ -26,8 +26,10 @@ def sb3_run(tmp_path_factory):
     return run, summary, scratch
 
 
-def test_sb3_training_writes_only_into_its_run_folder(sb3_run):
-    assert list(sb3_run[2].iterdir()) == []
+def test_sb3_training_leaves_no_logger_folders_behind(sb3_run):
+    # SB3's default logger makes a temp-dir SB3-<date> folder per run; the trainer's own
+    # logging goes to the run folder instead. (torch may keep its own caches there.)
+    assert not list(sb3_run[2].glob("SB3-*"))
 
 
 def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
@@ -76,3 +78,23 @@ def test_evaluate_sb3_tracking_report(sb3_run, tmp_path):
     assert report["task"] == "track" and report["episodes"] == 4
     for key in ("success_rate", "crash_rate", "rmse_m", "episodes"):
         assert key in report and key in report["baseline"]
+
+
+def test_sb3_reward_normalisation_is_saved_and_resumed(tmp_path):
+    # normalize_rewards scales PPO's rewards by the running return's std; the statistics
+    # travel with the checkpoint (resume continues them), while the exported policy sees
+    # raw observations when only rewards are normalised.
+    cfg = tiny_config("sb3", normalize_rewards=True, normalize_observations=False)
+    train_sb3(cfg, tmp_path / "run", show_progress=False)
+    stats = pickle.loads((latest_checkpoint(tmp_path / "run") / "vec_normalize.pkl").read_bytes())
+    assert stats.norm_reward and not stats.norm_obs and stats.ret_rms.count > 1
+    count = stats.ret_rms.count
+    cfg["ppo"]["num_timesteps"] = 512
+    train_sb3(cfg, tmp_path / "run", resume=True, show_progress=False)
+    again = pickle.loads((latest_checkpoint(tmp_path / "run") / "vec_normalize.pkl").read_bytes())
+    assert again.ret_rms.count > count
+    policy = load_policy(tmp_path / "run")
+    obs = np.zeros((2, policy.make_env().observation_size), np.float32)
+    assert np.all(np.isfinite(np.asarray(policy(obs))))
+    with pytest.raises(ValueError, match="normalize_rewards"):
+        train_sb3(tiny_config("sb3", normalize_rewards=1), tmp_path / "bad")

@@ -22,7 +22,9 @@ A config has these sections (``configs/train/*.yaml``)::
 
 ``ppo`` keys are those of ``brax.training.agents.ppo.train.train`` (scalars only) or of
 ``stable_baselines3.PPO`` plus ``num_timesteps``, ``num_envs``, ``num_checkpoints`` and
-``normalize_observations`` (SB3's ``VecNormalize`` on observations, default true);
+``normalize_observations`` (SB3's ``VecNormalize`` on observations, default true) and
+``normalize_rewards`` (``VecNormalize`` scaling rewards by the running return's std, for
+PPO's value targets; default false);
 each value must have the type of the trainer's own default. Unknown keys anywhere raise
 ``ValueError`` naming them. Overrides use dotted keys with YAML values: ``ppo.learning_rate=3e-4``.
 """
@@ -141,7 +143,13 @@ def _sb3_ppo_defaults() -> dict[str, Any]:
     from stable_baselines3 import PPO
 
     sig = inspect.signature(PPO.__init__).parameters
-    out = {"num_timesteps": 0, "num_envs": 1, "num_checkpoints": 5, "normalize_observations": True}
+    out = {
+        "num_timesteps": 0,
+        "num_envs": 1,
+        "num_checkpoints": 5,
+        "normalize_observations": True,
+        "normalize_rewards": False,
+    }
     out.update({k: sig[k].default for k in _SB3_KEYS})
     return out
 
@@ -223,6 +231,7 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         _positive_int("ppo.num_envs", out["ppo"].setdefault("num_envs", 1))
         _positive_int("ppo.num_checkpoints", out["ppo"].setdefault("num_checkpoints", 5))
         out["ppo"].setdefault("normalize_observations", True)
+        out["ppo"].setdefault("normalize_rewards", False)
 
     _positive_int("eval.episodes", out["eval"]["episodes"])
     if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):

@@ -69,6 +69,8 @@ def train_sb3(
     num_envs = ppo_kw.pop("num_envs")
     n_ckpt = ppo_kw.pop("num_checkpoints")
     normalize = ppo_kw.pop("normalize_observations")
+    norm_reward = ppo_kw.pop("normalize_rewards")
+    wrapped = normalize or norm_reward
     env_cfg = cfg["env"]
     raw = QuadjaxVecEnv(
         cfg["task"],
@@ -80,12 +82,18 @@ def train_sb3(
         **env_cfg["options"],
     )
     venv = raw
-    if normalize:  # running mean / variance of observations, as Brax's PPO does
+    if wrapped:  # running mean / variance of observations, as Brax's PPO does (+ returns)
         if ckpt is not None:
             venv = pickle.loads(read_file(ckpt, "vec_normalize.pkl"))
             venv.set_venv(raw)
         else:
-            venv = VecNormalize(raw, norm_obs=True, norm_reward=False, clip_obs=10.0)
+            venv = VecNormalize(
+                raw,
+                norm_obs=normalize,
+                norm_reward=norm_reward,
+                clip_obs=10.0,
+                gamma=ppo_kw.get("gamma", 0.99),
+            )
     net = cfg["network"]
     if ckpt is not None:
         model = PPO.load(io.BytesIO(read_file(ckpt, "sb3_model.zip")), env=venv, device="cpu")
@@ -122,7 +130,7 @@ def train_sb3(
         model.save(buf)
         norm = venv if normalize else None
         files = {"policy.msgpack": sb3_to_bytes(model, norm), "sb3_model.zip": buf.getvalue()}
-        if normalize:
+        if wrapped:
             files["vec_normalize.pkl"] = _pickled_stats(venv)
         write_checkpoint(run_dir, step, files, {**meta, "wall_s": time.time() - t_start})
 
