@@ -202,6 +202,12 @@ def _squash(w, lo, hi):
     return lo + (hi - lo) * 0.5 * (1.0 + jnp.tanh(w))
 
 
+def _dsquash(w, lo, hi):
+    """du/dw of :func:`_squash`."""
+    t = jnp.tanh(w)
+    return (hi - lo) * 0.5 * (1.0 - t * t)
+
+
 def _unsquash(u, lo, hi):
     r = jnp.clip((u - lo) / (hi - lo), 1e-4, 1.0 - 1e-4)
     return jnp.arctanh(2.0 * r - 1.0)
@@ -276,9 +282,8 @@ def stage_derivatives(x, w, x_ref, cost: QuadraticCost, lo, hi):
     ``(l_x (d,), l_u (n,), l_xx (d, d), l_uu (n, n))``; the cross term is zero.
     """
     lx, lxx = tracking_derivatives(x_ref, x, cost.Q)
-    t = jnp.tanh(w)
-    s1 = (hi - lo) * 0.5 * (1.0 - t * t)  # du/dw
-    s2 = -(hi - lo) * t * (1.0 - t * t)  # d2u/dw2
+    s1 = _dsquash(w, lo, hi)
+    s2 = -2.0 * jnp.tanh(w) * s1  # d2u/dw2
     Rdu = _mm(cost.R, _squash(w, lo, hi) - cost.u_ref)
     luu = s1[:, None] * cost.R * s1[None, :] + jnp.diag(s2 * Rdu)
     return lx, s1 * Rdu, lxx, luu
@@ -529,11 +534,10 @@ def _solve(x0, x_ref, w0, *, params, cost, lo, hi, dt, reg_init, horizon, subste
     converged = status == 1
     us = _squash(w, lo, hi)
     # Gains in rotor-speed units: du/dw times the w-space gains.
-    dudw = (hi - lo) * 0.5 * (1.0 - jnp.tanh(w) ** 2)
     return ILQRResult(
         xs=xs,
         us=us,
-        K=dudw[..., None] * K,
+        K=_dsquash(w, lo, hi)[..., None] * K,
         w=w,
         cost=J,
         cost_history=hist,
