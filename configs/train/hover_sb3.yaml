@@ -9,14 +9,14 @@ env:
   options:
     w_pos_fine: 1.0
 network:
-  policy_hidden: [32, 32]
-  value_hidden: [64, 64]
+  policy_hidden: [128, 128]     # SB3 needs wider networks than Brax PPO here (measured)
+  value_hidden: [128, 128]
   activation: tanh
-  init_noise_std: 0.5
+  init_noise_std: 1.0
 ppo:                          # stable_baselines3.PPO arguments (+ budget, envs, checkpoints)
-  num_timesteps: 9000000
+  num_timesteps: 7500000
   num_envs: 512
-  num_checkpoints: 6
+  num_checkpoints: 5
   n_steps: 64
   batch_size: 8192
   n_epochs: 10
