@@ -43,6 +43,40 @@ def test_randomisation_changes_physics_per_drone_and_on_autoreset():
     assert not np.allclose(masses[1], np.asarray(jax.vmap(env.reset)(keys)[1].params.mass))
 
 
+def test_edge_probability_draws_the_corners_of_the_box():
+    base = load_params("crazyflie_x")
+    keys = jax.random.split(jax.random.PRNGKey(1), 4000)
+    corners = load_randomization("corners")
+    assert corners.edge_probability == 0.3
+    ps = jax.vmap(lambda k: sample_params(k, base, corners))(keys)
+    m = np.asarray(ps.mass / base.mass)
+    k = np.asarray(ps.k_thrust / base.k_thrust)
+    inertia = np.asarray(ps.inertia / base.inertia)
+    ends = lambda r: np.isclose(r, 0.8) | np.isclose(r, 1.2)  # noqa: E731
+    edge = ends(m)
+    # One draw per parameter set: every factor is at an end, or (almost surely) none is.
+    np.testing.assert_array_equal(edge, ends(k))
+    np.testing.assert_array_equal(edge, ends(inertia).all(axis=1))
+    assert not ends(m[~edge]).any()
+    assert abs(edge.mean() - 0.3) < 0.03  # binomial sd 0.007
+    # The four mass x k_thrust corners are all drawn, about equally often.
+    heavy_weak = np.mean(np.isclose(m[edge], 1.2) & np.isclose(k[edge], 0.8))
+    assert abs(heavy_weak - 0.25) < 0.05
+    assert np.all((m >= 0.8 - 1e-6) & (m <= 1.2 + 1e-6))
+
+
+def test_edge_probability_zero_keeps_the_uniform_draws():
+    base = load_params("crazyflie_x")
+    key = jax.random.PRNGKey(3)
+    rand = Randomization((("mass", 0.8, 1.2), ("k_thrust", 0.5, 1.5)))
+    p = sample_params(key, base, rand)
+    k_mass, k_thrust = jax.random.split(key, 2)
+    expect = base.mass * jax.random.uniform(k_mass, (), base.mass.dtype, 0.8, 1.2)
+    np.testing.assert_allclose(p.mass, expect, rtol=1e-6)
+    expect = base.k_thrust * jax.random.uniform(k_thrust, (), base.mass.dtype, 0.5, 1.5)
+    np.testing.assert_allclose(p.k_thrust, expect, rtol=1e-6)
+
+
 @pytest.mark.parametrize(
     "data,match",
     [
@@ -51,6 +85,9 @@ def test_randomisation_changes_physics_per_drone_and_on_autoreset():
         ({"mass": [0.0, 1.2]}, "0 < low <= high"),
         ({"mass": 1.1}, "expected \\[low, high\\]"),
         ({"mass": ["a", "b"]}, "expected \\[low, high\\]"),
+        ({"mass": [0.8, 1.2], "edge_probability": 1.5}, "edge_probability.*\\[0, 1\\]"),
+        ({"mass": [0.8, 1.2], "edge_probability": "often"}, "edge_probability"),
+        ({"mass": [0.8, 1.2], "edge_probability": True}, "edge_probability"),
     ],
 )
 def test_bad_randomisation(data, match):

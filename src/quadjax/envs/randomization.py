@@ -3,6 +3,12 @@
 A randomisation maps parameter names to ``(low, high)`` multiplicative factor ranges; see
 ``configs/randomization/default.yaml``. Sampling happens inside jit, so every drone in a
 batch, and every episode after an auto-reset, flies freshly drawn physics.
+
+Independent uniform factors rarely combine into an extreme vehicle (heavy *and* weak
+motors: hover needs ``mass / k_thrust`` = 1.5x the nominal thrust at the ±20 % corner, and
+only 1.4 % of uniform draws need more than 1.4x). The optional
+``edge_probability`` draws, with that probability per episode, every factor at one end of
+its range instead, so a robust policy trains on the corners it is later judged on.
 """
 
 from __future__ import annotations
@@ -26,12 +32,22 @@ class Randomization:
     """Multiplicative ranges per parameter: ``{name: (low, high)}`` with 0 < low <= high."""
 
     ranges: tuple[tuple[str, float, float], ...] = ()
+    """``(name, low, high)`` per randomised parameter (factors, dimensionless)."""
+    edge_probability: float = 0.0
+    """Probability per episode of drawing every factor at ``low`` or ``high`` (each end with
+    probability 1/2, independently per parameter and inertia axis) instead of uniformly."""
 
     @classmethod
     def from_dict(cls, data) -> Randomization:
-        """Validate and build from a mapping ``{name: [low, high]}``."""
+        """Validate and build from ``{name: [low, high], ..., "edge_probability": p}``."""
         if not isinstance(data, dict):
             raise ValueError(f"randomization: expected a mapping, got {type(data).__name__}")
+        data = dict(data)
+        edge = data.pop("edge_probability", 0.0)
+        if isinstance(edge, bool) or not isinstance(edge, int | float) or not 0 <= edge <= 1:
+            raise ValueError(
+                f"randomization.edge_probability: expected a number in [0, 1], got {edge!r}"
+            )
         out = []
         for name, rng in data.items():
             if name not in RANDOMIZABLE:
@@ -45,7 +61,7 @@ class Randomization:
                     f"randomization.{name}: expected [low, high] with 0 < low <= high, got {rng!r}"
                 )
             out.append((name, float(rng[0]), float(rng[1])))
-        return cls(tuple(out))
+        return cls(tuple(out), float(edge))
 
 
 def load_randomization(name_or_path: str | os.PathLike) -> Randomization:
@@ -70,13 +86,24 @@ def load_randomization(name_or_path: str | os.PathLike) -> Randomization:
 
 
 def sample_params(key, base: QuadParams, randomization: Randomization | None) -> QuadParams:
-    """Draw one parameter set: each listed field times a uniform factor from its range."""
+    """Draw one parameter set: each listed field times a factor from its range.
+
+    Factors are uniform in ``[low, high]``; with probability ``edge_probability`` (one draw
+    for the whole set) each is ``low`` or ``high`` instead.
+    """
     if randomization is None or not randomization.ranges:
         return base
+    at_edge = False
+    if randomization.edge_probability > 0:  # else the same draws as before the option
+        key, k_edge = jax.random.split(key)
+        at_edge = jax.random.bernoulli(k_edge, randomization.edge_probability)
     keys = jax.random.split(key, len(randomization.ranges))
     changes = {}
     for k, (name, low, high) in zip(keys, randomization.ranges, strict=True):
         value = getattr(base, name)
         factor = jax.random.uniform(k, jnp.shape(value), value.dtype, low, high)
+        if randomization.edge_probability > 0:  # the upper half of the range -> high
+            end = jnp.where(factor >= 0.5 * (low + high), high, low).astype(value.dtype)
+            factor = jnp.where(at_edge, end, factor)
         changes[name] = value * factor
     return base.replace(**changes)
