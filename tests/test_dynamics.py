@@ -227,3 +227,36 @@ def test_broadcasting_over_batches_of_states_and_params(x64):
         )
     # params batched, one shared state
     np.testing.assert_allclose(qj.dynamics(rest_state(), u[0], ps), out, rtol=1e-12, atol=1e-10)
+
+
+@pytest.mark.parametrize("motor_dynamics", [False, True])
+def test_specific_force_is_the_non_gravitational_acceleration(x64, motor_dynamics):
+    """Accelerometer: dv/dt + w x v - R^T g, for a tumbling, dragged, off-hover state."""
+    p = make_params(body_drag=(0.1, 0.2, 0.3), motor_dynamics=motor_dynamics)
+    q = quat_from_euler(0.4, -0.7, 1.1)
+    v, w = jnp.array([0.5, -1.0, 2.0]), jnp.array([1.0, -2.0, 0.5])
+    u = jnp.array([700.0, 900.0, 800.0, 600.0])
+    x = rest_state(q=q, v=v, w=w)
+    if motor_dynamics:
+        x = jnp.concatenate([x, u])  # rotor speeds in the state; the command differs
+        cmd = jnp.zeros(4)
+    else:
+        cmd = u
+    xdot = qj.dynamics(x, cmd, p)
+    g_body = quat_to_rotmat(q).T @ jnp.array([0.0, 0.0, -9.81])
+    expect = xdot[7:10] + jnp.cross(w, v) - g_body
+    np.testing.assert_allclose(qj.specific_force(x, cmd, p), expect, atol=1e-10)
+    # Thrust along body z: k_T sum w^2 / m (plus drag), independent of attitude.
+    thrust = p.k_thrust * jnp.sum(u**2) / p.mass
+    np.testing.assert_allclose(expect[2], thrust - 0.3 * 2.0 / p.mass, rtol=1e-12)
+
+
+def test_specific_force_at_hover_and_in_free_fall(x64):
+    p = qj.load_params("crazyflie_x")
+    f = qj.specific_force(qj.hover_state(p), qj.hover_omega(p), p)
+    np.testing.assert_allclose(f, [0.0, 0.0, 9.81], atol=1e-9)
+    x = rest_state(q=quat_from_euler(2.0, 0.3, 0.0))
+    np.testing.assert_allclose(qj.specific_force(x, jnp.zeros(4), p), 0.0, atol=1e-12)
+    # Commands above the motor limit read as the limit (saturation).
+    f_max = qj.specific_force(x, jnp.full(4, 1e6), p)[2]
+    np.testing.assert_allclose(f_max, 4 * p.k_thrust * p.omega_max**2 / p.mass, rtol=1e-12)

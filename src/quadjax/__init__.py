@@ -10,6 +10,7 @@ from quadjax.dynamics import (
     dynamics,
     hover_omega,
     hover_state,
+    specific_force,
     world_velocity,
     wrench_to_omega,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "save_params",
     "stack_params",
     "step",
+    "specific_force",
     "world_velocity",
     "wrench_to_omega",
 ]

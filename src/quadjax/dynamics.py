@@ -41,6 +41,7 @@ __all__ = [
     "hover_omega",
     "hover_state",
     "world_velocity",
+    "specific_force",
     "check_inputs",
 ]
 
@@ -325,3 +326,25 @@ def hover_state(params: QuadParams, position=(0.0, 0.0, 0.0)):
 def world_velocity(x):
     """Velocity of the centre of mass in the world frame, R(q) v, shape (..., 3)."""
     return jnp.einsum("...ij,...j->...i", quat_to_rotmat(x[..., QUAT]), x[..., VEL])
+
+
+def specific_force(x, u, params: QuadParams):
+    """What an accelerometer at the centre of mass reads: (F_rotors - C v) / m, body frame.
+
+    The non-gravitational acceleration (..., 3) in m/s^2, in B1: ``dv/dt + w x v - R^T g``
+    with g = (0, 0, -g). Level hover reads (0, 0, g); free fall reads 0. The rotor speeds
+    are the state's with motor dynamics, else the commands ``u`` (clipped to the limits).
+    It tells a controller the thrust it actually gets per unit mass, which a policy
+    cannot otherwise see when the vehicle's mass or k_thrust differ from nominal.
+    """
+    x = jnp.asarray(x)
+    if params.motor_dynamics:
+        speeds = x[..., 13 : 13 + params.num_rotors]
+    else:
+        lo = jnp.asarray(params.omega_min)[..., None]
+        hi = jnp.asarray(params.omega_max)[..., None]
+        speeds = jnp.clip(jnp.asarray(u, x.dtype), lo, hi)
+    inv_m = 1.0 / jnp.asarray(params.mass)[..., None]
+    thrust_acc = jnp.asarray(params.k_thrust) * jnp.sum(speeds * speeds, axis=-1)
+    drag = -params.body_drag * x[..., VEL] * inv_m
+    return drag.at[..., 2].add(thrust_acc * inv_m[..., 0])

@@ -122,9 +122,45 @@ def test_geometric_controller_settles_from_default_distribution():
     assert success.mean() >= 0.95
 
 
+def test_integral_and_accelerometer_observations():
+    """integral_obs: sum of e dt (clipped); accel_obs: thrust per mass the rotors give."""
+    heavy = {"mass": [1.2, 1.2]}  # a vehicle 20 % heavier than the action mapping assumes
+    env = QuadEnv("hover", randomization=heavy, p_at_target=1.0, integral_obs=True, accel_obs=True)
+    assert env.observation_size == 18 + 4 + 3 + 3
+    obs, s = env.reset(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(obs[22:25], 0.0)
+    # Action 0 is the NOMINAL hover thrust: the heavier drone reads g / 1.2 and sinks.
+    np.testing.assert_allclose(obs[25:28], [0.0, 0.0, 9.81 / 1.2], rtol=1e-5, atol=1e-6)
+    errs = []
+    for i in range(20):
+        obs, s, *_ = env.step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+        errs.append(np.asarray(s.x[0:3]))
+    assert s.x[2] < -1e-3  # sinking
+    np.testing.assert_allclose(obs[22:25], np.sum(errs, axis=0) * 0.01, rtol=1e-4, atol=1e-9)
+    # Full throttle reads the motor limit's thrust per unit (true) mass.
+    obs, s, *_ = env.step(jax.random.PRNGKey(99), s, jnp.ones(4))
+    f = 4 * env.params.k_thrust * env.params.omega_max**2 / (1.2 * env.params.mass)
+    np.testing.assert_allclose(obs[27], f, rtol=1e-5)
+    # The tracking task appends the same tail, after the look-ahead points.
+    track = QuadEnv("track", accel_obs=True)
+    obs, s = track.reset(jax.random.PRNGKey(0))
+    assert obs.shape == (track.observation_size,) == (18 + 4 + 3 * 3 + 3,)
+    u = hover.action_to_omega(jnp.zeros(4), P)
+    np.testing.assert_allclose(obs[-3:], qj.specific_force(s.x, u, s.params), rtol=1e-6)
+    # The integral is clipped (anti-windup).
+    env = QuadEnv("hover", integral_obs=True, integral_limit=0.05, p_at_target=1.0)
+    obs, s = env.reset(jax.random.PRNGKey(0))
+    s = s._replace(x=s.x.at[0].set(0.5))
+    for i in range(20):
+        obs, s, *_ = env.step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+    np.testing.assert_allclose(obs[22], 0.05, rtol=1e-6)
+
+
 @pytest.mark.parametrize(
     "kw,field",
     [
+        ({"accel_obs": 1}, "accel_obs"),
+        ({"integral_obs": "yes"}, "integral_obs"),
         ({"control_dt": 0.0}, "control_dt"),
         ({"substeps": 0}, "substeps"),
         ({"substeps": 1.5}, "substeps"),

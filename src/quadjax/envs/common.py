@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from quadjax.dynamics import hover_omega
+from quadjax.dynamics import hover_omega, specific_force
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
 
@@ -23,6 +23,8 @@ __all__ = [
     "omega_to_action",
     "sanitize_action",
     "advance",
+    "extra_observation",
+    "extra_observation_size",
     "check_number",
     "config_from_dict",
 ]
@@ -98,6 +100,20 @@ def omega_to_action(omega, params: QuadParams, thrust_range: float = 1.0, u_hove
     return jnp.clip((ratio - 1.0) / thrust_range, -1.0, 1.0)
 
 
+def extra_observation_size(config) -> int:
+    """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``."""
+    return 3 * (int(config.integral_obs) + int(config.accel_obs))
+
+
+def extra_observation(state: EnvState, config) -> list:
+    """The optional tail of every task's observation: error integral, accelerometer."""
+    parts = [state.err_int] if config.integral_obs else []
+    if config.accel_obs:
+        u = action_to_omega(state.last_action, state.params, config.thrust_range, state.u_hover)
+        parts.append(specific_force(state.x, u, state.params))
+    return parts
+
+
 def advance(x, u, params: QuadParams, control_dt: float, substeps: int):
     """Hold rotor command u for one control period, with ``substeps`` RK4 steps."""
     dt = control_dt / substeps
@@ -166,6 +182,11 @@ class TaskConfig:
     without memory hold position on a vehicle heavier or weaker than nominal."""
     integral_limit: float = 0.5
     """Anti-windup clip of the error integral, m s."""
+    accel_obs: bool = False
+    """Append the accelerometer reading (3, body frame, m/s^2; :func:`specific_force`
+    under the last action's rotor command) to the observation: with the last action it
+    shows the thrust per unit mass the rotors actually give, so a policy adapts at once
+    to a vehicle heavier or weaker than nominal."""
     w_pos: float = 2.0
     """Reward weight of the position error norm, 1/m."""
     w_vel: float = 0.2
@@ -194,8 +215,9 @@ class TaskConfig:
             check_number(name, getattr(self, name), low=0.0)
         check_number("pos_fine_scale", self.pos_fine_scale, low=0.0, strict_low=True)
         check_number("integral_limit", self.integral_limit, low=0.0, strict_low=True)
-        if not isinstance(self.integral_obs, bool):
-            raise ValueError(f"integral_obs: must be true or false, got {self.integral_obs!r}")
+        for name in ("integral_obs", "accel_obs"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         for name in ("w_rate", "w_action", "w_pos_fine", "alive_bonus", "crash_penalty"):
             check_number(name, getattr(self, name), low=0.0)
 

@@ -13,7 +13,8 @@ being finite, and is truncated after 5 s at 100 Hz control.
 
 Observation (18 + n): position error p - target (3, world, m), rotation matrix R(q)
 row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n);
-with ``integral_obs`` also the position-error integral (3, m s).
+with ``integral_obs`` also the position-error integral (3, m s), and with ``accel_obs``
+the accelerometer reading (3, body frame, m/s^2), in that order.
 
 Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`). Non-finite
 action entries are replaced by 0 (hover) and the rest clipped to [-1, 1], so no NaN enters
@@ -34,6 +35,8 @@ from quadjax.envs.common import (
     action_to_omega,
     apply_action,
     check_number,
+    extra_observation,
+    extra_observation_size,
     finish_step,
     integrate_error,
     new_episode,
@@ -74,7 +77,7 @@ class HoverConfig(TaskConfig):
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     """Length of the hover observation vector."""
-    return 18 + num_rotors + (3 if config is not None and config.integral_obs else 0)
+    return 18 + num_rotors + (0 if config is None else extra_observation_size(config))
 
 
 def random_pose(key, params: QuadParams, center, config):
@@ -99,12 +102,12 @@ def random_pose(key, params: QuadParams, center, config):
 
 
 def observation(state: EnvState, config: HoverConfig, key=None):
-    """Observation vector (18 + n); Gaussian noise added when ``key`` is given."""
+    """Observation vector (18 + n + extras); Gaussian noise added when ``key`` is given."""
     x = state.x
     R = quat_to_rotmat(x[QUAT])
     err = x[0:3] - state.ref
     parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action]
-    obs = jnp.concatenate(parts + ([state.err_int] if config.integral_obs else []))
+    obs = jnp.concatenate(parts + extra_observation(state, config))
     if key is not None and config.obs_noise > 0:
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs

@@ -12,8 +12,9 @@ after ``episode_seconds``.
 
 Observation (18 + n + 3 H): position error p - r(t) (3), rotation matrix (9), velocity
 error v_world - r'(t) (3), body rates (3), last action (n), then for each look-ahead
-step h in ``lookahead``: r(t + h dt) - p (3); with ``integral_obs`` the position-error
-integral (3, m s) last. Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
+step h in ``lookahead``: r(t + h dt) - p (3); then, with ``integral_obs``, the
+position-error integral (3, m s) and, with ``accel_obs``, the accelerometer reading (3,
+body frame, m/s^2). Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
 w_action |a|^2`` (plus the optional precision bonus ``w_pos_fine exp(-|e_p| /
 pos_fine_scale)``); ``-crash_penalty`` on termination.
 """
@@ -32,6 +33,8 @@ from quadjax.envs.common import (
     TaskConfig,
     apply_action,
     check_number,
+    extra_observation,
+    extra_observation_size,
     finish_step,
     integrate_error,
     new_episode,
@@ -166,18 +169,18 @@ def reference(ref: Reference, t):
 def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
     """Length of the tracking observation vector."""
     config = TrackConfig() if config is None else config
-    return 18 + num_rotors + 3 * len(config.lookahead) + (3 if config.integral_obs else 0)
+    return 18 + num_rotors + 3 * len(config.lookahead) + extra_observation_size(config)
 
 
 def observation(state: EnvState, config: TrackConfig, key=None):
-    """Observation vector (18 + n + 3 H); noise added when ``key`` is given."""
+    """Observation vector (18 + n + 3 H + extras); noise added when ``key`` is given."""
     x = state.x
     t = state.t * config.control_dt
     pos_r, vel_r, _ = reference(state.ref, t)
     R = quat_to_rotmat(x[QUAT])
     ahead = [reference(state.ref, t + h * config.control_dt)[0] - x[0:3] for h in config.lookahead]
     parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action]
-    parts += ahead + ([state.err_int] if config.integral_obs else [])
+    parts += ahead + extra_observation(state, config)
     obs = jnp.concatenate(parts)
     if key is not None and config.obs_noise > 0:
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
