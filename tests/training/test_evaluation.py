@@ -1,9 +1,10 @@
+import jax
 import jax.numpy as jnp
 import pytest
 
 from quadjax.envs.core import QuadEnv
 from quadjax.training.evaluation import baseline_action, evaluate, summarize
-from quadjax.training.report import parse_perturbation
+from quadjax.training.report import fixed_physics, parse_perturbation
 
 
 def test_baseline_hovers_from_the_default_distribution():
@@ -47,3 +48,13 @@ def test_bad_evaluation_input():
         parse_perturbation(["wings=2"])
     with pytest.raises(ValueError, match="> 0"):
         parse_perturbation(["mass=-1"])
+
+
+def test_fixed_physics_flies_one_off_nominal_vehicle():
+    env = QuadEnv("hover", randomization=fixed_physics({"mass": 1.2, "k_thrust": 0.8}))
+    nominal = env.params
+    for seed in (0, 1):
+        _, s = env.reset(jax.random.PRNGKey(seed))
+        assert float(s.params.mass) == pytest.approx(1.2 * float(nominal.mass))
+        assert float(s.params.k_thrust) == pytest.approx(0.8 * float(nominal.k_thrust))
+        assert float(s.params.k_drag) == float(nominal.k_drag)  # not named: the preset's

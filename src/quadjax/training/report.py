@@ -22,7 +22,7 @@ from quadjax.training.evaluation import (
 )
 from quadjax.training.policy import load_policy
 
-__all__ = ["evaluate_run", "parse_perturbation", "plot_flights", "write_json"]
+__all__ = ["evaluate_run", "fixed_physics", "parse_perturbation", "plot_flights", "write_json"]
 
 
 def parse_perturbation(items) -> dict[str, float]:
@@ -42,6 +42,15 @@ def parse_perturbation(items) -> dict[str, float]:
             raise ValueError(f"--perturb {item!r}: FACTOR must be > 0")
         out[name] = factor
     return out
+
+
+def fixed_physics(perturb: dict[str, float]) -> dict[str, list[float]]:
+    """A randomisation that always draws ``perturb``'s factors, e.g. ``{"mass": 1.2}``.
+
+    Pass it as ``policy.make_env(randomization=...)``: every episode flies that one
+    off-nominal vehicle; parameters not named keep the preset's value.
+    """
+    return {name: [factor, factor] for name, factor in perturb.items()}
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -99,7 +108,7 @@ def evaluate_run(
 
     overrides = {}
     if perturb:
-        overrides["randomization"] = {k: [v, v] for k, v in perturb.items()}
+        overrides["randomization"] = fixed_physics(perturb)
     env = policy.make_env(**overrides)
     keep = 4 if (plots or gif) else 0
     learned = evaluate(env, lambda obs, s: policy(obs), episodes, seed, keep=keep)
