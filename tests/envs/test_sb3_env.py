@@ -5,6 +5,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env  # noqa: E402
+from stable_baselines3.common.logger import Logger  # noqa: E402
 
 from quadjax.envs.gym_env import QuadjaxGymEnv  # noqa: E402
 from quadjax.envs.sb3_env import QuadjaxVecEnv  # noqa: E402
@@ -64,6 +65,7 @@ def test_ppo_learn_smoke():
         "MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1,
         policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu",
     )  # fmt: skip
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folder in /tmp
     model.learn(total_timesteps=512)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (16, 4) and np.all(np.isfinite(action))
