@@ -6,7 +6,7 @@ import pytest
 import quadjax as qj
 from quadjax.controllers import geometric_control
 from quadjax.envs import QuadEnv, hover
-from quadjax.rotations import quat_to_rotmat
+from quadjax.rotations import quat_from_axis_angle, quat_to_rotmat
 
 P = qj.load_params("crazyflie_x")
 CFG = hover.HoverConfig()
@@ -156,9 +156,23 @@ def test_integral_and_accelerometer_observations():
     np.testing.assert_allclose(obs[22], 0.05, rtol=1e-6)
 
 
+def test_tilt_cost_is_one_minus_cos_tilt():
+    tilted = quat_from_axis_angle(jnp.array([1.0, 0.0, 0.0]), jnp.deg2rad(60.0))
+    rewards = {}
+    for w in (0.0, 2.0):
+        cfg = hover.HoverConfig(p_at_target=1.0, w_tilt=w)
+        _, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
+        s = s._replace(x=s.x.at[3:7].set(tilted))
+        _, s1, rewards[w], *_ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
+    cos_tilt = np.asarray(quat_to_rotmat(s1.x[3:7]))[2, 2]
+    assert cos_tilt == pytest.approx(0.5, abs=0.01)  # one 10 ms step barely turns it
+    np.testing.assert_allclose(rewards[0.0] - rewards[2.0], 2.0 * (1 - cos_tilt), rtol=1e-4)
+
+
 @pytest.mark.parametrize(
     "kw,field",
     [
+        ({"w_tilt": -1.0}, "w_tilt"),
         ({"accel_obs": 1}, "accel_obs"),
         ({"integral_obs": "yes"}, "integral_obs"),
         ({"control_dt": 0.0}, "control_dt"),

@@ -195,6 +195,9 @@ class TaskConfig:
     """Reward weight of the body-rate norm, s/rad."""
     w_action: float = 0.05
     """Reward weight of the squared action."""
+    w_tilt: float = 0.0
+    """Reward weight of the tilt ``1 - cos(tilt)`` (0 upright, 1 on its side, 2 upside
+    down): keeps a policy upright, where its thrust holds altitude."""
     w_pos_fine: float = 0.0
     """Weight of a precision bonus ``w_pos_fine * exp(-|e| / pos_fine_scale)`` (e: the
     position error): a sharp peak at the target that rewards the last centimetres."""
@@ -218,7 +221,7 @@ class TaskConfig:
         for name in ("integral_obs", "accel_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        for name in ("w_rate", "w_action", "w_pos_fine", "alive_bonus", "crash_penalty"):
+        for name in ("w_rate", "w_action", "w_tilt", "w_pos_fine", "alive_bonus", "crash_penalty"):
             check_number(name, getattr(self, name), low=0.0)
 
     @property
@@ -263,6 +266,8 @@ def finish_step(new: EnvState, a, finite, terminated, pos_error, vel_error, obs,
         + config.w_rate * jnp.linalg.norm(new.x[10:13])
         + config.w_action * jnp.sum(a * a)
     )
+    if config.w_tilt:  # 1 - R_zz of a unit quaternion (w, x, y, z)
+        cost = cost + config.w_tilt * 2.0 * (new.x[4] ** 2 + new.x[5] ** 2)
     bonus = config.alive_bonus
     if config.w_pos_fine:
         bonus = bonus + config.w_pos_fine * jnp.exp(-pos_error / config.pos_fine_scale)
