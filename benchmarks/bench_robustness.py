@@ -6,9 +6,11 @@
 Flies the run's newest checkpoint (or the checkpoint folder given) and the geometric
 controller on the same episodes, for the run's own training randomisation, the nominal
 vehicle, mass and k_thrust each off by ±factor, and the four corners with both off at
-once. The controllers keep assuming the nominal vehicle, as a flight controller would.
-One row per case: success rate, crash rate, final position error; the domain
-randomisation criterion is >= 90 % success on each vehicle.
+once. The policy and the geometric controller assume the nominal vehicle, as a flight
+controller would; a second geometric controller that is told the true physics shows how
+hard each vehicle is. One row per case: the policy's success rate, crash rate and final
+position error, the geometric controller's success, the told one's success and crashes.
+The domain randomisation criterion is >= 90 % success on each vehicle.
 """
 
 import argparse
@@ -51,7 +53,11 @@ def main():
         ap.error(f"{args.run}: a {policy.task!r} policy; this benchmark flies hover policies")
     seed = policy.meta["config"]["eval"]["seed"] if args.seed is None else args.seed
     print(f"{policy.meta['path']} ({policy.step} steps), {args.episodes} episodes each")
-    print(f"{'vehicle':<30} {'success':>8} {'crash':>7} {'pos err':>8} | {'geometric':>9}")
+    print(f"{'':<56}| {'nominal':>9} | {'true physics':>15}")
+    print(
+        f"{'vehicle':<30} {'success':>8} {'crash':>7} {'pos err':>8} | {'geometric':>9} | "
+        f"{'success':>7} {'crash':>7}"
+    )
     rows = []
     for label, perturb in cases(args.factor):
         t0 = time.time()
@@ -60,11 +66,21 @@ def main():
         )
         learned = summarize(evaluate(env, lambda o, s: policy(o), args.episodes, seed), "hover")
         classic = summarize(evaluate(env, baseline_action(env), args.episodes, seed), "hover")
-        rows.append({"vehicle": label, "perturbation": perturb, **learned, "baseline": classic})
+        oracle = baseline_action(env, knows_physics=True)
+        told = summarize(evaluate(env, oracle, args.episodes, seed), "hover")
+        rows.append(
+            {
+                "vehicle": label,
+                "perturbation": perturb,
+                **learned,
+                "baseline": classic,
+                "baseline_true_physics": told,
+            }
+        )
         print(
             f"{label:<30} {learned['success_rate']:8.3f} {learned['crash_rate']:7.3f} "
-            f"{_fmt(learned['final_pos_error_m']):>8} | {classic['success_rate']:9.3f}"
-            f"   ({time.time() - t0:.0f} s)",
+            f"{_fmt(learned['final_pos_error_m']):>8} | {classic['success_rate']:9.3f} | "
+            f"{told['success_rate']:7.3f} {told['crash_rate']:7.3f}   ({time.time() - t0:.0f} s)",
             flush=True,
         )
     worst = min(rows[1:], key=lambda r: r["success_rate"])

@@ -127,18 +127,19 @@ def test_integral_and_accelerometer_observations():
     heavy = {"mass": [1.2, 1.2]}  # a vehicle 20 % heavier than the action mapping assumes
     env = QuadEnv("hover", randomization=heavy, p_at_target=1.0, integral_obs=True, accel_obs=True)
     assert env.observation_size == 18 + 4 + 3 + 3
+    step = jax.jit(env.step)
     obs, s = env.reset(jax.random.PRNGKey(0))
     np.testing.assert_allclose(obs[22:25], 0.0)
     # Action 0 is the NOMINAL hover thrust: the heavier drone reads g / 1.2 and sinks.
     np.testing.assert_allclose(obs[25:28], [0.0, 0.0, 9.81 / 1.2], rtol=1e-5, atol=1e-6)
     errs = []
     for i in range(20):
-        obs, s, *_ = env.step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+        obs, s, *_ = step(jax.random.PRNGKey(i), s, jnp.zeros(4))
         errs.append(np.asarray(s.x[0:3]))
     assert s.x[2] < -1e-3  # sinking
     np.testing.assert_allclose(obs[22:25], np.sum(errs, axis=0) * 0.01, rtol=1e-4, atol=1e-9)
     # Full throttle reads the motor limit's thrust per unit (true) mass.
-    obs, s, *_ = env.step(jax.random.PRNGKey(99), s, jnp.ones(4))
+    obs, s, *_ = step(jax.random.PRNGKey(99), s, jnp.ones(4))
     f = 4 * env.params.k_thrust * env.params.omega_max**2 / (1.2 * env.params.mass)
     np.testing.assert_allclose(obs[27], f, rtol=1e-5)
     # The tracking task appends the same tail, after the look-ahead points.
@@ -151,8 +152,9 @@ def test_integral_and_accelerometer_observations():
     env = QuadEnv("hover", integral_obs=True, integral_limit=0.05, p_at_target=1.0)
     obs, s = env.reset(jax.random.PRNGKey(0))
     s = s._replace(x=s.x.at[0].set(0.5))
+    step = jax.jit(env.step)
     for i in range(20):
-        obs, s, *_ = env.step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+        obs, s, *_ = step(jax.random.PRNGKey(i), s, jnp.zeros(4))
     np.testing.assert_allclose(obs[22], 0.05, rtol=1e-6)
 
 

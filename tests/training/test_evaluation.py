@@ -58,3 +58,12 @@ def test_fixed_physics_flies_one_off_nominal_vehicle():
         assert float(s.params.mass) == pytest.approx(1.2 * float(nominal.mass))
         assert float(s.params.k_thrust) == pytest.approx(0.8 * float(nominal.k_thrust))
         assert float(s.params.k_drag) == float(nominal.k_drag)  # not named: the preset's
+
+
+def test_baseline_that_knows_the_physics_holds_an_off_nominal_vehicle():
+    env = QuadEnv("hover", randomization=fixed_physics({"mass": 1.2}), p_at_target=1.0)
+    blind = summarize(evaluate(env, baseline_action(env), episodes=8, seed=0), "hover")
+    oracle = baseline_action(env, knows_physics=True)
+    told = summarize(evaluate(env, oracle, episodes=8, seed=0), "hover")
+    assert blind["success_rate"] == 0.0 and blind["final_pos_error_m"] > 0.05  # sags
+    assert told["success_rate"] == 1.0 and told["final_pos_error_m"] < 1e-3

@@ -51,8 +51,14 @@ def _ref_now(env, state, t_steps):
     return state.ref, z, z
 
 
-def baseline_action(env):
-    """The classical controller as ``act(obs, state) -> action`` for ``env``."""
+def baseline_action(env, knows_physics: bool = False):
+    """The classical controller as ``act(obs, state) -> action`` for ``env``.
+
+    Args:
+        env: the environment.
+        knows_physics: give the controller each episode's TRUE parameters instead of the
+            nominal vehicle's: an oracle, to judge how hard an off-nominal vehicle is.
+    """
     from quadjax.controllers import geometric_control
     from quadjax.envs.common import omega_to_action
 
@@ -62,7 +68,8 @@ def baseline_action(env):
     def act(obs, state):
         # Aim at the reference of the step the action will be applied over.
         pos_r, vel_r, acc_r = _ref_now(env, state, state.t + 1)
-        w = geometric_control(state.x, nominal, pos_r, vel_r, acc_r)
+        model = state.params if knows_physics else nominal
+        w = geometric_control(state.x, model, pos_r, vel_r, acc_r)
         return omega_to_action(w, nominal, cfg.thrust_range, state.u_hover)
 
     return act
