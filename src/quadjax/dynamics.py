@@ -335,7 +335,7 @@ def specific_force(x, u, params: QuadParams):
     with g = (0, 0, -g). Level hover reads (0, 0, g); free fall reads 0. The rotor speeds
     are the state's with motor dynamics, else the commands ``u`` (clipped to the limits).
     It tells a controller the thrust it actually gets per unit mass, which a policy
-    cannot otherwise see when the vehicle's mass or k_thrust differ from nominal.
+    sees no other way than through the motion when mass or k_thrust differ from nominal.
     """
     x = jnp.asarray(x)
     if params.motor_dynamics:

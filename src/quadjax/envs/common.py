@@ -185,8 +185,8 @@ class TaskConfig:
     accel_obs: bool = False
     """Append the accelerometer reading (3, body frame, m/s^2; :func:`specific_force`
     under the last action's rotor command) to the observation: with the last action it
-    shows the thrust per unit mass the rotors actually give, so a policy adapts at once
-    to a vehicle heavier or weaker than nominal."""
+    shows the thrust per unit mass the rotors actually give, so a policy can tell from
+    its first step that the vehicle is heavier or weaker than nominal."""
     w_pos: float = 2.0
     """Reward weight of the position error norm, 1/m."""
     w_vel: float = 0.2

@@ -15,8 +15,8 @@ error v_world - r'(t) (3), body rates (3), last action (n), then for each look-a
 step h in ``lookahead``: r(t + h dt) - p (3); then, with ``integral_obs``, the
 position-error integral (3, m s) and, with ``accel_obs``, the accelerometer reading (3,
 body frame, m/s^2). Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
-w_action |a|^2`` (plus the optional precision bonus ``w_pos_fine exp(-|e_p| /
-pos_fine_scale)``); ``-crash_penalty`` on termination.
+w_action |a|^2`` (plus the optional tilt cost ``- w_tilt (1 - cos tilt)`` and precision
+bonus ``w_pos_fine exp(-|e_p| / pos_fine_scale)``); ``-crash_penalty`` on termination.
 """
 
 from __future__ import annotations
