@@ -227,11 +227,11 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     if "num_timesteps" not in out["ppo"]:
         raise ValueError("ppo.num_timesteps: required (the training budget in env steps)")
     _positive_int("ppo.num_timesteps", out["ppo"]["num_timesteps"])
-    if out["trainer"] == "sb3":
-        _positive_int("ppo.num_envs", out["ppo"].setdefault("num_envs", 1))
-        _positive_int("ppo.num_checkpoints", out["ppo"].setdefault("num_checkpoints", 5))
-        out["ppo"].setdefault("normalize_observations", True)
-        out["ppo"].setdefault("normalize_rewards", False)
+    if out["trainer"] == "sb3":  # the trainer's own keys, defaults from _sb3_ppo_defaults
+        for key in ("num_envs", "num_checkpoints", "normalize_observations", "normalize_rewards"):
+            out["ppo"].setdefault(key, defaults[key])
+        _positive_int("ppo.num_envs", out["ppo"]["num_envs"])
+        _positive_int("ppo.num_checkpoints", out["ppo"]["num_checkpoints"])
 
     _positive_int("eval.episodes", out["eval"]["episodes"])
     if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):

@@ -20,7 +20,7 @@ from quadjax.training.checkpoint import (
     read_file,
     write_checkpoint,
 )
-from quadjax.training.config import check_config, save_config
+from quadjax.training.config import _sb3_ppo_defaults, check_config, save_config
 from quadjax.training.progress import RunLogger
 
 __all__ = ["train_sb3"]
@@ -92,7 +92,7 @@ def train_sb3(
                 norm_obs=normalize,
                 norm_reward=norm_reward,
                 clip_obs=10.0,
-                gamma=ppo_kw.get("gamma", 0.99),
+                gamma=ppo_kw.get("gamma", _sb3_ppo_defaults()["gamma"]),  # PPO's discount
             )
     net = cfg["network"]
     if ckpt is not None:
