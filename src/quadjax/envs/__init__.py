@@ -8,7 +8,13 @@ to a vehicle and optional domain randomisation. Framework wrappers (``brax_env``
 import importlib.util
 
 from quadjax.envs import hover, track
-from quadjax.envs.common import EnvState, action_to_omega, omega_to_action
+from quadjax.envs.common import (
+    EnvState,
+    action_to_omega,
+    command_to_omega,
+    omega_to_action,
+    omega_to_command,
+)
 from quadjax.envs.core import TASKS, QuadEnv, make
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 
@@ -18,10 +24,12 @@ __all__ = [
     "QuadEnv",
     "Randomization",
     "action_to_omega",
+    "command_to_omega",
     "hover",
     "load_randomization",
     "make",
     "omega_to_action",
+    "omega_to_command",
     "sample_params",
     "track",
 ]

@@ -19,8 +19,15 @@ __all__ = [
     "apply_action",
     "integrate_error",
     "finish_step",
+    "ACTION_MODES",
+    "action_size",
     "action_to_omega",
     "omega_to_action",
+    "thrust_torque_basis",
+    "thrust_torque_to_omega",
+    "omega_to_thrust_torque",
+    "command_to_omega",
+    "omega_to_command",
     "sanitize_action",
     "advance",
     "extra_observation",
@@ -54,12 +61,15 @@ class EnvState(NamedTuple):
     memoryless policy can cancel steady offsets (integral action)."""
 
 
-def new_episode(x, params: QuadParams, ref, nominal: QuadParams | None = None) -> EnvState:
+def new_episode(
+    x, params: QuadParams, ref, nominal: QuadParams | None = None, config=None
+) -> EnvState:
     """Episode state at step 0: no previous action, action mapping on ``nominal``."""
+    n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
     return EnvState(
         x=x,
         params=params,
-        last_action=jnp.zeros(params.num_rotors, dtype=x.dtype),
+        last_action=jnp.zeros(n_act, dtype=x.dtype),
         t=jnp.zeros((), jnp.int32),
         ref=ref,
         u_hover=hover_omega(params if nominal is None else nominal),
@@ -100,6 +110,92 @@ def omega_to_action(omega, params: QuadParams, thrust_range: float = 1.0, u_hove
     return jnp.clip((ratio - 1.0) / thrust_range, -1.0, 1.0)
 
 
+ACTION_MODES = ("rotors", "thrust_torque")
+"""Action parameterisations: one entry per rotor, or collective thrust + body torques."""
+
+
+def action_size(config, num_rotors: int) -> int:
+    """Length of the action vector under ``config.action_mode``."""
+    return 4 if config.action_mode == "thrust_torque" else num_rotors
+
+
+def thrust_torque_basis(params: QuadParams):
+    """Per-rotor thrust pattern (n, 4) of the four ``thrust_torque`` action entries.
+
+    Column 0 (collective) is all ones; columns 1-3 (roll, pitch, yaw torque) are the
+    minimum-norm rotor patterns that give a pure torque about body x, y, z, each scaled to
+    a largest entry of 1. They depend on the rotor layout only (azimuths, spin signs), which
+    domain randomisation never changes, so they are the nominal vehicle's too. For the X
+    quadrotor every entry is +-1.
+    """
+    a = params.rotor_angles
+    layout = jnp.stack([jnp.sin(a), -jnp.cos(a), -params.rotor_spins.astype(a.dtype)])  # (3, n)
+    # Minimum-norm torque patterns orthogonal to the collective: pinv of [1; layout].
+    full = jnp.concatenate([jnp.ones_like(a)[None], layout], axis=0)  # (4, n)
+    P = full.T @ jnp.linalg.inv(full @ full.T)  # (n, 4), exact for any rank-4 layout
+    P = P[:, 1:] / jnp.max(jnp.abs(P[:, 1:]), axis=0, keepdims=True)
+    return jnp.concatenate([jnp.ones_like(a)[:, None], P], axis=1)
+
+
+def _thrust_fraction_limits(params: QuadParams, thrust_range: float, u_hover):
+    """Range [lo, hi] of d with rotor thrust (1 + thrust_range d) x hover: motor limits too."""
+    lo_w = jnp.max((params.omega_min / u_hover) ** 2)
+    hi_w = jnp.min((params.omega_max / u_hover) ** 2)
+    lo = jnp.maximum(-1.0, (lo_w - 1.0) / thrust_range)
+    hi = jnp.minimum(1.0, (hi_w - 1.0) / thrust_range)
+    return lo, hi
+
+
+def thrust_torque_to_omega(action, params: QuadParams, thrust_range: float = 1.0, u_hover=None):
+    """Map (collective, roll, pitch, yaw) in [-1, 1]^4 to rotor speeds, attitude first.
+
+    Rotor i gets thrust ``(1 + thrust_range d_i) x`` its hover share with ``d = a_T +
+    P a_tau`` (:func:`thrust_torque_basis`): a = 0 hovers, a_T = 1 alone doubles the
+    thrust at ``thrust_range`` 1, a_x = 1 alone takes the rotors from zero to twice hover
+    thrust. When rotors would saturate (thrust range or motor limits of the vehicle), the
+    mixer gives up, in this order: yaw torque (scaled down), collective thrust (shifted
+    up or down), and only then roll/pitch torque (scaled down), as flight controllers'
+    mixers do: a saturated drone keeps the authority to right itself.
+    """
+    dtype = params.mass.dtype
+    a = sanitize_action(action, dtype)
+    u_hover = hover_omega(params) if u_hover is None else u_hover
+    G = thrust_torque_basis(params)
+    lo, hi = _thrust_fraction_limits(params, thrust_range, u_hover)
+    rp = G[:, 1:3] @ a[1:3]
+    spread = jnp.max(rp) - jnp.min(rp)
+    rp = rp * jnp.minimum(1.0, (hi - lo) / jnp.maximum(spread, 1e-9))
+    base = rp + jnp.clip(a[0], lo - jnp.min(rp), hi - jnp.max(rp))
+    yaw = G[:, 3] * a[3]
+    room = jnp.where(yaw > 0, hi - base, lo - base)  # signed room to the limit yaw moves to
+    safe = jnp.where(yaw == 0, 1.0, yaw)
+    k = jnp.where(yaw == 0, jnp.inf, room / safe)
+    d = base + jnp.clip(jnp.min(k), 0.0, 1.0) * yaw
+    w = u_hover * jnp.sqrt(jnp.maximum(1.0 + thrust_range * d, 0.0))
+    return jnp.clip(w, params.omega_min[..., None], params.omega_max[..., None])
+
+
+def omega_to_thrust_torque(omega, params: QuadParams, thrust_range: float = 1.0, u_hover=None):
+    """Least-squares inverse of :func:`thrust_torque_to_omega` (exact when unsaturated)."""
+    u_hover = hover_omega(params) if u_hover is None else u_hover
+    d = ((omega / u_hover) ** 2 - 1.0) / thrust_range
+    G = thrust_torque_basis(params)
+    a = jnp.linalg.solve(G.T @ G, G.T @ d)
+    return jnp.clip(a, -1.0, 1.0)
+
+
+def command_to_omega(action, params: QuadParams, config, u_hover=None):
+    """Rotor speeds for an action under ``config.action_mode`` and ``config.thrust_range``."""
+    fn = thrust_torque_to_omega if config.action_mode == "thrust_torque" else action_to_omega
+    return fn(action, params, config.thrust_range, u_hover)
+
+
+def omega_to_command(omega, params: QuadParams, config, u_hover=None):
+    """The action under ``config.action_mode`` that commands rotor speeds ``omega``."""
+    fn = omega_to_thrust_torque if config.action_mode == "thrust_torque" else omega_to_action
+    return fn(omega, params, config.thrust_range, u_hover)
+
+
 def extra_observation_size(config) -> int:
     """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``."""
     return 3 * (int(config.integral_obs) + int(config.accel_obs))
@@ -109,7 +205,7 @@ def extra_observation(state: EnvState, config) -> list:
     """The optional tail of every task's observation: error integral, accelerometer."""
     parts = [state.err_int] if config.integral_obs else []
     if config.accel_obs:
-        u = action_to_omega(state.last_action, state.params, config.thrust_range, state.u_hover)
+        u = command_to_omega(state.last_action, state.params, config, state.u_hover)
         parts.append(specific_force(state.x, u, state.params))
     return parts
 
@@ -175,6 +271,10 @@ class TaskConfig:
     """Termination distance from the target / reference, m."""
     thrust_range: float = 1.0
     """a_i = +-1 maps to (1 +- thrust_range) x hover thrust per rotor (0 < . <= 1)."""
+    action_mode: str = "rotors"
+    """"rotors": one action per rotor around hover thrust (:func:`action_to_omega`);
+    "thrust_torque": (collective, roll, pitch, yaw torque) through a mixer that keeps
+    roll/pitch authority when rotors saturate (:func:`thrust_torque_to_omega`)."""
     obs_noise: float = 0.0
     """Standard deviation of Gaussian noise added to every observation entry."""
     integral_obs: bool = False
@@ -213,6 +313,10 @@ class TaskConfig:
             check_number(name, getattr(self, name), low=0.0, strict_low=True)
         check_number("thrust_range", self.thrust_range, high=1.0)
         check_number("substeps", self.substeps, low=1, integer=True)
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(
+                f"action_mode: expected one of {list(ACTION_MODES)}, got {self.action_mode!r}"
+            )
         check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
         for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
             check_number(name, getattr(self, name), low=0.0)
@@ -242,11 +346,11 @@ def apply_action(state: EnvState, action, config: TaskConfig):
     count + 1) and whether the new drone state is finite.
     """
     p = state.params
-    n = p.num_rotors
+    n = action_size(config, p.num_rotors)
     if jnp.shape(action) != (n,):
         raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
     a = sanitize_action(action, state.x.dtype)
-    u = action_to_omega(a, p, config.thrust_range, state.u_hover)
+    u = command_to_omega(a, p, config, state.u_hover)
     x = advance(state.x, u, p, config.control_dt, config.substeps)
     new = state._replace(x=x, last_action=a, t=state.t + 1)
     return a, new, jnp.all(jnp.isfinite(x))

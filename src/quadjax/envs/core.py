@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.envs import hover, track
+from quadjax.envs.common import action_size
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.params import QuadParams, load_params
 
@@ -97,13 +98,13 @@ class QuadEnv:
     # -- sizes ---------------------------------------------------------------------------
     @property
     def num_rotors(self) -> int:
-        """Rotor count n of the vehicle (= action size)."""
+        """Rotor count n of the vehicle (the action size in the "rotors" action mode)."""
         return self.params.num_rotors
 
     @property
     def action_size(self) -> int:
-        """Length of the action vector."""
-        return self.num_rotors
+        """Length of the action vector: n, or 4 in the "thrust_torque" action mode."""
+        return action_size(self.config, self.num_rotors)
 
     @property
     def observation_size(self) -> int:

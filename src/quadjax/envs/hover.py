@@ -12,11 +12,14 @@ An episode terminates when any position-error component exceeds 0.6 m or the sta
 being finite, and is truncated after 5 s at 100 Hz control.
 
 Observation (18 + n): position error p - target (3, world, m), rotation matrix R(q)
-row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n);
+row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n, or
+4 with thrust + torque actions);
 with ``integral_obs`` also the position-error integral (3, m s), and with ``accel_obs``
 the accelerometer reading (3, body frame, m/s^2), in that order.
 
-Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`). Non-finite
+Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`), or with
+``action_mode="thrust_torque"`` (collective, roll, pitch, yaw) in [-1, 1]^4 through an
+attitude-first mixer (:func:`~quadjax.envs.common.thrust_torque_to_omega`). Non-finite
 action entries are replaced by 0 (hover) and the rest clipped to [-1, 1], so no NaN enters
 the physics.
 """
@@ -32,6 +35,7 @@ from quadjax.dynamics import QUAT, RATE, VEL, hover_omega, hover_state
 from quadjax.envs.common import (
     EnvState,
     TaskConfig,
+    action_size,
     action_to_omega,
     apply_action,
     check_number,
@@ -77,7 +81,9 @@ class HoverConfig(TaskConfig):
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     """Length of the hover observation vector."""
-    return 18 + num_rotors + (0 if config is None else extra_observation_size(config))
+    if config is None:
+        return 18 + num_rotors
+    return 18 + action_size(config, num_rotors) + extra_observation_size(config)
 
 
 def random_pose(key, params: QuadParams, center, config):
@@ -124,7 +130,7 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     x = random_pose(k_pose, params, target, config)
     at_target = jax.random.uniform(k_at, ()) < config.p_at_target
     x = jnp.where(at_target, hover_state(params, target), x)
-    state = new_episode(x, params, target, nominal)
+    state = new_episode(x, params, target, nominal, config)
     return observation(state, config, k_obs), state
 
 

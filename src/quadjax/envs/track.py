@@ -31,6 +31,7 @@ from quadjax.dynamics import QUAT, RATE, VEL
 from quadjax.envs.common import (
     EnvState,
     TaskConfig,
+    action_size,
     apply_action,
     check_number,
     extra_observation,
@@ -169,7 +170,8 @@ def reference(ref: Reference, t):
 def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
     """Length of the tracking observation vector."""
     config = TrackConfig() if config is None else config
-    return 18 + num_rotors + 3 * len(config.lookahead) + extra_observation_size(config)
+    n_act = action_size(config, num_rotors)
+    return 18 + n_act + 3 * len(config.lookahead) + extra_observation_size(config)
 
 
 def observation(state: EnvState, config: TrackConfig, key=None):
@@ -216,7 +218,7 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
     x = random_pose(k_pose, params, pos0, config)
     R = quat_to_rotmat(x[QUAT])
     x = x.at[VEL].add(R.T @ vel0)
-    state = new_episode(x, params, ref, nominal)
+    state = new_episode(x, params, ref, nominal, config)
     return observation(state, config, k_obs), state
 
 

@@ -1,0 +1,101 @@
+"""The shared action mappings: per-rotor thrust and the thrust + torque mixer."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import quadjax as qj
+from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
+from quadjax.envs.common import (
+    omega_to_thrust_torque,
+    thrust_torque_basis,
+    thrust_torque_to_omega,
+)
+from quadjax.training.evaluation import baseline_action, evaluate
+
+P = qj.load_params("crazyflie_x")
+
+
+def _wrench(w, params):
+    """(thrust, tau_x, tau_y, tau_z) of rotor speeds, thrust in units of m g."""
+    wr = np.asarray(qj.allocation_matrix(params) @ (w**2))
+    return wr / np.array([float(params.mass * params.gravity), 1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize("name", ["crazyflie_x", "crazyflie_plus", "firefly_hex"])
+def test_basis_columns_give_pure_collective_and_pure_torques(name):
+    p = qj.load_params(name)
+    G = np.asarray(thrust_torque_basis(p))
+    assert G.shape == (p.num_rotors, 4)
+    np.testing.assert_allclose(G[:, 0], 1.0)
+    np.testing.assert_allclose(np.abs(G[:, 1:]).max(0), 1.0, rtol=1e-6)
+    hover2 = np.asarray(qj.hover_omega(p)) ** 2
+    for k in range(1, 4):  # a small pattern changes torque k only, not the thrust
+        w = np.sqrt(hover2 * (1.0 + 0.1 * G[:, k]))
+        wr = _wrench(w, p)
+        others = [j for j in range(1, 4) if j != k]
+        assert wr[0] == pytest.approx(1.0, rel=1e-5)
+        assert wr[k] > 0 and np.all(np.abs(wr[others]) < 1e-5 * abs(wr[k]))
+    if name == "crazyflie_x":
+        np.testing.assert_allclose(np.abs(G), 1.0, rtol=1e-6)
+
+
+def test_unsaturated_actions_are_linear_in_thrust_and_torque_and_invert():
+    np.testing.assert_allclose(thrust_torque_to_omega(jnp.zeros(4), P), qj.hover_omega(P))
+    unit = {k: _wrench(thrust_torque_to_omega(jnp.eye(4)[k] * 0.1, P), P) for k in range(4)}
+    a = jnp.array([0.2, -0.15, 0.1, 0.3])
+    wr = _wrench(thrust_torque_to_omega(a, P), P)
+    assert wr[0] == pytest.approx(1.2, rel=1e-5)  # (1 + a_T) m g
+    for k in range(1, 4):
+        np.testing.assert_allclose(wr[k], unit[k][k] * float(a[k]) / 0.1, rtol=1e-4)
+    np.testing.assert_allclose(
+        omega_to_thrust_torque(thrust_torque_to_omega(a, P), P), a, atol=1e-5
+    )
+    # Non-finite entries count as 0; everything stays inside the motor limits.
+    w = thrust_torque_to_omega(jnp.array([jnp.nan, 1.0, -1.0, jnp.inf]), P)
+    assert np.all(np.isfinite(w)) and np.all(w <= P.omega_max + 1e-3) and np.all(w >= 0)
+
+
+def test_saturated_mixer_keeps_roll_pitch_and_gives_up_yaw_then_thrust():
+    roll = _wrench(thrust_torque_to_omega(jnp.array([0.0, 0.4, 0.0, 0.0]), P), P)
+    # Full collective + roll: the roll torque is kept, the thrust is what gives.
+    both = _wrench(thrust_torque_to_omega(jnp.array([1.0, 0.4, 0.0, 0.0]), P), P)
+    np.testing.assert_allclose(both[1], roll[1], rtol=1e-4)
+    hi = float(jnp.min(P.omega_max / qj.hover_omega(P)) ** 2)  # top rotor thrust / hover
+    assert both[0] == pytest.approx(hi - 0.4, rel=1e-4)  # the collective shifted down
+    # Yaw on top of a big roll command: roll stays, yaw is scaled down (not to zero here).
+    yaw_alone = _wrench(thrust_torque_to_omega(jnp.array([0.0, 0.0, 0.0, 0.9]), P), P)
+    mixed = _wrench(thrust_torque_to_omega(jnp.array([0.0, 0.8, 0.0, 0.9]), P), P)
+    full_roll = _wrench(thrust_torque_to_omega(jnp.array([0.0, 0.8, 0.0, 0.0]), P), P)
+    np.testing.assert_allclose(mixed[1], full_roll[1], rtol=1e-4)
+    assert 0 < mixed[3] < 0.5 * yaw_alone[3]
+    # The per-rotor mapping, by contrast, clips each rotor and loses the torque.
+    G = thrust_torque_basis(P)
+    w = hover.action_to_omega(1.0 + 0.4 * G[:, 1], P)  # full thrust + the roll pattern
+    assert 0 < _wrench(w, P)[1] < 0.5 * both[1]
+    # Roll/pitch larger than the rotors' range: scaled down, direction and sign kept.
+    big = _wrench(thrust_torque_to_omega(jnp.array([0.0, 1.0, 1.0, 0.0]), P), P)
+    assert big[1] > roll[1] and big[2] > 0 and big[1] == pytest.approx(big[2], rel=1e-4)
+
+
+def test_thrust_torque_env_sizes_errors_and_baseline_flight():
+    env = QuadEnv("hover", action_mode="thrust_torque", accel_obs=True)
+    assert env.action_size == 4 and env.observation_size == 18 + 4 + 3
+    hexa = QuadEnv("track", params="firefly_hex", action_mode="thrust_torque")
+    obs, s = hexa.reset(jax.random.PRNGKey(0))
+    assert hexa.action_size == 4 and obs.shape == (hexa.observation_size,) == (18 + 4 + 9,)
+    obs, s, r, *_ = hexa.step(jax.random.PRNGKey(1), s, jnp.zeros(4))
+    assert np.all(np.isfinite(obs)) and np.isfinite(r)
+    with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
+        hexa.step(jax.random.PRNGKey(1), s, jnp.zeros(6))
+    with pytest.raises(ValueError, match="action_mode"):
+        QuadEnv("hover", action_mode="rates")
+    # The dispatchers pick the mapping of the config; the classical controller flies
+    # the thrust + torque env through the inverse mixer as well as the per-rotor one.
+    w = qj.hover_omega(P) * jnp.array([1.05, 0.95, 1.02, 0.98])
+    a = omega_to_command(w, P, env.config)
+    assert a.shape == (4,)
+    np.testing.assert_allclose(command_to_omega(a, P, env.config), w, rtol=1e-5)
+    out = evaluate(env, jax.jit(baseline_action(env)), episodes=48, seed=3)
+    assert out["success"].mean() >= 0.9
