@@ -22,6 +22,9 @@ def test_overrides_parse_yaml_values_and_nest():
     assert cfg["ppo"]["learning_rate"] == 3e-4
     assert cfg["env"]["options"]["pos_range"] == 0.1
     assert check_config(cfg)["ppo"]["learning_rate"] == 3e-4
+    # Brax's enum-valued argument takes its names.
+    cfg = apply_overrides(tiny_config(), ["ppo.learning_rate_schedule=ADAPTIVE_KL"])
+    assert check_config(cfg)["ppo"]["learning_rate_schedule"] == "ADAPTIVE_KL"
     with pytest.raises(ValueError, match="KEY=VALUE"):
         apply_overrides(tiny_config(), ["ppo.learning_rate"])
 
@@ -34,6 +37,10 @@ def test_overrides_parse_yaml_values_and_nest():
         (lambda c: c["ppo"].update(learning_rat=1e-3), "learning_rat"),
         (lambda c: c["ppo"].update(num_envs="many"), r"ppo.num_envs: expected int"),
         (lambda c: c["ppo"].update(learning_rate="fast"), r"ppo.learning_rate: expected float"),
+        (
+            lambda c: c["ppo"].update(learning_rate_schedule="COSINE"),
+            r"ppo.learning_rate_schedule: expected null or one of \['NONE', 'ADAPTIVE_KL'\]",
+        ),
         (lambda c: c["ppo"].pop("num_timesteps"), "ppo.num_timesteps: required"),
         (lambda c: c.update(trainer="rllib"), "trainer: expected one of"),
         (lambda c: c.update(task="loop"), "task: expected one of"),

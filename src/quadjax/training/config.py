@@ -139,6 +139,13 @@ def _brax_ppo_defaults() -> dict[str, Any]:
     return out
 
 
+def _brax_ppo_choices() -> dict[str, list[str]]:
+    """Brax PPO arguments that take one of a few names (enums) instead of a number."""
+    from brax.training.agents.ppo.optimizer import LRSchedule
+
+    return {"learning_rate_schedule": [e.value for e in LRSchedule]}
+
+
 def _sb3_ppo_defaults() -> dict[str, Any]:
     from stable_baselines3 import PPO
 
@@ -220,7 +227,14 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
 
     defaults = _brax_ppo_defaults() if out["trainer"] == "brax" else _sb3_ppo_defaults()
     _check_keys(f"ppo ({out['trainer']})", out["ppo"], defaults)
+    choices = _brax_ppo_choices() if out["trainer"] == "brax" else {}
     for key, value in out["ppo"].items():
+        if key in choices:
+            if value is not None and value not in choices[key]:
+                raise ValueError(
+                    f"ppo.{key}: expected null or one of {choices[key]}, got {value!r}"
+                )
+            continue
         if not _type_ok(value, defaults[key]):
             want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
             raise ValueError(f"ppo.{key}: expected {want}, got {value!r}")
