@@ -73,6 +73,22 @@ def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path):
         train_brax(tiny_config("brax", task="track"), copy, resume=True)
 
 
+def test_stages_continue_the_run_with_their_own_settings(tmp_path):
+    cfg = tiny_config("brax")
+    cfg["stages"] = [{"num_timesteps": 800, "learning_rate": 1e-5, "num_evals": 2}]
+    run = tmp_path / "run"
+    summary = train_brax(cfg, run, show_progress=False)
+    steps = sorted(int(c.name) for c in (run / "checkpoints").iterdir())
+    assert steps[-1] == summary["steps"] >= 800 and steps[-2] >= 400
+    logs = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
+    lr = {d["step"]: d["training/learning_rate"] for d in logs if "training/learning_rate" in d}
+    assert lr[steps[-1]] == pytest.approx(1e-5)  # the stage's own rate
+    assert all(v == pytest.approx(1e-4) for k, v in lr.items() if k < 400)  # Brax's default
+    # A resumed run whose stages are all trained has nothing left to do.
+    again = train_brax(cfg, run, resume=True, show_progress=False)
+    assert again["message"] == "budget already trained"
+
+
 def test_evaluate_run_writes_report_with_baseline(brax_run, tmp_path):
     run, _ = brax_run
     path = tmp_path / "report.json"

@@ -49,6 +49,14 @@ def test_overrides_parse_yaml_values_and_nest():
         (lambda c: c["env"]["options"].update(bogus=1), "unknown options"),
         (lambda c: c["env"].update(params="no_such_drone"), "no_such_drone"),
         (lambda c: c["eval"].update(episodes=0), "eval.episodes"),
+        (lambda c: c.update(stages={"num_timesteps": 900}), "stages: expected a list"),
+        (lambda c: c.update(stages=[{"learning_rate": 1e-4}]), r"stages\[0\].num_timesteps"),
+        (lambda c: c.update(stages=[{"num_timesteps": 300}]), "must exceed.* 400"),
+        (lambda c: c.update(stages=[{"num_timesteps": 900, "lr": 1}]), r"stages\[0\]: unknown"),
+        (
+            lambda c: c.update(stages=[{"num_timesteps": 900, "learning_rate": "low"}]),
+            r"stages\[0\].learning_rate: expected float",
+        ),
     ],
 )
 def test_bad_configs_name_the_problem(edit, match):

@@ -5,7 +5,9 @@ checkpoint at every evaluation (``ppo.num_evals`` of them), the resolved config,
 TensorBoard log and ``progress.jsonl`` into the run folder. ``resume=True`` continues a
 run from its newest checkpoint: weights and observation statistics are restored (Brax
 does not expose its optimiser state, so Adam restarts), and training goes on until the
-config's ``ppo.num_timesteps`` is reached.
+config's ``ppo.num_timesteps`` is reached. A config's ``stages`` continue the run the same
+way with changed PPO settings (e.g. a lower learning rate to settle the policy), each up to
+its own ``num_timesteps``; a resumed run picks up in the stage it stopped in.
 """
 
 from __future__ import annotations
@@ -84,7 +86,12 @@ def train_brax(
     quad_env = make_env(cfg)
     env = brax_env.QuadjaxBraxEnv(cfg["task"], config=quad_env.config, **_vehicle(cfg))
     ppo_kw = dict(cfg["ppo"])
-    total = ppo_kw.pop("num_timesteps")
+    # (end step, PPO settings) per stage: the ppo section, then each of ``stages``.
+    plan = [(ppo_kw.pop("num_timesteps"), {})]
+    for stage in cfg["stages"]:
+        changes = dict(stage)
+        plan.append((changes.pop("num_timesteps"), changes))
+    total = plan[-1][0]
     ppo_kw.setdefault("episode_length", env.episode_length)
     ppo_kw.setdefault("normalize_observations", True)
     if not ppo_kw["normalize_observations"]:
@@ -119,16 +126,23 @@ def train_brax(
     )
     try:
         with _run_compile_cache():
-            brax_ppo.train(
-                environment=env,
-                num_timesteps=remaining,
-                network_factory=factory,
-                seed=cfg["seed"] + done,  # a resumed run does not replay the same randomness
-                progress_fn=on_progress,
-                policy_params_fn=on_params,
-                restore_params=restore,
-                **ppo_kw,
-            )
+            for end, changes in plan:
+                if done >= end:
+                    continue
+                brax_ppo.train(
+                    environment=env,
+                    num_timesteps=end - done,
+                    network_factory=factory,
+                    seed=cfg["seed"] + done,  # a resumed run does not replay the randomness
+                    progress_fn=on_progress,
+                    policy_params_fn=on_params,
+                    restore_params=restore,
+                    **{**ppo_kw, **changes},
+                )
+                # The next stage starts from this one's newest checkpoint.
+                ckpt, last = resume_state(run_dir, cfg, "brax")
+                restore = brax_from_bytes(last, read_file(ckpt, "policy.msgpack"), str(ckpt))
+                done = last["step"]
     finally:
         logger.close()
     return logger.summary("brax", cfg["task"], t_start)

@@ -87,6 +87,7 @@ _DEFAULTS: dict[str, Any] = {
         "init_noise_std": 0.5,
     },
     "ppo": {},
+    "stages": [],
     "eval": {"episodes": 1000, "seed": 12345},
 }
 
@@ -181,6 +182,45 @@ def _check_keys(section: str, data, allowed) -> None:
         raise ValueError(f"{section}: unknown keys {unknown}; allowed: {sorted(allowed)}")
 
 
+def _check_ppo_values(section: str, ppo: dict, defaults: dict, choices: dict) -> None:
+    for key, value in ppo.items():
+        if key in choices:
+            if value is not None and value not in choices[key]:
+                raise ValueError(
+                    f"{section}.{key}: expected null or one of {choices[key]}, got {value!r}"
+                )
+            continue
+        if not _type_ok(value, defaults[key]):
+            want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
+            raise ValueError(f"{section}.{key}: expected {want}, got {value!r}")
+
+
+def _check_stages(cfg: dict, defaults: dict, choices: dict) -> None:
+    """Validate ``stages``: later phases of one run (brax trainer only).
+
+    Each is ``num_timesteps`` (the run's total at its end, increasing) plus the PPO
+    settings it changes, e.g. a lower learning rate.
+    """
+    stages = cfg["stages"]
+    if not isinstance(stages, list):
+        raise ValueError(f"stages: expected a list of mappings, got {stages!r}")
+    if stages and cfg["trainer"] != "brax":
+        raise ValueError("stages: only the brax trainer trains in stages")
+    end = cfg["ppo"]["num_timesteps"]
+    for i, stage in enumerate(stages):
+        name = f"stages[{i}]"
+        _check_keys(name, stage, defaults)
+        if "num_timesteps" not in stage:
+            raise ValueError(f"{name}.num_timesteps: required (the run's total at its end)")
+        _check_ppo_values(name, stage, defaults, choices)
+        if stage["num_timesteps"] <= end:
+            raise ValueError(
+                f"{name}.num_timesteps: must exceed the previous stage's end {end}, "
+                f"got {stage['num_timesteps']!r}"
+            )
+        end = stage["num_timesteps"]
+
+
 def _positive_int(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
@@ -228,16 +268,7 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     defaults = _brax_ppo_defaults() if out["trainer"] == "brax" else _sb3_ppo_defaults()
     _check_keys(f"ppo ({out['trainer']})", out["ppo"], defaults)
     choices = _brax_ppo_choices() if out["trainer"] == "brax" else {}
-    for key, value in out["ppo"].items():
-        if key in choices:
-            if value is not None and value not in choices[key]:
-                raise ValueError(
-                    f"ppo.{key}: expected null or one of {choices[key]}, got {value!r}"
-                )
-            continue
-        if not _type_ok(value, defaults[key]):
-            want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
-            raise ValueError(f"ppo.{key}: expected {want}, got {value!r}")
+    _check_ppo_values("ppo", out["ppo"], defaults, choices)
     if "num_timesteps" not in out["ppo"]:
         raise ValueError("ppo.num_timesteps: required (the training budget in env steps)")
     _positive_int("ppo.num_timesteps", out["ppo"]["num_timesteps"])
@@ -246,6 +277,8 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
             out["ppo"].setdefault(key, defaults[key])
         _positive_int("ppo.num_envs", out["ppo"]["num_envs"])
         _positive_int("ppo.num_checkpoints", out["ppo"]["num_checkpoints"])
+
+    _check_stages(out, defaults, choices)
 
     _positive_int("eval.episodes", out["eval"]["episodes"])
     if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):
