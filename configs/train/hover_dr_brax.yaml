@@ -2,7 +2,9 @@
 # motor_tau; 30 % of episodes at the corners of that box), the position-error integral and
 # the accelerometer in the observation (integral action, and the thrust per unit mass the
 # rotors really give), and a tilt cost that keeps the policy upright when the thrust margin
-# is small. README "Training" has the figures per vehicle and what each ingredient does.
+# is small; 45 M steps at learning rate 3e-3, then 20 M at 5e-4 (settling the policy raised
+# every vehicle's success). README "Training" has the figures per vehicle and what each
+# ingredient does.
 # python train/ppo_brax.py --config configs/train/hover_dr_brax.yaml --out runs/hover_dr_brax
 trainer: brax
 task: hover
@@ -33,6 +35,10 @@ ppo:                          # brax.training.agents.ppo.train arguments
   discounting: 0.99
   normalize_observations: true
   num_evals: 10               # evaluations (the first at step 0); a checkpoint after each later one
+stages:                       # then settle the policy at a lower learning rate
+  - num_timesteps: 65000000   # the run's total at the end of this stage
+    learning_rate: 0.0005
+    num_evals: 5
 eval:
   episodes: 1000
   seed: 12345
