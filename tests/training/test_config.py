@@ -52,6 +52,10 @@ def test_overrides_parse_yaml_values_and_nest():
         (lambda c: c.update(stages={"num_timesteps": 900}), "stages: expected a list"),
         (lambda c: c.update(stages=[{"learning_rate": 1e-4}]), r"stages\[0\].num_timesteps"),
         (lambda c: c.update(stages=[{"num_timesteps": 300}]), "must exceed.* 400"),
+        (
+            lambda c: c.update(stages=[{"num_timesteps": 900, "normalize_observations": False}]),
+            r"stages\[0\].normalize_observations",
+        ),
         (lambda c: c.update(stages=[{"num_timesteps": 900, "lr": 1}]), r"stages\[0\]: unknown"),
         (
             lambda c: c.update(stages=[{"num_timesteps": 900, "learning_rate": "low"}]),

@@ -213,6 +213,10 @@ def _check_stages(cfg: dict, defaults: dict, choices: dict) -> None:
         if "num_timesteps" not in stage:
             raise ValueError(f"{name}.num_timesteps: required (the run's total at its end)")
         _check_ppo_values(name, stage, defaults, choices)
+        if stage.get("normalize_observations") is False:
+            raise ValueError(
+                f"{name}.normalize_observations: quadjax policies are saved normalised"
+            )
         if stage["num_timesteps"] <= end:
             raise ValueError(
                 f"{name}.num_timesteps: must exceed the previous stage's end {end}, "
