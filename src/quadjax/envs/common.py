@@ -151,11 +151,12 @@ def thrust_torque_to_omega(action, params: QuadParams, thrust_range: float = 1.0
 
     Rotor i gets thrust ``(1 + thrust_range d_i) x`` its hover share with ``d = a_T +
     P a_tau`` (:func:`thrust_torque_basis`): a = 0 hovers, a_T = 1 alone doubles the
-    thrust at ``thrust_range`` 1, a_x = 1 alone takes the rotors from zero to twice hover
-    thrust. When rotors would saturate (thrust range or motor limits of the vehicle), the
-    mixer gives up, in this order: yaw torque (scaled down), collective thrust (shifted
-    up or down), and only then roll/pitch torque (scaled down), as flight controllers'
-    mixers do: a saturated drone keeps the authority to right itself.
+    thrust at ``thrust_range`` 1, a_x = 1 alone spreads the rotors over their whole range
+    (zero to twice hover thrust, or the motor limit if lower). When rotors would
+    saturate (thrust range or motor limits of the vehicle), the mixer gives up, in this
+    order: yaw torque (scaled down), collective thrust (shifted up or down), and only
+    then roll/pitch torque (scaled down), as flight controllers' mixers do: a saturated
+    drone keeps the authority to right itself.
     """
     dtype = params.mass.dtype
     a = sanitize_action(action, dtype)
