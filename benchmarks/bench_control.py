@@ -39,7 +39,12 @@ def track_episodes(episodes, policy_run=None, seed=12345):
     others at the env's 100 Hz. RMSE after the first second, over non-crashed episodes."""
     from quadjax.controllers import make_mpc
     from quadjax.envs.core import QuadEnv
-    from quadjax.training.evaluation import baseline_action, evaluate, summarize
+    from quadjax.training.evaluation import (
+        baseline_action,
+        evaluate,
+        evaluation_starts,
+        summarize,
+    )
 
     policy = None
     if policy_run:
@@ -50,8 +55,7 @@ def track_episodes(episodes, policy_run=None, seed=12345):
     else:
         env = QuadEnv("track")
     p = env.params
-    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    states = jax.vmap(lambda k: env.reset(jax.random.split(k)[0])[1])(keys)
+    states = evaluation_starts(env, episodes, seed)
     H, dt = 25, 0.02
     steps = int(round(env.config.episode_seconds / dt))
     ts = jnp.arange(steps + H + 1) * dt

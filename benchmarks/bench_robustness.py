@@ -51,10 +51,9 @@ def mpc_told_physics(env, episodes: int, seed: int, iters: int = 5) -> dict:
     import numpy as np
 
     from quadjax.controllers import make_mpc, reference_states
-    from quadjax.training.evaluation import HOVER_SUCCESS
+    from quadjax.training.evaluation import HOVER_SUCCESS, evaluation_starts
 
-    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    states = jax.vmap(lambda k: env.reset(jax.random.split(k)[0])[1])(keys)
+    states = evaluation_starts(env, episodes, seed)
     true = jax.tree.map(lambda a: a[0], states.params)  # one fixed vehicle
     H, dt = 25, 0.02
     steps = int(round(env.config.episode_seconds / dt))

@@ -1,5 +1,6 @@
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from quadjax.envs.core import QuadEnv
@@ -67,3 +68,14 @@ def test_baseline_that_knows_the_physics_holds_an_off_nominal_vehicle():
     told = summarize(evaluate(env, oracle, episodes=8, seed=0), "hover")
     assert blind["success_rate"] == 0.0 and blind["final_pos_error_m"] > 0.05  # sags
     assert told["success_rate"] == 1.0 and told["final_pos_error_m"] < 1e-3
+
+
+def test_evaluation_starts_are_the_states_evaluate_flies():
+    from quadjax.training.evaluation import evaluation_starts
+
+    env = QuadEnv("hover", randomization="default", episode_seconds=0.05)
+    starts = evaluation_starts(env, episodes=5, seed=3)
+    out = evaluate(env, lambda o, s: jnp.zeros(4), episodes=5, seed=3, keep=5)
+    # the same draws; jit fuses the quaternion arithmetic differently (last-digit rounding)
+    np.testing.assert_allclose(np.asarray(starts.x), out["traj"][:, 0], rtol=1e-5, atol=1e-6)
+    assert len(set(np.asarray(starts.params.mass).tolist())) == 5  # physics per episode

@@ -94,12 +94,8 @@ def train_brax(
     total = plan[-1][0]
     ppo_kw.setdefault("episode_length", env.episode_length)
     ppo_kw.setdefault("normalize_observations", True)
-    for i, (_, changes) in enumerate(plan):
-        if not changes.get("normalize_observations", ppo_kw["normalize_observations"]):
-            where = "ppo" if i == 0 else f"stages[{i - 1}]"
-            raise ValueError(
-                f"{where}.normalize_observations: quadjax policies are saved normalised"
-            )
+    if not ppo_kw["normalize_observations"]:  # (stages: refused by check_config)
+        raise ValueError("ppo.normalize_observations: quadjax policies are saved normalised")
     remaining = total - done
     meta = {
         "trainer": "brax",

@@ -75,6 +75,22 @@ def baseline_action(env, knows_physics: bool = False):
     return act
 
 
+def _episode_keys(key):
+    """(reset key, rollout key) of one evaluation episode."""
+    return jax.random.split(key)
+
+
+def evaluation_starts(env, episodes: int, seed: int):
+    """The episode states at step 0 that ``evaluate(env, ..., episodes, seed)`` flies.
+
+    A batched :class:`~quadjax.envs.EnvState` (leading axis ``episodes``): initial drone
+    states, physics and references, for flying another controller (e.g. MPC) from the
+    very same starts.
+    """
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    return jax.vmap(lambda k: env.reset(_episode_keys(k)[0])[1])(keys)
+
+
 def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any]:
     """Fly ``episodes`` episodes of ``env`` with ``act(obs, state) -> action``.
 
@@ -99,7 +115,7 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
     skip = min(int(round(1.0 / dt)), T - 1)
 
     def one(key):
-        k_reset, k_run = jax.random.split(key)
+        k_reset, k_run = _episode_keys(key)
         obs, s = env.reset(k_reset)
 
         def body(carry, k):
