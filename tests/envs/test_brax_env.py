@@ -45,6 +45,33 @@ def test_training_wrappers_autoreset_draws_new_states():
     )
 
 
+def test_privileged_observation_adds_the_physics_for_the_critic():
+    plain = envs.get_environment("quadjax_hover", randomization="corners")
+    env = envs.get_environment("quadjax_hover", randomization="corners", privileged_obs=True)
+    assert env.observation_size == {"state": (22,), "privileged_state": (22 + env.num_factors,)}
+    keys = jax.random.split(jax.random.PRNGKey(0), 32)
+    s, s0 = jax.vmap(env.reset)(keys), jax.vmap(plain.reset)(keys)
+    np.testing.assert_array_equal(s.obs["state"], s0.obs)  # the policy sees the same
+    priv = s.obs["privileged_state"]
+    assert priv.shape == (32, 22 + env.num_factors)
+    np.testing.assert_array_equal(priv[:, :22], s0.obs)
+    mass = s.pipeline_state.params.mass / env.quad_env.params.mass
+    np.testing.assert_allclose(priv[:, 22], mass - 1.0, atol=1e-6)  # first factor: mass
+    assert np.ptp(np.asarray(priv[:, 22:]), axis=0).max() > 0.3  # it differs per episode
+    # Through Brax's training wrappers: steps and auto-resets keep the dict, fresh physics.
+    wrapped = brax_training.wrap(env, episode_length=2)
+    w = jax.jit(wrapped.reset)(keys)
+    step = jax.jit(wrapped.step)
+    for _ in range(2):
+        w = step(w, jnp.zeros((32, 4)))
+    assert set(w.obs) == {"state", "privileged_state"}
+    np.testing.assert_array_equal(w.obs["privileged_state"][:, :22], w.obs["state"])
+    mass = w.pipeline_state.params.mass / env.quad_env.params.mass
+    np.testing.assert_allclose(w.obs["privileged_state"][:, 22], mass - 1.0, atol=1e-6)
+    with pytest.raises(ValueError, match="privileged_obs: must be True or False"):
+        envs.get_environment("quadjax_hover", privileged_obs="yes")
+
+
 def test_ppo_train_smoke():
     env = envs.get_environment("quadjax_hover")
     make_net = lambda *a, **k: ppo_networks.make_ppo_networks(  # noqa: E731

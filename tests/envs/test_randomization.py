@@ -5,6 +5,7 @@ import pytest
 
 from quadjax.dynamics import hover_omega
 from quadjax.envs import QuadEnv, Randomization, load_randomization, sample_params
+from quadjax.envs.randomization import drawn_factors
 from quadjax.params import load_params
 
 
@@ -101,3 +102,21 @@ def test_bad_randomisation_files(tmp_path):
     (tmp_path / "r.yaml").write_text("mass: [0.9, 1.1]\nk_thrust: [2, 1]\n")
     with pytest.raises(ValueError, match="k_thrust.*r.yaml"):
         load_randomization(tmp_path / "r.yaml")
+
+
+def test_drawn_factors_recover_the_sampled_factors():
+    base = load_params("crazyflie_x")
+    rand = load_randomization("corners")
+    ps = jax.vmap(lambda k: sample_params(k, base, rand))(
+        jax.random.split(jax.random.PRNGKey(2), 64)
+    )
+    f = np.asarray(jax.vmap(lambda p: drawn_factors(p, base))(ps))
+    np.testing.assert_allclose(f[:, 0], np.asarray(ps.mass / base.mass), rtol=1e-6)
+    assert f.shape[1] == drawn_factors(base, base).shape[0]
+    # Randomised entries lie in [0.8, 1.2] and vary; the nominal vehicle gives ones.
+    assert f.min() >= 0.8 - 1e-6 and f.max() <= 1.2 + 1e-6 and f.std(axis=0).max() > 0.1
+    np.testing.assert_array_equal(np.asarray(drawn_factors(base, base)), 1.0)
+    heavy = base.replace(mass=1.2 * base.mass, k_thrust=0.8 * base.k_thrust)
+    g = np.asarray(drawn_factors(heavy, base))
+    assert sorted(np.round(g, 6).tolist()).count(1.0) == len(g) - 2
+    assert {round(float(v), 6) for v in g if abs(v - 1) > 1e-6} == {1.2, 0.8}

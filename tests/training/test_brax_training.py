@@ -11,7 +11,8 @@ pytest.importorskip("brax")
 
 from quadjax.training import CheckpointError, load_policy  # noqa: E402
 from quadjax.training.brax_ppo import train_brax  # noqa: E402
-from quadjax.training.checkpoint import latest_checkpoint  # noqa: E402
+from quadjax.training.checkpoint import latest_checkpoint, read_file, read_meta  # noqa: E402
+from quadjax.training.policy import brax_from_bytes  # noqa: E402
 from quadjax.training.report import evaluate_run  # noqa: E402
 
 
@@ -87,6 +88,33 @@ def test_stages_continue_the_run_with_their_own_settings(tmp_path):
     # A resumed run whose stages are all trained has nothing left to do.
     again = train_brax(cfg, run, resume=True, show_progress=False)
     assert again["message"] == "budget already trained"
+
+
+def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_path):
+    cfg = tiny_config("brax")
+    cfg["env"]["randomization"] = "corners"
+    cfg["network"]["value_obs"] = "privileged"
+    run = tmp_path / "run"
+    train_brax(cfg, run, show_progress=False)
+    policy = load_policy(run)
+    env = policy.make_env()
+    n = env.observation_size
+    assert policy.meta["obs_size"] == n and policy.meta["value_obs_size"] > n
+    obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 5))
+    act = policy(obs)  # a plain observation: the physics are the critic's only
+    assert act.shape == (5, 4) and np.all(np.abs(np.asarray(act)) <= 1)
+    # The saved critic reads the longer observation; a resumed run restores it.
+    ckpt = latest_checkpoint(run)
+    norm, pol, value = brax_from_bytes(read_meta(ckpt), read_file(ckpt, "policy.msgpack"))
+    assert norm.mean["privileged_state"].shape == (policy.meta["value_obs_size"],)
+    # The critic's first layer reads the privileged observation, the policy's the plain one.
+    assert value["params"]["hidden_0"]["kernel"].shape[0] == policy.meta["value_obs_size"]
+    assert pol["params"]["hidden_0"]["kernel"].shape[0] == n
+    cfg["ppo"]["num_timesteps"] = 800
+    assert train_brax(cfg, run, resume=True, show_progress=False)["steps"] >= 800
+    cfg["network"]["value_obs"] = "observation"
+    with pytest.raises(ValueError, match="network"):
+        train_brax(cfg, run, resume=True, show_progress=False)
 
 
 def test_evaluate_run_writes_report_with_baseline(brax_run, tmp_path):

@@ -46,6 +46,7 @@ def test_overrides_parse_yaml_values_and_nest():
         (lambda c: c.update(task="loop"), "task: expected one of"),
         (lambda c: c["network"].update(activation="gelu"), "network.activation"),
         (lambda c: c["network"].update(policy_hidden=[0]), "network.policy_hidden"),
+        (lambda c: c["network"].update(value_obs="state"), "network.value_obs: expected one"),
         (lambda c: c["env"]["options"].update(bogus=1), "unknown options"),
         (lambda c: c["env"].update(params="no_such_drone"), "no_such_drone"),
         (lambda c: c["eval"].update(episodes=0), "eval.episodes"),
@@ -75,6 +76,10 @@ def test_sb3_keys_are_checked_against_sb3():
     check_config(cfg)
     cfg["ppo"]["unroll_length"] = 10  # a Brax key
     with pytest.raises(ValueError, match="unroll_length"):
+        check_config(cfg)
+    cfg = tiny_config("sb3")
+    cfg["network"]["value_obs"] = "privileged"  # the asymmetric critic is Brax's
+    with pytest.raises(ValueError, match="network.value_obs: 'privileged'.*Brax-only"):
         check_config(cfg)
 
 

@@ -15,6 +15,12 @@ when an episode ends, so every ``step`` here refreshes those two entries with a 
 random initial state and newly sampled physics. Auto-resets therefore draw fresh
 episodes, not a cached first state. Time limits come from ``ppo.train(episode_length=...)``
 (Brax's ``EpisodeWrapper`` sets ``info['truncation']``); ``done`` here means termination.
+
+With ``privileged_obs=True`` the observation is a dict: ``"state"``, what the policy sees,
+and ``"privileged_state"``, the same followed by the factors the episode's physics were
+drawn with (:func:`~quadjax.envs.randomization.drawn_factors`), for an asymmetric
+actor-critic (``make_ppo_networks(..., value_obs_key="privileged_state")``): the critic,
+needed only in training, knows the vehicle; the policy still flies from the observation.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from brax.envs import register_environment
 from brax.envs.base import Env, State
 
 from quadjax.envs.core import QuadEnv
+from quadjax.envs.randomization import drawn_factors
 
 __all__ = ["QuadjaxBraxEnv", "HoverBraxEnv", "TrackBraxEnv"]
 
@@ -34,16 +41,34 @@ class QuadjaxBraxEnv(Env):
 
     ``pipeline_state`` is the quadjax :class:`~quadjax.envs.EnvState` (drone state, its
     physics, task reference), so domain-randomised parameters live in the env state.
-    Keyword arguments go to :class:`~quadjax.envs.QuadEnv`.
+    Keyword arguments go to :class:`~quadjax.envs.QuadEnv`; ``privileged_obs`` adds the
+    critic's observation (module docstring).
     """
 
-    def __init__(self, task: str = "hover", **kwargs):
+    def __init__(self, task: str = "hover", privileged_obs: bool = False, **kwargs):
+        if not isinstance(privileged_obs, bool):
+            raise ValueError(f"privileged_obs: must be True or False, got {privileged_obs!r}")
         self.quad_env = QuadEnv(task, **kwargs)
+        self.privileged_obs = privileged_obs
 
     @property
-    def observation_size(self) -> int:
-        """Length of the observation vector."""
-        return self.quad_env.observation_size
+    def observation_size(self):
+        """Length of the observation vector; with ``privileged_obs``, the shape per key."""
+        n = self.quad_env.observation_size
+        if not self.privileged_obs:
+            return n
+        return {"state": (n,), "privileged_state": (n + self.num_factors,)}
+
+    @property
+    def num_factors(self) -> int:
+        """Length of the physics factors in the privileged observation."""
+        return drawn_factors(self.quad_env.params, self.quad_env.params).shape[0]
+
+    def _obs(self, obs, s):
+        if not self.privileged_obs:
+            return obs
+        factors = drawn_factors(s.params, self.quad_env.params).astype(obs.dtype)
+        return {"state": obs, "privileged_state": jnp.concatenate([obs, factors - 1.0])}
 
     @property
     def action_size(self) -> int:
@@ -68,7 +93,7 @@ class QuadjaxBraxEnv(Env):
         metrics = {"pos_error": jnp.linalg.norm(s.x[0:3] - _ref_position(s, self.quad_env))}
         return State(
             pipeline_state=s,
-            obs=obs,
+            obs=self._obs(obs, s),
             reward=zero,
             done=zero,
             metrics=metrics,
@@ -88,11 +113,11 @@ class QuadjaxBraxEnv(Env):
         )
         if refresh:
             obs0, fresh = self.quad_env.reset(k_reset)
-            info["first_obs"] = obs0
+            info["first_obs"] = self._obs(obs0, fresh)
             info["first_pipeline_state"] = fresh
         return state.replace(
             pipeline_state=s,
-            obs=obs,
+            obs=self._obs(obs, s),
             reward=reward.astype(obs.dtype),
             done=terminated.astype(obs.dtype),
             metrics={**state.metrics, **metrics},  # keep keys wrappers added (e.g. reward)

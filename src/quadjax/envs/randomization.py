@@ -22,7 +22,13 @@ import jax.numpy as jnp
 
 from quadjax.params import QuadParams
 
-__all__ = ["RANDOMIZABLE", "Randomization", "load_randomization", "sample_params"]
+__all__ = [
+    "RANDOMIZABLE",
+    "Randomization",
+    "drawn_factors",
+    "load_randomization",
+    "sample_params",
+]
 
 RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "motor_tau", "rotor_inertia")
 
@@ -107,3 +113,20 @@ def sample_params(key, base: QuadParams, randomization: Randomization | None) ->
             factor = jnp.where(at_edge, end, factor)
         changes[name] = value * factor
     return base.replace(**changes)
+
+
+def drawn_factors(params: QuadParams, base: QuadParams):
+    """The factors ``params / base`` of every randomisable entry, flattened (dimensionless).
+
+    The inverse of :func:`sample_params` (1 where nothing was drawn, and for entries that
+    are zero in ``base``, such as off-diagonal inertia): the vehicle's physics as numbers a
+    network can read. Its length depends only on the preset's array shapes.
+    """
+    out = []
+    for name in RANDOMIZABLE:
+        nominal = jnp.asarray(getattr(base, name))
+        value = jnp.asarray(getattr(params, name))
+        nonzero = nominal != 0
+        ratio = jnp.where(nonzero, value / jnp.where(nonzero, nominal, 1), 1)
+        out.append(jnp.reshape(ratio, (-1,)))
+    return jnp.concatenate(out)

@@ -84,7 +84,10 @@ def train_brax(
     save_config(cfg, run_dir / "config.yaml")
 
     quad_env = make_env(cfg)
-    env = brax_env.QuadjaxBraxEnv(cfg["task"], config=quad_env.config, **_vehicle(cfg))
+    privileged = cfg["network"]["value_obs"] == "privileged"
+    env = brax_env.QuadjaxBraxEnv(
+        cfg["task"], config=quad_env.config, privileged_obs=privileged, **_vehicle(cfg)
+    )
     ppo_kw = dict(cfg["ppo"])
     # (end step, PPO settings) per stage: the ppo section, then each of ``stages``.
     plan = [(ppo_kw.pop("num_timesteps"), {})]
@@ -100,11 +103,13 @@ def train_brax(
     meta = {
         "trainer": "brax",
         "task": cfg["task"],
-        "obs_size": env.observation_size,
+        "obs_size": quad_env.observation_size,  # the policy's; the critic's below
         "action_size": env.action_size,
         "network": cfg["network"],
         "config": cfg,
     }
+    if privileged:
+        meta["value_obs_size"] = env.observation_size["privileged_state"][0]
     if remaining <= 0:
         return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
 
@@ -184,6 +189,7 @@ def _vehicle(cfg):
 
 def _factory(obs_size, action_size, preprocess_observations_fn, network, builder):
     # Brax calls network_factory(obs_shape, action_size, preprocess_observations_fn=...);
-    # the obs shape arrives as a tuple, quadjax's builder always normalises.
+    # the obs shape arrives as a tuple (a dict of them for the privileged critic),
+    # quadjax's builder always normalises.
     size = obs_size[0] if isinstance(obs_size, tuple) else obs_size
     return builder(size, action_size, network)

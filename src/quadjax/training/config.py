@@ -15,6 +15,7 @@ A config has these sections (``configs/train/*.yaml``)::
       value_hidden: [64, 64]
       activation: tanh       # tanh | relu | silu | elu
       init_noise_std: 0.5    # initial action noise (std of the Gaussian)
+      value_obs: observation # or privileged: the critic also reads the episode's physics
     ppo: {...}               # the trainer's own PPO arguments, by their own names
     eval:
       episodes: 1000         # evaluation episodes (train/evaluate.py's default)
@@ -74,6 +75,9 @@ __all__ = [
 
 TRAINERS = ("brax", "sb3")
 ACTIVATIONS = ("tanh", "relu", "silu", "elu")
+VALUE_OBS = ("observation", "privileged")
+"""What the value network reads: the policy's observation, or that plus the episode's
+physics factors (an asymmetric actor-critic; Brax only)."""
 
 _DEFAULTS: dict[str, Any] = {
     "trainer": None,
@@ -85,6 +89,7 @@ _DEFAULTS: dict[str, Any] = {
         "value_hidden": [64, 64],
         "activation": "tanh",
         "init_noise_std": 0.5,
+        "value_obs": "observation",
     },
     "ppo": {},
     "stages": [],
@@ -268,6 +273,12 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     std = net["init_noise_std"]
     if isinstance(std, bool) or not isinstance(std, int | float) or not std > 0:
         raise ValueError(f"network.init_noise_std: expected a number > 0, got {std!r}")
+    if net["value_obs"] not in VALUE_OBS:
+        raise ValueError(
+            f"network.value_obs: expected one of {list(VALUE_OBS)}, got {net['value_obs']!r}"
+        )
+    if net["value_obs"] == "privileged" and out["trainer"] != "brax":
+        raise ValueError("network.value_obs: 'privileged' (the asymmetric critic) is Brax-only")
 
     defaults = _brax_ppo_defaults() if out["trainer"] == "brax" else _sb3_ppo_defaults()
     _check_keys(f"ppo ({out['trainer']})", out["ppo"], defaults)

@@ -75,11 +75,17 @@ class Policy:
         return make_env(cfg)
 
 
-def brax_networks(obs_size: int, action_size: int, network: dict):
-    """Brax PPO networks (observation normalisation on) for a config's ``network`` section."""
+def brax_networks(obs_size, action_size: int, network: dict):
+    """Brax PPO networks (observation normalisation on) for a config's ``network`` section.
+
+    ``obs_size`` is the observation length, or with ``network.value_obs: privileged`` the
+    shapes ``{"state": (n,), "privileged_state": (m,)}``: the value network then reads the
+    privileged entry, the policy the state (an asymmetric actor-critic).
+    """
     from brax.training.acme import running_statistics
     from brax.training.agents.ppo import networks as ppo_networks
 
+    keys = {"value_obs_key": "privileged_state"} if _privileged(network) else {}
     return ppo_networks.make_ppo_networks(
         obs_size,
         action_size,
@@ -88,15 +94,34 @@ def brax_networks(obs_size: int, action_size: int, network: dict):
         value_hidden_layer_sizes=tuple(network["value_hidden"]),
         activation=_ACT[network["activation"]],
         init_noise_std=float(network["init_noise_std"]),
+        **keys,
     )
+
+
+def _privileged(network: dict) -> bool:
+    # Checkpoints written before the option have no key: the plain critic.
+    return network.get("value_obs", "observation") == "privileged"
+
+
+def _brax_obs_size(meta: dict):
+    """The observation length a Brax checkpoint's networks read, or their shapes per key."""
+    n = meta["obs_size"]
+    if not _privileged(meta["network"]):
+        return n
+    return {"state": (n,), "privileged_state": (meta["value_obs_size"],)}
 
 
 def _brax_template(meta: dict):
     from brax.training.acme import running_statistics, specs
 
-    nets = brax_networks(meta["obs_size"], meta["action_size"], meta["network"])
+    size = _brax_obs_size(meta)
+    nets = brax_networks(size, meta["action_size"], meta["network"])
     key_p, key_v = jax.random.split(jax.random.PRNGKey(0))
-    norm = running_statistics.init_state(specs.Array((meta["obs_size"],), jnp.float32))
+    if isinstance(size, dict):
+        spec = {k: specs.Array(shape, jnp.float32) for k, shape in size.items()}
+    else:
+        spec = specs.Array((size,), jnp.float32)
+    norm = running_statistics.init_state(spec)
     return nets, (norm, nets.policy_network.init(key_p), nets.value_network.init(key_v))
 
 
@@ -130,8 +155,11 @@ def _brax_policy(meta: dict, data: bytes, where: str):
     inner = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
     key = jax.random.PRNGKey(0)  # unused by the deterministic policy
 
+    privileged = _privileged(meta["network"])
+
     def fn(obs):
-        return inner(jnp.asarray(obs, jnp.float32), key)[0]
+        obs = jnp.asarray(obs, jnp.float32)
+        return inner({"state": obs} if privileged else obs, key)[0]
 
     return fn
 
