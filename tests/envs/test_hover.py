@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -5,7 +7,8 @@ import pytest
 
 import quadjax as qj
 from quadjax.controllers import geometric_control
-from quadjax.envs import QuadEnv, hover
+from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
+from quadjax.envs.common import action_hover, estimate_hover_scale
 from quadjax.rotations import quat_from_axis_angle, quat_to_rotmat
 
 P = qj.load_params("crazyflie_x")
@@ -158,6 +161,42 @@ def test_integral_and_accelerometer_observations():
     np.testing.assert_allclose(obs[22], 0.05, rtol=1e-6)
 
 
+def test_hover_estimator_recentres_action_zero_on_the_true_hover_thrust():
+    """hover_estimator_tau: the accelerometer's estimate converges to (m / m0) / (k / k0)."""
+    corner = {"mass": [1.2, 1.2], "k_thrust": [0.8, 0.8]}  # hover needs 1.5x nominal thrust
+    env = QuadEnv("hover", randomization=corner, p_at_target=1.0, hover_estimator_tau=0.1)
+    step = jax.jit(env.step)
+    obs, s = env.reset(jax.random.PRNGKey(0))
+    assert float(s.hover_scale) == 1.0  # it starts from the nominal vehicle
+    vz = []
+    for i in range(200):  # 2 s of action 0: 20 time constants
+        obs, s, *_ = step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+        vz.append(float(s.x[9]))
+    assert float(s.hover_scale) == pytest.approx(1.5, rel=1e-3)
+    # Action 0 now holds the heavy, weak vehicle's weight: the fall that began while the
+    # estimate converged no longer speeds up, and the accelerometer reads g.
+    assert vz[100] < -0.05 and abs(vz[-1] - vz[-11]) < 1e-3 * abs(vz[100])
+    np.testing.assert_allclose(qj.specific_force(s.x, s.last_omega, s.params)[2], 9.81, rtol=1e-3)
+    # One update with gain 1 (tau = control_dt) lands on the estimate from any attitude and
+    # at full throttle: the prediction uses the clipped command the rotors really get.
+    one = dataclasses.replace(env.config, hover_estimator_tau=env.config.control_dt)
+    tilted = quat_from_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(70.0))
+    full = jnp.full(4, float(env.params.omega_max))
+    s1 = s._replace(x=s.x.at[3:7].set(tilted), last_omega=full, hover_scale=jnp.float32(1.0))
+    assert float(estimate_hover_scale(s1, one)) == pytest.approx(1.5, rel=1e-5)
+    # Off (the default), the mapping stays on the nominal hover and the drone sinks.
+    plain = QuadEnv("hover", randomization=corner, p_at_target=1.0)
+    obs, s = plain.reset(jax.random.PRNGKey(0))
+    for i in range(50):
+        obs, s, *_ = jax.jit(plain.step)(jax.random.PRNGKey(i), s, jnp.zeros(4))
+    assert float(s.hover_scale) == 1.0 and float(s.x[9]) < -0.5
+    # The classical baseline commands the same rotor speeds through the moving mapping.
+    w = qj.hover_omega(P) * jnp.array([1.05, 0.95, 1.02, 0.98])
+    s2 = s._replace(hover_scale=jnp.float32(1.3))
+    a = omega_to_command(w, P, env.config, action_hover(s2))
+    np.testing.assert_allclose(command_to_omega(a, P, env.config, action_hover(s2)), w, rtol=1e-5)
+
+
 def test_tilt_cost_is_one_minus_cos_tilt():
     tilted = quat_from_axis_angle(jnp.array([1.0, 0.0, 0.0]), jnp.deg2rad(60.0))
     rewards = {}
@@ -175,6 +214,8 @@ def test_tilt_cost_is_one_minus_cos_tilt():
     "kw,field",
     [
         ({"w_tilt": -1.0}, "w_tilt"),
+        ({"hover_estimator_tau": 0.005}, "hover_estimator_tau: expected 0 .off. or >= control"),
+        ({"hover_estimator_tau": -1.0}, "hover_estimator_tau"),
         ({"accel_obs": 1}, "accel_obs"),
         ({"integral_obs": "yes"}, "integral_obs"),
         ({"control_dt": 0.0}, "control_dt"),

@@ -17,6 +17,8 @@ __all__ = [
     "TaskConfig",
     "new_episode",
     "apply_action",
+    "action_hover",
+    "estimate_hover_scale",
     "integrate_error",
     "finish_step",
     "ACTION_MODES",
@@ -59,12 +61,20 @@ class EnvState(NamedTuple):
     """Time integral of the position error since the episode start (3, world, m s),
     clipped to +-``integral_limit``; observed when the task's ``integral_obs`` is on, so a
     memoryless policy can cancel steady offsets (integral action)."""
+    hover_scale: jax.Array
+    """Online estimate of the hover thrust over the nominal vehicle's (dimensionless, 1 at
+    the start); with the task's ``hover_estimator_tau`` the action mapping is centred on
+    it (:func:`action_hover`), else it stays 1."""
+    last_omega: jax.Array
+    """Rotor speed commands (n,) of the previous control period, rad/s (the hover
+    command at the start): what the accelerometer reading is taken under."""
 
 
 def new_episode(
     x, params: QuadParams, ref, nominal: QuadParams | None = None, config=None
 ) -> EnvState:
     """Episode state at step 0: no previous action, action mapping on ``nominal``."""
+    u_hover = hover_omega(params if nominal is None else nominal)
     n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
     return EnvState(
         x=x,
@@ -72,9 +82,42 @@ def new_episode(
         last_action=jnp.zeros(n_act, dtype=x.dtype),
         t=jnp.zeros((), jnp.int32),
         ref=ref,
-        u_hover=hover_omega(params if nominal is None else nominal),
+        u_hover=u_hover,
         err_int=jnp.zeros(3, dtype=x.dtype),
+        hover_scale=jnp.ones((), dtype=x.dtype),
+        last_omega=u_hover,
     )
+
+
+def action_hover(state: EnvState):
+    """Rotor speeds (n,) that action 0 commands now: nominal hover x sqrt(hover estimate)."""
+    return state.u_hover * jnp.sqrt(state.hover_scale)
+
+
+_HOVER_SCALE_LIMITS = (0.5, 2.0)
+"""Clip of the hover-thrust estimate, in nominal hover thrusts."""
+
+
+def estimate_hover_scale(state: EnvState, config) -> jax.Array:
+    """One update of the hover-thrust estimate from the accelerometer (cf. PX4's).
+
+    The body-z specific force under the last rotor command, over what the nominal vehicle
+    would give under it (``g * mean((omega / u_hover)^2)``, as ``u_hover`` hovers the
+    nominal vehicle), is the true thrust per unit mass relative to nominal, rho, whatever
+    the attitude; hover then needs ``1 / rho`` times the nominal thrust. A first-order
+    filter with time constant ``config.hover_estimator_tau`` follows it; readings under
+    less than a third of the nominal hover thrust (rotors near idle) are skipped.
+    """
+    p = state.params
+    w = state.last_omega
+    f_z = specific_force(state.x, w, p)[2]
+    predicted = p.gravity * jnp.mean((w / state.u_hover) ** 2)
+    valid = (predicted > p.gravity / 3.0) & (f_z > 0.0)
+    target = predicted / jnp.where(valid, f_z, 1.0)
+    target = jnp.clip(jnp.nan_to_num(target, nan=1.0), *_HOVER_SCALE_LIMITS)
+    gain = config.control_dt / config.hover_estimator_tau
+    new = state.hover_scale + jnp.where(valid, gain * (target - state.hover_scale), 0.0)
+    return new.astype(state.hover_scale.dtype)
 
 
 def integrate_error(state: EnvState, err, config: TaskConfig) -> EnvState:
@@ -206,8 +249,7 @@ def extra_observation(state: EnvState, config) -> list:
     """The optional tail of every task's observation: error integral, accelerometer."""
     parts = [state.err_int] if config.integral_obs else []
     if config.accel_obs:
-        u = command_to_omega(state.last_action, state.params, config, state.u_hover)
-        parts.append(specific_force(state.x, u, state.params))
+        parts.append(specific_force(state.x, state.last_omega, state.params))
     return parts
 
 
@@ -288,6 +330,11 @@ class TaskConfig:
     under the last action's rotor command) to the observation: with the last action it
     shows the thrust per unit mass the rotors actually give, so a policy can tell from
     its first step that the vehicle is heavier or weaker than nominal."""
+    hover_estimator_tau: float = 0.0
+    """Time constant (s) of an online hover-thrust estimate from the accelerometer
+    (:func:`estimate_hover_scale`) that re-centres the action mapping, so action 0
+    hovers a heavier or weaker vehicle too; 0 keeps it on the nominal vehicle's hover.
+    At least ``control_dt``."""
     w_pos: float = 2.0
     """Reward weight of the position error norm, 1/m."""
     w_vel: float = 0.2
@@ -323,6 +370,12 @@ class TaskConfig:
             check_number(name, getattr(self, name), low=0.0)
         check_number("pos_fine_scale", self.pos_fine_scale, low=0.0, strict_low=True)
         check_number("integral_limit", self.integral_limit, low=0.0, strict_low=True)
+        check_number("hover_estimator_tau", self.hover_estimator_tau, low=0.0)
+        if 0 < self.hover_estimator_tau < self.control_dt:
+            raise ValueError(
+                f"hover_estimator_tau: expected 0 (off) or >= control_dt "
+                f"({self.control_dt} s), got {self.hover_estimator_tau!r}"
+            )
         for name in ("integral_obs", "accel_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
@@ -351,9 +404,11 @@ def apply_action(state: EnvState, action, config: TaskConfig):
     if jnp.shape(action) != (n,):
         raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
     a = sanitize_action(action, state.x.dtype)
-    u = command_to_omega(a, p, config, state.u_hover)
+    u = command_to_omega(a, p, config, action_hover(state))
     x = advance(state.x, u, p, config.control_dt, config.substeps)
-    new = state._replace(x=x, last_action=a, t=state.t + 1)
+    new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u)
+    if config.hover_estimator_tau > 0:  # the reading after this period, for the next
+        new = new._replace(hover_scale=estimate_hover_scale(new, config))
     return a, new, jnp.all(jnp.isfinite(x))
 
 

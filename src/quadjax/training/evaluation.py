@@ -60,7 +60,7 @@ def baseline_action(env, knows_physics: bool = False):
             nominal vehicle's: an oracle, to judge how hard an off-nominal vehicle is.
     """
     from quadjax.controllers import geometric_control
-    from quadjax.envs.common import omega_to_command
+    from quadjax.envs.common import action_hover, omega_to_command
 
     nominal = env.params
     cfg = env.config
@@ -70,7 +70,7 @@ def baseline_action(env, knows_physics: bool = False):
         pos_r, vel_r, acc_r = _ref_now(env, state, state.t + 1)
         model = state.params if knows_physics else nominal
         w = geometric_control(state.x, model, pos_r, vel_r, acc_r)
-        return omega_to_command(w, nominal, cfg, state.u_hover)
+        return omega_to_command(w, nominal, cfg, action_hover(state))
 
     return act
 
