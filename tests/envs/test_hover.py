@@ -161,17 +161,25 @@ def test_integral_and_accelerometer_observations():
     np.testing.assert_allclose(obs[22], 0.05, rtol=1e-6)
 
 
+def _fly_action_zero(env, state, steps):
+    """``steps`` env steps of action 0 in one compiled scan: final state, vertical speeds."""
+
+    def body(s, key):
+        _, s, *_ = env.step(key, s, jnp.zeros(4))
+        return s, s.x[9]
+
+    keys = jax.random.split(jax.random.PRNGKey(1), steps)
+    state, vz = jax.jit(lambda s: jax.lax.scan(body, s, keys))(state)
+    return state, [float(v) for v in vz]
+
+
 def test_hover_estimator_recentres_action_zero_on_the_true_hover_thrust():
     """hover_estimator_tau: the accelerometer's estimate converges to (m / m0) / (k / k0)."""
     corner = {"mass": [1.2, 1.2], "k_thrust": [0.8, 0.8]}  # hover needs 1.5x nominal thrust
     env = QuadEnv("hover", randomization=corner, p_at_target=1.0, hover_estimator_tau=0.1)
-    step = jax.jit(env.step)
     obs, s = env.reset(jax.random.PRNGKey(0))
     assert float(s.hover_scale) == 1.0  # it starts from the nominal vehicle
-    vz = []
-    for i in range(200):  # 2 s of action 0: 20 time constants
-        obs, s, *_ = step(jax.random.PRNGKey(i), s, jnp.zeros(4))
-        vz.append(float(s.x[9]))
+    s, vz = _fly_action_zero(env, s, 200)  # 2 s: 20 time constants
     assert float(s.hover_scale) == pytest.approx(1.5, rel=1e-3)
     # Action 0 now holds the heavy, weak vehicle's weight: the fall that began while the
     # estimate converged no longer speeds up, and the accelerometer reads g.
@@ -186,9 +194,7 @@ def test_hover_estimator_recentres_action_zero_on_the_true_hover_thrust():
     assert float(estimate_hover_scale(s1, one)) == pytest.approx(1.5, rel=1e-5)
     # Off (the default), the mapping stays on the nominal hover and the drone sinks.
     plain = QuadEnv("hover", randomization=corner, p_at_target=1.0)
-    obs, s = plain.reset(jax.random.PRNGKey(0))
-    for i in range(50):
-        obs, s, *_ = jax.jit(plain.step)(jax.random.PRNGKey(i), s, jnp.zeros(4))
+    s, _ = _fly_action_zero(plain, plain.reset(jax.random.PRNGKey(0))[1], 50)
     assert float(s.hover_scale) == 1.0 and float(s.x[9]) < -0.5
     # The classical baseline commands the same rotor speeds through the moving mapping.
     w = qj.hover_omega(P) * jnp.array([1.05, 0.95, 1.02, 0.98])
