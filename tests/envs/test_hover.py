@@ -192,6 +192,9 @@ def test_hover_estimator_recentres_action_zero_on_the_true_hover_thrust():
     full = jnp.full(4, float(env.params.omega_max))
     s1 = s._replace(x=s.x.at[3:7].set(tilted), last_omega=full, hover_scale=jnp.float32(1.0))
     assert float(estimate_hover_scale(s1, one)) == pytest.approx(1.5, rel=1e-5)
+    # A non-finite state leaves the estimate where it was (the env resets it next).
+    s_nan = s1._replace(x=s1.x.at[9].set(jnp.nan), hover_scale=jnp.float32(1.2))
+    assert float(estimate_hover_scale(s_nan, one)) == pytest.approx(1.2)
     # Off (the default), the mapping stays on the nominal hover and the drone sinks.
     plain = QuadEnv("hover", randomization=corner, p_at_target=1.0)
     s, _ = _fly_action_zero(plain, plain.reset(jax.random.PRNGKey(0))[1], 50)

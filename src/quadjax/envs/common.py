@@ -113,8 +113,8 @@ def estimate_hover_scale(state: EnvState, config) -> jax.Array:
     f_z = specific_force(state.x, w, p)[2]
     predicted = p.gravity * jnp.mean((w / state.u_hover) ** 2)
     valid = (predicted > p.gravity / 3.0) & (f_z > 0.0)
-    target = predicted / jnp.where(valid, f_z, 1.0)
-    target = jnp.clip(jnp.nan_to_num(target, nan=1.0), *_HOVER_SCALE_LIMITS)
+    # A non-finite state fails `valid` (NaN > 0 is false): the estimate is kept as it was.
+    target = jnp.clip(predicted / jnp.where(valid, f_z, 1.0), *_HOVER_SCALE_LIMITS)
     gain = config.control_dt / config.hover_estimator_tau
     new = state.hover_scale + jnp.where(valid, gain * (target - state.hover_scale), 0.0)
     return new.astype(state.hover_scale.dtype)
