@@ -1,8 +1,10 @@
 # Brax PPO, hover with domain randomisation (+-20 % mass, inertia, k_thrust, k_drag,
 # motor_tau; 30 % of episodes at the corners of that box), the position-error integral and
 # the accelerometer in the observation (integral action, and the thrust per unit mass the
-# rotors really give), and a tilt cost that keeps the policy upright when the thrust margin
-# is small; 45 M steps at learning rate 3e-3, then 20 M at 5e-4 (settling the policy raised
+# rotors really give), a tilt cost that keeps the policy upright when the thrust margin
+# is small, and an alive bonus of 3 per step, so that every step of a hard recovery
+# pays (at 1, the shaping costs made the first second of a hard recovery score below a
+# crash); 45 M steps at learning rate 3e-3, then 20 M at 5e-4 (settling the policy raised
 # every vehicle's success). README "Training" has the figures per vehicle and what each
 # ingredient does.
 # python train/ppo_brax.py --config configs/train/hover_dr_brax.yaml --out runs/hover_dr_brax
@@ -17,6 +19,7 @@ env:
     integral_obs: true
     accel_obs: true
     w_tilt: 0.5               # reward -= 0.5 (1 - cos tilt)
+    alive_bonus: 3.0          # per step (default 1): surviving beats crashing at every step
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]
@@ -33,6 +36,7 @@ ppo:                          # brax.training.agents.ppo.train arguments
   max_grad_norm: 1.0          # without it, the corner vehicles' episodes blew up updates (KL 0.3-1)
   entropy_cost: 0.001
   discounting: 0.99
+  reward_scaling: 0.5         # keeps the values at the scale of alive_bonus 1
   normalize_observations: true
   num_evals: 10               # evaluations (the first at step 0); a checkpoint after each later one
 stages:                       # then settle the policy at a lower learning rate
