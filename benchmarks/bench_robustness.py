@@ -75,7 +75,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run", help="run folder (newest checkpoint) or checkpoint folder")
     ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--factor", type=float, default=0.2, help="relative offset (0.2 = ±20 %)")
+    ap.add_argument("--factor", type=float, default=0.2, help="relative offset (0.2 = ±20 %%)")
     ap.add_argument("--seed", type=int, help="episode seed (default: config eval.seed)")
     ap.add_argument("--json", help="also write the rows as JSON here")
     ap.add_argument("--mpc", type=int, default=0, metavar="N", help="MPC on N episodes")

@@ -11,6 +11,7 @@ Usage: ``python benchmarks/bench_sysid.py``
 
 from __future__ import annotations
 
+import argparse
 import time
 import warnings
 
@@ -21,6 +22,7 @@ from quadjax import sysid
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     p = qj.load_params("crazyflie_x")
     guess = p.replace(
         k_thrust=p.k_thrust * 1.3,
