@@ -219,10 +219,26 @@ def test_tilt_cost_is_one_minus_cos_tilt():
     np.testing.assert_allclose(rewards[0.0] - rewards[2.0], 2.0 * (1 - cos_tilt), rtol=1e-4)
 
 
+def test_vertical_position_weight_costs_only_the_altitude_error():
+    rewards = {}
+    for offset in ((0.0, 0.0, -0.3), (0.3, 0.0, 0.0)):
+        for w in (0.0, 4.0):
+            cfg = hover.HoverConfig(p_at_target=1.0, w_pos_z=w)
+            _, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
+            s = s._replace(x=s.x.at[0:3].set(jnp.array(offset)))
+            _, s1, rewards[offset, w], *_ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
+    below, aside = (0.0, 0.0, -0.3), (0.3, 0.0, 0.0)
+    # 0.3 m below the target costs 4 x 0.3 more per step; 0.3 m aside costs nothing more.
+    assert float(rewards[below, 0.0] - rewards[below, 4.0]) == pytest.approx(1.2, rel=1e-3)
+    assert float(rewards[aside, 0.0] - rewards[aside, 4.0]) == pytest.approx(0.0, abs=1e-4)
+
+
 @pytest.mark.parametrize(
     "kw,field",
     [
         ({"w_tilt": -1.0}, "w_tilt"),
+        ({"w_pos_z": -1.0}, "w_pos_z"),
+        ({"w_vel": -0.1}, "w_vel"),
         ({"hover_estimator_tau": 0.005}, "hover_estimator_tau: expected 0 .off. or >= control"),
         ({"hover_estimator_tau": -1.0}, "hover_estimator_tau"),
         ({"accel_obs": 1}, "accel_obs"),

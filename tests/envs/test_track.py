@@ -82,6 +82,19 @@ def test_observation_layout_and_lookahead():
     np.testing.assert_allclose(obs[22:25], pos5 - s.x[0:3], atol=1e-5)
 
 
+def test_vertical_weight_charges_the_vertical_tracking_error():
+    rewards = {}
+    for w in (0.0, 4.0):
+        env = QuadEnv("track", w_pos_z=w, max_pos_error=10.0)
+        _, s = env.reset(jax.random.PRNGKey(0))
+        s = s._replace(x=s.x.at[2].add(-0.3))  # 0.3 m below the reference
+        _, s1, rewards[w], *_ = env.step(jax.random.PRNGKey(1), s, jnp.zeros(4))
+    ref_z = track.reference(s1.ref, s1.t * env.config.control_dt)[0][2]
+    e_z = abs(float(s1.x[2] - ref_z))
+    assert e_z > 0.25
+    assert float(rewards[0.0] - rewards[4.0]) == pytest.approx(4.0 * e_z, rel=1e-3)
+
+
 def test_mixed_draws_all_kinds():
     env = QuadEnv("track", trajectory="mixed")
     _, s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 60))

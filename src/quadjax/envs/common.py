@@ -337,6 +337,10 @@ class TaskConfig:
     At least ``control_dt``."""
     w_pos: float = 2.0
     """Reward weight of the position error norm, 1/m."""
+    w_pos_z: float = 0.0
+    """Extra reward weight of the vertical position error ``|e_z|``, 1/m: altitude before
+    lateral position, as a flight controller gives collective thrust priority when the
+    thrust margin is small (a weak or heavy vehicle that tilts to move sideways sinks)."""
     w_vel: float = 0.2
     """Reward weight of the speed (hover) or velocity error (track), s/m."""
     w_rate: float = 0.05
@@ -366,7 +370,7 @@ class TaskConfig:
                 f"action_mode: expected one of {list(ACTION_MODES)}, got {self.action_mode!r}"
             )
         check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
-        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_vel"):
+        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_pos_z"):
             check_number(name, getattr(self, name), low=0.0)
         check_number("pos_fine_scale", self.pos_fine_scale, low=0.0, strict_low=True)
         check_number("integral_limit", self.integral_limit, low=0.0, strict_low=True)
@@ -379,7 +383,15 @@ class TaskConfig:
         for name in ("integral_obs", "accel_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        for name in ("w_rate", "w_action", "w_tilt", "w_pos_fine", "alive_bonus", "crash_penalty"):
+        for name in (
+            "w_vel",
+            "w_rate",
+            "w_action",
+            "w_tilt",
+            "w_pos_fine",
+            "alive_bonus",
+            "crash_penalty",
+        ):
             check_number(name, getattr(self, name), low=0.0)
 
     @property
@@ -412,20 +424,25 @@ def apply_action(state: EnvState, action, config: TaskConfig):
     return a, new, jnp.all(jnp.isfinite(x))
 
 
-def finish_step(new: EnvState, a, finite, terminated, pos_error, vel_error, obs, config):
+def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, config):
     """Truncation, reward and NaN-safe outputs shared by the tasks.
 
+    ``pos_err`` is the world position error (3,), m; ``vel_error`` the speed or velocity
+    error norm, m/s.
     Returns ``(obs, state, reward, terminated, truncated, metrics)``; on a non-finite state
     the observation is zeros and the reward ``-crash_penalty``.
     """
     terminated = terminated | ~finite
     truncated = (~terminated) & (new.t >= config.episode_steps)
+    pos_error = jnp.linalg.norm(pos_err)
     cost = (
         config.w_pos * pos_error
         + config.w_vel * vel_error
         + config.w_rate * jnp.linalg.norm(new.x[10:13])
         + config.w_action * jnp.sum(a * a)
     )
+    if config.w_pos_z:
+        cost = cost + config.w_pos_z * jnp.abs(pos_err[2])
     if config.w_tilt:  # 1 - R_zz of a unit quaternion (w, x, y, z)
         cost = cost + config.w_tilt * 2.0 * (new.x[4] ** 2 + new.x[5] ** 2)
     bonus = config.alive_bonus

@@ -146,4 +146,4 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()):
     terminated = jnp.any(jnp.abs(err) > config.max_pos_error)
     speed = jnp.linalg.norm(new.x[VEL])
     obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated, jnp.linalg.norm(err), speed, obs, config)
+    return finish_step(new, a, finite, terminated, err, speed, obs, config)

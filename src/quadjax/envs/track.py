@@ -15,8 +15,9 @@ error v_world - r'(t) (3), body rates (3), last action (n), then for each look-a
 step h in ``lookahead``: r(t + h dt) - p (3); then, with ``integral_obs``, the
 position-error integral (3, m s) and, with ``accel_obs``, the accelerometer reading (3,
 body frame, m/s^2). Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
-w_action |a|^2`` (plus the optional tilt cost ``- w_tilt (1 - cos tilt)`` and precision
-bonus ``w_pos_fine exp(-|e_p| / pos_fine_scale)``); ``-crash_penalty`` on termination.
+w_action |a|^2`` (plus the optional tilt cost ``- w_tilt (1 - cos tilt)``, altitude weight
+``- w_pos_z |e_z|`` and precision bonus ``w_pos_fine exp(-|e_p| / pos_fine_scale)``);
+``-crash_penalty`` on termination.
 """
 
 from __future__ import annotations
@@ -227,9 +228,10 @@ def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
     a, new, finite = apply_action(state, action, config)
     x = new.x
     pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
-    new = integrate_error(new, x[0:3] - pos_r, config)
-    pos_error = jnp.linalg.norm(x[0:3] - pos_r)
+    err = x[0:3] - pos_r
+    new = integrate_error(new, err, config)
+    pos_error = jnp.linalg.norm(err)
     vel_error = jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
     terminated = pos_error > config.max_pos_error
     obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated, pos_error, vel_error, obs, config)
+    return finish_step(new, a, finite, terminated, err, vel_error, obs, config)
