@@ -370,8 +370,6 @@ class TaskConfig:
                 f"action_mode: expected one of {list(ACTION_MODES)}, got {self.action_mode!r}"
             )
         check_number("max_tilt_deg", self.max_tilt_deg, low=0.0, high=180.0)
-        for name in ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_pos_z"):
-            check_number(name, getattr(self, name), low=0.0)
         check_number("pos_fine_scale", self.pos_fine_scale, low=0.0, strict_low=True)
         check_number("integral_limit", self.integral_limit, low=0.0, strict_low=True)
         check_number("hover_estimator_tau", self.hover_estimator_tau, low=0.0)
@@ -383,15 +381,9 @@ class TaskConfig:
         for name in ("integral_obs", "accel_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        for name in (
-            "w_vel",
-            "w_rate",
-            "w_action",
-            "w_tilt",
-            "w_pos_fine",
-            "alive_bonus",
-            "crash_penalty",
-        ):
+        nonnegative = ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_pos_z")
+        nonnegative += ("w_vel", "w_rate", "w_action", "w_tilt", "w_pos_fine", "alive_bonus")
+        for name in nonnegative + ("crash_penalty",):
             check_number(name, getattr(self, name), low=0.0)
 
     @property
@@ -429,6 +421,7 @@ def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, c
 
     ``pos_err`` is the world position error (3,), m; ``vel_error`` the speed or velocity
     error norm, m/s.
+
     Returns ``(obs, state, reward, terminated, truncated, metrics)``; on a non-finite state
     the observation is zeros and the reward ``-crash_penalty``.
     """
