@@ -220,14 +220,14 @@ def test_tilt_cost_is_one_minus_cos_tilt():
 
 
 def test_vertical_position_weight_costs_only_the_altitude_error():
+    below, aside = (0.0, 0.0, -0.3), (0.3, 0.0, 0.0)
     rewards = {}
-    for offset in ((0.0, 0.0, -0.3), (0.3, 0.0, 0.0)):
+    for offset in (below, aside):
         for w in (0.0, 4.0):
             cfg = hover.HoverConfig(p_at_target=1.0, w_pos_z=w)
             _, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
             s = s._replace(x=s.x.at[0:3].set(jnp.array(offset)))
             _, s1, rewards[offset, w], *_ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
-    below, aside = (0.0, 0.0, -0.3), (0.3, 0.0, 0.0)
     # 0.3 m below the target costs 4 x 0.3 more per step; 0.3 m aside costs nothing more.
     assert float(rewards[below, 0.0] - rewards[below, 4.0]) == pytest.approx(1.2, rel=1e-3)
     assert float(rewards[aside, 0.0] - rewards[aside, 4.0]) == pytest.approx(0.0, abs=1e-4)

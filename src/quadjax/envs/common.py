@@ -381,9 +381,9 @@ class TaskConfig:
         for name in ("integral_obs", "accel_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        nonnegative = ("pos_range", "vel_range", "rate_range", "obs_noise", "w_pos", "w_pos_z")
-        nonnegative += ("w_vel", "w_rate", "w_action", "w_tilt", "w_pos_fine", "alive_bonus")
-        for name in nonnegative + ("crash_penalty",):
+        ranges = ("pos_range", "vel_range", "rate_range", "obs_noise")
+        weights = ("w_pos", "w_pos_z", "w_vel", "w_rate", "w_action", "w_tilt", "w_pos_fine")
+        for name in ranges + weights + ("alive_bonus", "crash_penalty"):
             check_number(name, getattr(self, name), low=0.0)
 
     @property
