@@ -4,9 +4,12 @@
 # rotors really give), a tilt cost that keeps the policy upright when the thrust margin
 # is small, and an alive bonus of 3 per step, so that every step of a hard recovery
 # pays (at 1, the shaping costs made the first second of a hard recovery score below a
-# crash); 45 M steps at learning rate 3e-3, then 20 M at 5e-4 (settling the policy raised
-# every vehicle's success). README "Training" has the figures per vehicle and what each
-# ingredient does.
+# crash); training episodes of 2 s (2.5x the starts per step: the recoveries from hard
+# starts are what the heavy + weak vehicle needs practised; evaluation still flies the
+# task's 5 s episodes) and an entropy cost of 0.01 (with it the policy keeps exploring,
+# and its final errors fell to about 1 cm); 45 M steps at learning rate 3e-3, then 20 M at
+# 5e-4 (settling the policy raised every vehicle's success). README "Training" has the
+# figures per vehicle and what each ingredient does.
 # python train/ppo_brax.py --config configs/train/hover_dr_brax.yaml --out runs/hover_dr_brax
 trainer: brax
 task: hover
@@ -27,6 +30,7 @@ network:
   init_noise_std: 0.5
 ppo:                          # brax.training.agents.ppo.train arguments
   num_timesteps: 45000000
+  episode_length: 200         # training episodes, control steps (2 s; the env's: 5 s)
   num_envs: 512
   unroll_length: 20
   batch_size: 256
@@ -34,7 +38,7 @@ ppo:                          # brax.training.agents.ppo.train arguments
   num_updates_per_batch: 4
   learning_rate: 0.003
   max_grad_norm: 1.0          # without it, the corner vehicles' episodes blew up updates (KL 0.3-1)
-  entropy_cost: 0.001
+  entropy_cost: 0.01          # Brax's default 1e-4; 0.001 before: crashes, 2-3 cm errors
   discounting: 0.99
   reward_scaling: 0.5         # keeps the values at the scale of alive_bonus 1
   normalize_observations: true

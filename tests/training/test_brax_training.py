@@ -12,6 +12,7 @@ pytest.importorskip("brax")
 from quadjax.training import CheckpointError, load_policy  # noqa: E402
 from quadjax.training.brax_ppo import train_brax  # noqa: E402
 from quadjax.training.checkpoint import latest_checkpoint, read_file, read_meta  # noqa: E402
+from quadjax.training.evaluation import evaluate  # noqa: E402
 from quadjax.training.policy import brax_from_bytes  # noqa: E402
 from quadjax.training.report import evaluate_run  # noqa: E402
 
@@ -75,8 +76,10 @@ def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path):
 
 
 def test_stages_continue_the_run_with_their_own_settings(tmp_path):
-    cfg = tiny_config("brax")
-    cfg["stages"] = [{"num_timesteps": 800, "learning_rate": 1e-5, "num_evals": 2}]
+    # ppo.episode_length shortens the training episodes (hover_dr_brax: 2 s of the env's 5).
+    cfg = tiny_config("brax", episode_length=5)  # the env's episodes: 0.2 s = 20 steps
+    stage = {"num_timesteps": 800, "learning_rate": 1e-5, "num_evals": 2, "episode_length": 20}
+    cfg["stages"] = [stage]
     run = tmp_path / "run"
     summary = train_brax(cfg, run, show_progress=False)
     steps = sorted(int(c.name) for c in (run / "checkpoints").iterdir())
@@ -85,6 +88,14 @@ def test_stages_continue_the_run_with_their_own_settings(tmp_path):
     lr = {d["step"]: d["training/learning_rate"] for d in logs if "training/learning_rate" in d}
     assert lr[steps[-1]] == pytest.approx(1e-5)  # the stage's own rate
     assert all(v == pytest.approx(1e-4) for k, v in lr.items() if k < 400)  # Brax's default
+    length = {d["step"]: d["eval/avg_episode_length"] for d in logs}
+    first = [v for k, v in length.items() if k < steps[-2]]  # the first stage's evaluations
+    assert len(first) >= 2 and all(0 < v <= 5 for v in first)
+    assert length[steps[-1]] > 5, length  # the stage's own, longer episodes
+    # Evaluation flies the env's whole episode, whatever the training episodes were.
+    policy = load_policy(run)
+    flown = evaluate(policy.make_env(), lambda obs, s: policy(obs), 2, 0, keep=1)
+    assert flown["traj"].shape[1] == 20 + 1
     # A resumed run whose stages are all trained has nothing left to do.
     again = train_brax(cfg, run, resume=True, show_progress=False)
     assert again["message"] == "budget already trained"
