@@ -1,7 +1,8 @@
 # Brax PPO, hover with domain randomisation (+-20 % mass, inertia, k_thrust, k_drag,
-# motor_tau; 30 % of episodes at the corners of that box), the position-error integral and
-# the accelerometer in the observation (integral action, and the thrust per unit mass the
-# rotors really give), a tilt cost that keeps the policy upright when the thrust margin
+# motor_tau, the last without effect as motor dynamics is off; 30 % of episodes at the
+# corners of that box), the position-error integral and the accelerometer in the
+# observation (integral action, and the thrust per unit mass the rotors really give),
+# a tilt cost that keeps the policy upright when the thrust margin
 # is small, and an alive bonus of 3 per step, so that every step of a hard recovery
 # pays (at 1, the shaping costs made the first second of a hard recovery score below a
 # crash); training episodes of 2 s (2.5x the starts per step: the recoveries from hard
