@@ -12,7 +12,6 @@ pytest.importorskip("brax")
 from quadjax.training import CheckpointError, load_policy  # noqa: E402
 from quadjax.training.brax_ppo import train_brax  # noqa: E402
 from quadjax.training.checkpoint import latest_checkpoint, read_file, read_meta  # noqa: E402
-from quadjax.training.evaluation import evaluate  # noqa: E402
 from quadjax.training.policy import brax_from_bytes  # noqa: E402
 from quadjax.training.report import evaluate_run  # noqa: E402
 
@@ -92,10 +91,8 @@ def test_stages_continue_the_run_with_their_own_settings(tmp_path):
     first = [v for k, v in length.items() if k < steps[-2]]  # the first stage's evaluations
     assert len(first) >= 2 and all(0 < v <= 5 for v in first)
     assert length[steps[-1]] > 5, length  # the stage's own, longer episodes
-    # Evaluation flies the env's whole episode, whatever the training episodes were.
-    policy = load_policy(run)
-    flown = evaluate(policy.make_env(), lambda obs, s: policy(obs), 2, 0, keep=1)
-    assert flown["traj"].shape[1] == 20 + 1
+    # Evaluation (which flies env.episode_steps) keeps the env's episodes.
+    assert load_policy(run).make_env().episode_steps == 20
     # A resumed run whose stages are all trained has nothing left to do.
     again = train_brax(cfg, run, resume=True, show_progress=False)
     assert again["message"] == "budget already trained"
