@@ -2,12 +2,12 @@
 # motor_tau, the last without effect as motor dynamics is off; 30 % of episodes at the
 # corners of that box), the position-error integral and the accelerometer in the
 # observation (integral action, and the thrust per unit mass the rotors really give),
-# a tilt cost that keeps the policy upright when the thrust margin
-# is small, and an alive bonus of 3 per step, so that every step of a hard recovery
-# pays (at 1, the shaping costs made the first second of a hard recovery score below a
-# crash); training episodes of 2 s (2.5x the starts per step: the recoveries from hard
-# starts are what the heavy + weak vehicle needs practised; evaluation still flies the
-# task's 5 s episodes) and an entropy cost of 0.01 (with it the policy keeps exploring,
+# a tilt cost that keeps the policy upright when the thrust margin is small, and an
+# alive bonus of 3 per step, so that every step of a hard recovery pays (at 1, the
+# shaping costs made the first second of a hard recovery score below a crash); training
+# episodes of 2 s (2.5x the starts per step: the recoveries from hard starts are what
+# the heavy + weak vehicle needs practised; evaluation still flies the task's 5 s
+# episodes) and an entropy cost of 0.01 (with it the policy keeps exploring,
 # and its final errors fell to about 1 cm); 45 M steps at learning rate 3e-3, then 20 M at
 # 5e-4 (settling the policy raised every vehicle's success). README "Training" has the
 # figures per vehicle and what each ingredient does.
