@@ -8,6 +8,7 @@ import yaml
 from conftest import make_params
 
 import quadjax as qj
+from quadjax.resources import read_config_text
 
 
 def test_create_float32_default_and_leaves():
@@ -81,7 +82,7 @@ def test_motor_dynamics_flag_changes_state_dim():
 def test_presets_load_and_cite_sources(name):
     p = qj.load_params(name)
     p.validate()
-    text = (qj.params.config_dir() / f"{name}.yaml").read_text()
+    text = read_config_text("params", name)[0]
     data = yaml.safe_load(text)
     assert data["units"] == "SI" and len(data["source"]) > 20
     # Each preset can hover with margin below its top rotor speed.
@@ -101,7 +102,7 @@ def _write(tmp_path, data, name="p.yaml"):
 
 
 def _preset_dict():
-    return yaml.safe_load((qj.params.config_dir() / "crazyflie_x.yaml").read_text())
+    return yaml.safe_load(read_config_text("params", "crazyflie_x")[0])
 
 
 def test_yaml_unknown_key(tmp_path):

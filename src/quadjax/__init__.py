@@ -26,7 +26,7 @@ from quadjax.params import (
 from quadjax.rotations import euler_from_quat, quat_from_euler, quat_to_rotmat
 from quadjax.sim import METHODS, linearize, rollout, rollout_sharded, step
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "FRAMES",
@@ -52,3 +52,9 @@ __all__ = [
     "world_velocity",
     "wrench_to_omega",
 ]
+
+# Gymnasium ids (string entry points; the adapter loads at the first gym.make), so both
+# gym.make("quadjax/Hover-v0") and gym.make("quadjax:quadjax/Hover-v0") work after this.
+from quadjax.registry import register_gymnasium_if_installed as _register_gymnasium  # noqa: E402
+
+_register_gymnasium()

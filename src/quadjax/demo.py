@@ -21,22 +21,17 @@ from pathlib import Path
 __all__ = ["main"]
 
 
-def _default_config() -> Path:
-    from quadjax.params import config_dir
-
-    return config_dir().parent / "train" / "hover_brax.yaml"
-
-
 def main(argv=None) -> int:
     """Command-line entry point of ``python -m quadjax.demo``."""
     ap = argparse.ArgumentParser(description="Train and evaluate a hover policy (Brax PPO).")
-    ap.add_argument("--config", default=None, help="training config (default hover_brax.yaml)")
+    ap.add_argument("--config", default=None, help="training config: a name or a YAML path (default hover_brax)")
     ap.add_argument("--out", default=None, help="run folder (must not exist)")
     ap.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
+    from quadjax.registry import get_task
     from quadjax.training.brax_ppo import train_brax
     from quadjax.training.config import load_config
     from quadjax.training.report import evaluate_run
@@ -45,7 +40,7 @@ def main(argv=None) -> int:
     if run.exists():
         raise SystemExit(f"error: run folder {run} already exists; pass another --out")
     try:
-        cfg = load_config(args.config or _default_config(), args.overrides)
+        cfg = load_config(args.config or "hover_brax", args.overrides)
     except (ValueError, FileNotFoundError) as e:
         raise SystemExit(f"error: {e}") from None
     run.mkdir(parents=True)
@@ -56,7 +51,7 @@ def main(argv=None) -> int:
     print(f"evaluating the policy and the geometric controller on {episodes} episodes ...")
     report = evaluate_run(run / "train", episodes=episodes, json_path=run / "report.json")
 
-    err = "final_pos_error_m" if cfg["task"] == "hover" else "rmse_m"
+    err = get_task(cfg["task"]).error_metric
     print(f"\n{'':12}{'success':>9}{'crash':>8}{err:>20}")
     for name, r in (("PPO policy", report), ("geometric", report["baseline"])):
         v = r[err]

@@ -318,17 +318,11 @@ _YAML_OPTIONAL = {
 }
 
 
-def config_dir() -> Path:
-    """Folder that holds the parameter presets (``$QUADJAX_CONFIG_DIR`` overrides it)."""
-    env = os.environ.get("QUADJAX_CONFIG_DIR")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "configs" / "params"
-
-
 def list_presets() -> list[str]:
-    """Names of the YAML presets shipped in ``configs/params``."""
-    return sorted(p.stem for p in config_dir().glob("*.yaml"))
+    """Names of the vehicle presets (shipped in ``quadjax/configs/params``)."""
+    from quadjax.resources import list_configs
+
+    return list_configs("params")
 
 
 def load_params(name_or_path: str | os.PathLike, **overrides: Any) -> QuadParams:
@@ -339,23 +333,19 @@ def load_params(name_or_path: str | os.PathLike, **overrides: Any) -> QuadParams
     ``SI``). Unknown or missing keys raise. ``overrides`` replace file values.
 
     Raises:
-        ValueError: unknown preset, unreadable or malformed file, or invalid values.
+        ValueError: unknown preset (the message lists the presets), unreadable or
+            malformed file, or invalid values.
     """
     import yaml  # local: YAML is only needed here
 
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        candidate = config_dir() / f"{name_or_path}.yaml"
-        if not candidate.exists():
-            raise ValueError(
-                f"load_params: unknown preset {str(name_or_path)!r}; presets: {list_presets()}"
-            )
-        path = candidate
-    if not path.exists():
-        raise ValueError(f"load_params: no such file {str(path)!r}")
+    from quadjax.resources import ConfigNotFoundError, read_config_text
+
     try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+        text, path = read_config_text("params", name_or_path)
+    except ConfigNotFoundError as err:
+        raise ConfigNotFoundError(f"load_params: {err}") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ValueError(f"load_params: {path} is not valid YAML: {err}") from err
     if not isinstance(data, dict):

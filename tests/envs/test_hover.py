@@ -51,7 +51,7 @@ def test_holding_hover_at_target_is_rewarded_and_stable():
     np.testing.assert_allclose(s.x, qj.hover_state(P))
     step = jax.jit(lambda s: hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg))
     for _ in range(50):
-        obs, s, r, term, trunc, _ = step(s)
+        obs, s, r, term, trunc, *_ = step(s)
     assert not term and not trunc and float(r) > 0.99 and np.allclose(obs[:3], 0, atol=1e-4)
 
 
@@ -71,9 +71,9 @@ def test_termination_truncation_and_autoreset_draw_new_states():
 def test_crash_terminates_with_penalty():
     s = hover.reset(jax.random.PRNGKey(0), P, hover.HoverConfig(p_at_target=1.0))[1]
     s = s._replace(x=s.x.at[0].set(0.59))
-    _, _, r, term, _, _ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
+    _, _, r, term, *_ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
     s2 = s._replace(x=s.x.at[7].set(3.0))
-    _, _, r2, term2, _, _ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
+    _, _, r2, term2, *_ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
     assert bool(term2) and float(r2) == -CFG.crash_penalty
 
 
@@ -112,7 +112,7 @@ def test_geometric_controller_settles_from_default_distribution():
     def body(s, key):
         a = hover.omega_to_action(jax.vmap(geometric_control, in_axes=(0, None))(s.x, P), P)
         keys = jax.random.split(key, 64)
-        _, s2, r, term, trunc, _ = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, a, CFG)
+        _, s2, r, term, *_ = jax.vmap(hover.step, in_axes=(0, 0, 0, None))(keys, s, a, CFG)
         return s2, (term, s2.x)
 
     _, (term, xs) = jax.lax.scan(
@@ -279,7 +279,7 @@ def test_lqr_hover_controller_settles_from_default_distribution():
     def body(s, key):
         w = jax.vmap(lambda x: lqr_control(x, gains, env.params))(s.x)
         a = hover.omega_to_action(w, env.params, 1.0, s.u_hover)
-        _, s2, r, term, trunc, _ = jax.vmap(env.step)(jax.random.split(key, 64), s, a)
+        _, s2, r, term, *_ = jax.vmap(env.step)(jax.random.split(key, 64), s, a)
         return s2, (term, s2.x)
 
     keys = jax.random.split(jax.random.PRNGKey(2), env.episode_steps)

@@ -97,8 +97,10 @@ def test_bad_randomisation(data, match):
 
 
 def test_bad_randomisation_files(tmp_path):
-    with pytest.raises(ValueError, match="no such file"):
+    with pytest.raises(ValueError, match="unknown randomization.*available.*default"):
         load_randomization("no_such_ranges")
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        load_randomization(tmp_path / "missing.yaml")
     (tmp_path / "r.yaml").write_text("mass: [0.9, 1.1]\nk_thrust: [2, 1]\n")
     with pytest.raises(ValueError, match="k_thrust.*r.yaml"):
         load_randomization(tmp_path / "r.yaml")

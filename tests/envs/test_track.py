@@ -52,8 +52,8 @@ def _fly_geometric(env, n=16, seed=0):
 
     def body(s, key):
         a = jax.vmap(policy)(s)
-        _, s2, r, term, trunc, m = jax.vmap(env.step)(jax.random.split(key, n), s, a)
-        return s2, (m["pos_error"], term, r)
+        out = jax.vmap(env.step)(jax.random.split(key, n), s, a)
+        return out.state, (out.metrics["pos_error"], out.terminated, out.reward)
 
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), env.episode_steps)
     return jax.jit(lambda s: jax.lax.scan(body, s, keys))(s)[1]

@@ -1,13 +1,12 @@
 """Learning tasks built on the core simulator.
 
-``hover`` and ``track`` hold the tasks as pure JAX functions; :class:`QuadEnv` binds a task
-to a vehicle and optional domain randomisation. Framework wrappers (``brax_env``,
+``hover``, ``track`` and ``reach`` hold the tasks as pure JAX functions, each with a
+``TASK`` (:class:`Task`) that adapters read; :class:`QuadEnv` binds a task to a vehicle
+and optional domain randomisation. Framework wrappers (``brax_env``,
 ``gym_env``, ``sb3_env``) import their frameworks lazily, so this package needs only JAX.
 """
 
-import importlib.util
-
-from quadjax.envs import hover, track
+from quadjax.envs import hover, reach, track
 from quadjax.envs.common import (
     EnvState,
     action_to_omega,
@@ -17,6 +16,8 @@ from quadjax.envs.common import (
 )
 from quadjax.envs.core import TASKS, QuadEnv, make
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
+from quadjax.envs.task import StepResult, Task
+from quadjax.registry import gym_id, register_gymnasium, task_names
 
 __all__ = [
     "TASKS",
@@ -30,26 +31,15 @@ __all__ = [
     "make",
     "omega_to_action",
     "omega_to_command",
+    "reach",
+    "register_gymnasium",
     "sample_params",
+    "StepResult",
+    "Task",
     "track",
 ]
 
-GYM_IDS = {"quadjax/Hover-v0": "hover", "quadjax/Track-v0": "track"}
+GYM_IDS = {gym_id(name): name for name in task_names()}
+"""Gymnasium id -> task name (registered by ``import quadjax``)."""
 
 
-def register_gymnasium() -> None:
-    """Register the Gymnasium ids (string entry points: nothing heavy is imported)."""
-    from gymnasium.envs.registration import register, registry
-
-    for env_id, task in GYM_IDS.items():
-        if env_id not in registry:
-            register(
-                id=env_id,
-                entry_point="quadjax.envs.gym_env:QuadjaxGymEnv",
-                vector_entry_point="quadjax.envs.gym_env:QuadjaxVectorEnv",
-                kwargs={"task": task},
-            )
-
-
-if importlib.util.find_spec("gymnasium") is not None:
-    register_gymnasium()

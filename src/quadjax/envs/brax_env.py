@@ -1,6 +1,8 @@
-"""Brax adapter: ``brax.envs.Env`` subclasses, registered as "quadjax_hover" / "quadjax_track".
+"""Brax adapter: ``brax.envs.Env`` subclasses, registered as "quadjax_<task>".
 
-Importing this module registers both names with ``brax.envs.register_environment``::
+Importing this module registers one name per task of :mod:`quadjax.registry`
+("quadjax_hover", "quadjax_track", "quadjax_reach") with
+``brax.envs.register_environment``::
 
     import quadjax.envs.brax_env  # noqa: F401  (registers the environments)
     from brax import envs
@@ -32,6 +34,7 @@ from brax.envs.base import Env, State
 
 from quadjax.envs.core import QuadEnv
 from quadjax.envs.randomization import drawn_factors
+from quadjax.registry import brax_name, task_names
 
 __all__ = ["QuadjaxBraxEnv", "HoverBraxEnv", "TrackBraxEnv"]
 
@@ -90,7 +93,7 @@ class QuadjaxBraxEnv(Env):
         k_reset, k_next = jax.random.split(rng)
         obs, s = self.quad_env.reset(k_reset)
         zero = jnp.zeros((), dtype=obs.dtype)
-        metrics = {"pos_error": jnp.linalg.norm(s.x[0:3] - _ref_position(s, self.quad_env))}
+        metrics = {"pos_error": jnp.linalg.norm(s.x[0:3] - self.quad_env.reference(s, s.t)[0])}
         return State(
             pipeline_state=s,
             obs=self._obs(obs, s),
@@ -108,9 +111,8 @@ class QuadjaxBraxEnv(Env):
         k_step = k_reset = info["rng"]
         if refresh or self.quad_env.config.obs_noise > 0:
             info["rng"], k_step, k_reset = jax.random.split(info["rng"], 3)
-        obs, s, reward, terminated, _, metrics = self.quad_env.step(
-            k_step, state.pipeline_state, action
-        )
+        out = self.quad_env.step(k_step, state.pipeline_state, action)
+        obs, s = out.obs, out.state
         if refresh:
             obs0, fresh = self.quad_env.reset(k_reset)
             info["first_obs"] = self._obs(obs0, fresh)
@@ -118,19 +120,11 @@ class QuadjaxBraxEnv(Env):
         return state.replace(
             pipeline_state=s,
             obs=self._obs(obs, s),
-            reward=reward.astype(obs.dtype),
-            done=terminated.astype(obs.dtype),
-            metrics={**state.metrics, **metrics},  # keep keys wrappers added (e.g. reward)
+            reward=out.reward.astype(obs.dtype),
+            done=out.terminated.astype(obs.dtype),
+            metrics={**state.metrics, **out.metrics},  # keep keys wrappers added (e.g. reward)
             info=info,
         )
-
-
-def _ref_position(s, env: QuadEnv):
-    if env.task_name == "track":
-        from quadjax.envs.track import reference
-
-        return reference(s.ref, s.t * env.config.control_dt)[0]
-    return s.ref
 
 
 class HoverBraxEnv(QuadjaxBraxEnv):
@@ -147,5 +141,13 @@ class TrackBraxEnv(QuadjaxBraxEnv):
         super().__init__("track", **kwargs)
 
 
-register_environment("quadjax_hover", HoverBraxEnv)
-register_environment("quadjax_track", TrackBraxEnv)
+def _make(task: str):
+    def make(**kwargs):
+        return QuadjaxBraxEnv(task, **kwargs)
+
+    make.__name__ = f"make_{task}"
+    return make
+
+
+for _task in task_names():
+    register_environment(brax_name(_task), _make(_task))

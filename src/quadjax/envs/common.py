@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import hover_omega, specific_force
+from quadjax.envs.task import StepResult
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
 
@@ -422,8 +423,8 @@ def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, c
     ``pos_err`` is the world position error (3,), m; ``vel_error`` the speed or velocity
     error norm, m/s.
 
-    Returns ``(obs, state, reward, terminated, truncated, metrics)``; on a non-finite state
-    the observation is zeros and the reward ``-crash_penalty``.
+    Returns a :class:`~quadjax.envs.task.StepResult` (``final_obs`` is ``obs``); on a
+    non-finite state the observation is zeros and the reward ``-crash_penalty``.
     """
     terminated = terminated | ~finite
     truncated = (~terminated) & (new.t >= config.episode_steps)
@@ -445,4 +446,4 @@ def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, c
     reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
     obs = jnp.where(finite, obs, 0.0)
     metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
-    return obs, new, reward, terminated, truncated, metrics
+    return StepResult(obs, new, reward, terminated, truncated, obs, metrics)

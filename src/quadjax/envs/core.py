@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.envs import hover, track
 from quadjax.envs.common import action_size
+from quadjax.envs.task import StepResult, Task
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.params import QuadParams, load_params
+from quadjax.registry import TASK_MODULES, get_task
 
 __all__ = [
     "TASKS",
@@ -26,10 +28,29 @@ __all__ = [
     "check_num_envs",
     "checked_actions",
     "make",
+    "reset_where",
     "where_rows",
 ]
 
-TASKS = {"hover": (hover, hover.HoverConfig), "track": (track, track.TrackConfig)}
+
+
+class _Tasks(Mapping):
+    """Read-only view of the task registry: name -> :class:`~quadjax.envs.task.Task`."""
+
+    def __getitem__(self, name):
+        if name not in TASK_MODULES:
+            raise KeyError(name)
+        return get_task(name)
+
+    def __iter__(self):
+        return iter(TASK_MODULES)
+
+    def __len__(self):
+        return len(TASK_MODULES)
+
+
+TASKS = _Tasks()
+"""Every registered task by name (see :mod:`quadjax.registry`)."""
 
 
 def _resolve_params(params, motor_dynamics):
@@ -60,7 +81,8 @@ class QuadEnv:
     """A quadjax task on one vehicle model.
 
     Args:
-        task: "hover" or "track".
+        task: a registered task name (``"hover"``, ``"track"``, ``"reach"``; see
+            :mod:`quadjax.registry`).
         params: nominal vehicle: a preset name (``configs/params``), a YAML path or
             :class:`QuadParams`.
         randomization: ``None``, a name in ``configs/randomization``, a YAML path, or a
@@ -68,6 +90,8 @@ class QuadEnv:
         motor_dynamics: override the vehicle's motor model (first-order rotor lag).
         config: a ready task config; otherwise ``**options`` build one (unknown options
             raise ``ValueError``).
+
+    Holds only data (a task name, a config, parameters), so it pickles and deep-copies.
     """
 
     def __init__(
@@ -79,10 +103,8 @@ class QuadEnv:
         config: Any = None,
         **options: Any,
     ):
-        if task not in TASKS:
-            raise ValueError(f"task: unknown task {task!r}; expected one of {sorted(TASKS)}")
+        config_cls = get_task(task).config_cls
         self.task_name = task
-        self.task, config_cls = TASKS[task]
         if config is not None and options:
             raise ValueError("options: pass either config= or keyword options, not both")
         if config is None:
@@ -94,6 +116,11 @@ class QuadEnv:
         self.config = config
         self.params = _resolve_params(params, motor_dynamics)
         self.randomization = _resolve_randomization(randomization)
+
+    @property
+    def task(self) -> Task:
+        """The task's functions and facts (:class:`~quadjax.envs.task.Task`)."""
+        return get_task(self.task_name)
 
     # -- sizes ---------------------------------------------------------------------------
     @property
@@ -126,57 +153,70 @@ class QuadEnv:
         k_params, k_reset = jax.random.split(key)
         return self.task.reset(k_reset, self.sample_params(k_params), self.config, self.params)
 
-    def step(self, key, state, action):
-        """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
+    def reference(self, state, t_steps):
+        """The task's reference ``(pos, vel, acc)`` for ``state`` at control step ``t_steps``."""
+        return self.task.reference(state, t_steps, self.config)
+
+    def step(self, key, state, action) -> StepResult:
+        """One control step of one drone (no auto-reset; ``final_obs`` is ``obs``)."""
         if self.randomization is None:
             # Every drone flies the nominal vehicle: hand the physics the shared constant
             # parameters, not the per-drone copies in the (vmapped) state. XLA then derives
             # the coefficients once instead of per drone and step (about 1.7x faster).
             out = self.task.step(key, state._replace(params=self.params), action, self.config)
-            return (out[0], out[1]._replace(params=state.params), *out[2:])
+            return out._replace(state=out.state._replace(params=state.params))
         return self.task.step(key, state, action, self.config)
 
-    def step_autoreset(self, key, state, action):
-        """Step, then start a fresh episode (new state AND new physics) where one ended.
+    def step_autoreset(self, key, state, action) -> StepResult:
+        """Step one drone, then start a fresh episode (new state AND physics) if it ended.
 
-        Returns ``(obs, state, reward, terminated, truncated, final_obs, metrics)``:
-        ``obs``/``state`` belong to the new episode where one ended, ``final_obs`` is the
-        ended episode's last observation (equal to ``obs`` elsewhere).
+        ``obs``/``state`` belong to the new episode where one ended; ``final_obs`` is the
+        ended episode's last observation.
         """
         k_step, k_reset = jax.random.split(key)
-        obs, new, reward, terminated, truncated, metrics = self.step(k_step, state, action)
-        obs0, fresh = self.reset(k_reset)
-        done = terminated | truncated
-        state = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, new)
-        return jnp.where(done, obs0, obs), state, reward, terminated, truncated, obs, metrics
+        out = self.step(k_step, state, action)
+        obs, state = reset_where(out.terminated | out.truncated, self.reset(k_reset), out)
+        return out._replace(obs=obs, state=state)
 
     # -- batched helpers (for vector-env adapters) ---------------------------------------
     def reset_batch(self, key, num_envs: int):
         """Reset ``num_envs`` drones: ``(obs, states)`` with a leading batch axis."""
         return jax.vmap(self.reset)(jax.random.split(key, num_envs))
 
-    def step_autoreset_batch(self, key, states, actions):
-        """:meth:`step_autoreset` for a whole batch (leading axis).
+    def step_autoreset_batch(self, key, states, actions, needs_reset=None) -> StepResult:
+        """Step a batch (leading axis) with auto-reset: the one auto-reset of quadjax.
 
-        Resets are computed only on steps where some episode ended (a ``lax.cond``), not
-        on every step.
+        Two modes, as Gymnasium names them:
 
-        Returns ``(obs, states, reward, terminated, truncated, final_obs, metrics)``.
+        - same step (``needs_reset`` is None; SB3, Gymnasium "SameStep", gymnax): where
+          an episode ends, ``obs``/``state`` are the next episode's first and
+          ``final_obs`` the ended one's last observation.
+        - next step (``needs_reset`` given; Gymnasium "NextStep"): drones whose episode
+          ended on the PREVIOUS call are reset now instead (their action is ignored,
+          reward 0, not done, metrics 0); the others step.
+
+        Resets are computed only on steps where some drone needs one (a ``lax.cond``).
         """
         n = actions.shape[0]
         k_step, k_reset = jax.random.split(key)
-        obs, new, reward, terminated, truncated, metrics = jax.vmap(self.step)(
-            jax.random.split(k_step, n), states, actions
+        out = jax.vmap(self.step)(jax.random.split(k_step, n), states, actions)
+        mask = out.terminated | out.truncated if needs_reset is None else needs_reset
+
+        def with_resets(pair):
+            return reset_where(mask, self.reset_batch(k_reset, n), pair)
+
+        obs, states = jax.lax.cond(mask.any(), with_resets, lambda p: p, (out.obs, out.state))
+        out = out._replace(obs=obs, state=states)
+        if needs_reset is None:
+            return out
+        zero = jnp.zeros_like(out.terminated)
+        return out._replace(
+            reward=jnp.where(mask, 0.0, out.reward),
+            terminated=jnp.where(mask, zero, out.terminated),
+            truncated=jnp.where(mask, zero, out.truncated),
+            final_obs=obs,
+            metrics={k: jnp.where(mask, 0.0, v) for k, v in out.metrics.items()},
         )
-        done = terminated | truncated
-
-        def with_resets(args):
-            obs, new = args
-            obs0, fresh = self.reset_batch(k_reset, n)
-            return where_rows(done, obs0, obs), where_rows(done, fresh, new)
-
-        obs_out, states = jax.lax.cond(done.any(), with_resets, lambda args: args, (obs, new))
-        return obs_out, states, reward, terminated, truncated, obs, metrics
 
 
 def checked_actions(state, actions, shape: tuple, name: str = "actions"):
@@ -202,21 +242,31 @@ def check_num_envs(num_envs) -> int:
 
 
 def batch_functions(env: QuadEnv, num_envs: int):
-    """Jitted ``reset_all(key)`` and ``step_all(key, states, actions)`` for vector adapters.
+    """Jitted ``reset_all(key)`` and ``step_all(key, states, actions, needs_reset=None)``.
 
-    Same-step auto-reset for ``num_envs`` drones; both return the advanced key first, so
-    an adapter needs one dispatch per call.
+    For vector adapters: :meth:`QuadEnv.step_autoreset_batch` for ``num_envs`` drones
+    (same-step auto-reset, or next-step with a ``needs_reset`` mask). Both return the
+    advanced key first, so an adapter needs one dispatch per call.
     """
 
     def reset_all(key):
         key, k = jax.random.split(key)
         return key, *env.reset_batch(k, num_envs)
 
-    def step_all(key, states, actions):
+    def step_all(key, states, actions, needs_reset=None):
         key, k = jax.random.split(key)
-        return key, *env.step_autoreset_batch(k, states, actions)
+        return key, env.step_autoreset_batch(k, states, actions, needs_reset)
 
     return jax.jit(reset_all), jax.jit(step_all)
+
+
+def reset_where(done, reset_pair, stepped):
+    """Auto-reset select: ``(obs, state)`` of ``reset_pair`` where ``done``, else of ``stepped``.
+
+    ``stepped`` is a :class:`~quadjax.envs.task.StepResult` or an ``(obs, state)`` pair;
+    ``done`` a scalar (one drone) or a per-row mask (a batch).
+    """
+    return where_rows(done, tuple(reset_pair), (stepped[0], stepped[1]))
 
 
 def where_rows(mask, a, b):

@@ -1,10 +1,11 @@
 """Gymnasium adapters: a single ``gymnasium.Env`` and a natively batched ``VectorEnv``.
 
-Registered ids (importing ``quadjax.envs`` registers them when gymnasium is installed):
-``"quadjax/Hover-v0"`` and ``"quadjax/Track-v0"``::
+Registered ids (``import quadjax`` registers them when gymnasium is installed):
+``"quadjax/Hover-v0"``, ``"quadjax/Track-v0"``, ``"quadjax/Reach-v0"`` (one per task in
+:mod:`quadjax.registry`)::
 
     import gymnasium as gym
-    import quadjax.envs  # noqa: F401  (registers the ids)
+    import quadjax  # noqa: F401  (registers the ids; or gym.make("quadjax:quadjax/Hover-v0"))
 
     env = gym.make("quadjax/Hover-v0")                          # one drone, NumPy I/O
     venv = gym.make_vec("quadjax/Hover-v0", num_envs=4096)      # one jitted call per step
@@ -17,6 +18,15 @@ Keyword arguments go to :class:`quadjax.envs.QuadEnv` (task options, ``params``,
 ``info["final_info"]`` (with their ``_`` masks) carry the ended episodes' last step.
 Non-finite actions are replaced by 0 (hover) and actions clipped to [-1, 1]; a wrong
 action shape raises ``ValueError``.
+
+``array_backend="jax"`` makes the vector env return JAX arrays (observations, rewards,
+flags, info) and accept JAX or NumPy actions, so Gymnasium's own ``JaxToTorch`` /
+``JaxToNumpy`` vector wrappers apply (zero-copy through DLPack)::
+
+    from gymnasium.wrappers.vector import JaxToTorch
+    venv = JaxToTorch(gym.make_vec("quadjax/Hover-v0", num_envs=256, array_backend="jax"))
+
+Both envs pickle and deep-copy (their compiled functions are rebuilt on load).
 """
 
 from __future__ import annotations
@@ -30,13 +40,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from quadjax.envs.core import (
-    QuadEnv,
-    batch_functions,
-    check_num_envs,
-    checked_actions,
-    where_rows,
-)
+from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, checked_actions
+from quadjax.envs.task import reference_path
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
 
@@ -70,10 +75,20 @@ class QuadjaxGymEnv(gym.Env):
         self.quad_env = QuadEnv(task, **kwargs)
         self.render_mode = render_mode
         self.observation_space, self.action_space = env_spaces(self.quad_env)
-        self._reset = jax.jit(self.quad_env.reset)
-        self._step = jax.jit(self.quad_env.step)
         self._key = None
         self._state = None
+        self._compile()
+
+    def _compile(self):
+        self._reset = jax.jit(self.quad_env.reset)
+        self._step = jax.jit(self.quad_env.step)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_reset", "_step")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._compile()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``seed`` makes it (and what follows) reproducible."""
@@ -91,8 +106,11 @@ class QuadjaxGymEnv(gym.Env):
         """Advance one control step."""
         action = checked_actions(self._state, action, self.action_space.shape, "action")
         self._key, k = jax.random.split(self._key)
-        obs, self._state, reward, term, trunc, metrics = self._step(k, self._state, action)
-        obs, reward, term, trunc, metrics = jax.device_get((obs, reward, term, trunc, metrics))
+        out = self._step(k, self._state, action)
+        self._state = out.state
+        obs, reward, term, trunc, metrics = jax.device_get(
+            (out.obs, out.reward, out.terminated, out.truncated, out.metrics)
+        )
         info = {k: float(v) for k, v in metrics.items()}
         return np.array(obs, np.float32), float(reward), bool(term), bool(trunc), info
 
@@ -103,17 +121,8 @@ class QuadjaxGymEnv(gym.Env):
         from quadjax.render import render_frame
 
         s = jax.device_get(self._state)
-        return render_frame(s.x[None], s.params, reference_of(self.quad_env, s))
-
-
-def reference_of(env: QuadEnv, s):
-    """Reference points to draw for a state: the target, or the tracked trajectory."""
-    if env.task_name == "track":
-        from quadjax.envs.track import reference
-
-        ts = jnp.linspace(0.0, env.config.episode_seconds, 200)
-        return np.asarray(jax.vmap(lambda t: reference(s.ref, t)[0])(ts))
-    return np.asarray(s.ref)[None]
+        env = self.quad_env
+        return render_frame(s.x[None], s.params, reference_path(env.task, s, env.config))
 
 
 class QuadjaxVectorEnv(VectorEnv):
@@ -125,6 +134,7 @@ class QuadjaxVectorEnv(VectorEnv):
         num_envs: int = 1,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        array_backend: str = "numpy",
         **kwargs: Any,
     ):
         check_num_envs(num_envs)
@@ -136,43 +146,37 @@ class QuadjaxVectorEnv(VectorEnv):
             ) from err
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode: 'Disabled' is not supported; use NextStep/SameStep")
+        if array_backend not in ("numpy", "jax"):
+            raise ValueError(f"array_backend: expected 'numpy' or 'jax', got {array_backend!r}")
         self.quad_env = env = QuadEnv(task, **kwargs)
         self.num_envs = num_envs
         self.render_mode = render_mode
+        self.array_backend = array_backend
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
         self.single_observation_space, self.single_action_space = env_spaces(env)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, (num_envs, env.observation_size), np.float32
         )
         self.action_space = spaces.Box(-1.0, 1.0, (num_envs, env.action_size), np.float32)
-        n = num_envs
-
-        def step_next(key, state, action, needs_reset):
-            # NextStep: drones whose episode ended on the previous call are reset now
-            # (their action is ignored, reward 0, not done); the others step.
-            key, k_step, k_reset = jax.random.split(key, 3)
-            obs, new, reward, term, trunc, metrics = jax.vmap(env.step)(
-                jax.random.split(k_step, n), state, action
-            )
-
-            def with_resets(args):
-                obs, new = args
-                obs0, fresh = env.reset_batch(k_reset, n)
-                return where_rows(needs_reset, obs0, obs), where_rows(needs_reset, fresh, new)
-
-            obs, state = jax.lax.cond(needs_reset.any(), with_resets, lambda a: a, (obs, new))
-            zero = jnp.zeros_like(term)
-            reward = jnp.where(needs_reset, 0.0, reward)
-            term, trunc = jnp.where(needs_reset, zero, term), jnp.where(needs_reset, zero, trunc)
-            metrics = {k: jnp.where(needs_reset, 0.0, v) for k, v in metrics.items()}
-            return key, obs, state, reward, term, trunc, metrics
-
-        # Keys advance inside the compiled calls: one dispatch per step.
-        self._reset_all, self._step_same = batch_functions(env, n)
-        self._step_next = jax.jit(step_next)
         self._key = None
         self._state = None
         self._needs_reset = None
+        self._compile()
+
+    def _compile(self):
+        # Keys advance inside the compiled calls: one dispatch per step.
+        self._reset_all, self._step_all = batch_functions(self.quad_env, self.num_envs)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_reset_all", "_step_all")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._compile()
+
+    def _out(self, x, dtype=np.float32):
+        """A result array in the chosen backend (NumPy copies, or the JAX array itself)."""
+        return x if self.array_backend == "jax" else np.array(x, dtype)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset every drone; ``seed`` (an int) seeds the whole batch."""
@@ -184,30 +188,28 @@ class QuadjaxVectorEnv(VectorEnv):
             self._key = _seed_key(int(np.random.default_rng().integers(2**31)))
         self._key, obs, self._state = self._reset_all(self._key)
         self._needs_reset = jnp.zeros(self.num_envs, dtype=bool)
-        return np.array(obs, np.float32), {}
+        return self._out(obs), {}
 
     def step(self, actions):
         """Step all drones with actions (num_envs, n)."""
+        if self.array_backend == "jax" and isinstance(actions, jax.Array):
+            actions = np.asarray(actions)  # one host copy: validated like NumPy input
         actions = checked_actions(self._state, actions, self.action_space.shape)
-        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
-            self._key, obs, self._state, rew, term, trunc, final_obs, metrics = self._step_same(
-                self._key, self._state, actions
-            )
-            obs, rew, term, trunc, final_obs, metrics = jax.device_get(
-                (obs, rew, term, trunc, final_obs, metrics)
-            )
-            info: dict[str, Any] = dict(metrics)
-            done = term | trunc
+        same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        needs_reset = None if same_step else self._needs_reset
+        self._key, out = self._step_all(self._key, self._state, actions, needs_reset)
+        self._state = out.state
+        if not same_step:
+            self._needs_reset = out.terminated | out.truncated
+        if self.array_backend == "numpy":
+            out = jax.device_get(out._replace(state=None))
+        term, trunc = out.terminated, out.truncated
+        info: dict[str, Any] = dict(out.metrics)
+        if same_step:
+            done = np.asarray(term | trunc)
             if done.any():
-                info["final_obs"] = np.asarray(final_obs, np.float32)
+                info["final_obs"] = self._out(out.final_obs)
                 info["_final_obs"] = done
-                info["final_info"] = {**metrics, **{f"_{k}": done for k in metrics}}
+                info["final_info"] = {**out.metrics, **{f"_{k}": done for k in out.metrics}}
                 info["_final_info"] = done
-        else:
-            self._key, obs, self._state, rew, term, trunc, metrics = self._step_next(
-                self._key, self._state, actions, self._needs_reset
-            )
-            self._needs_reset = term | trunc
-            obs, rew, term, trunc, metrics = jax.device_get((obs, rew, term, trunc, metrics))
-            info = dict(metrics)
-        return np.array(obs, np.float32), np.array(rew, np.float64), term, trunc, info
+        return self._out(out.obs), self._out(out.reward, np.float64), term, trunc, info

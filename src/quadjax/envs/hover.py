@@ -1,7 +1,7 @@
 """Hover task as pure functions (gymnax style), for one drone; vmap them for a batch.
 
 ``reset(key, params, config) -> (obs, state)`` and
-``step(key, state, action, config) -> (obs, state, reward, terminated, truncated, metrics)``.
+``step(key, state, action, config) -> StepResult``; ``TASK`` bundles them for the adapters.
 
 Task: fly to and hold ``config.target``. Default initial distribution (after "Learning to
 fly in seconds", Eschmann et al. 2024): with probability ``p_at_target`` at the target at
@@ -46,12 +46,14 @@ from quadjax.envs.common import (
     new_episode,
     omega_to_action,
 )
+from quadjax.envs.task import StepResult, Task, hold_success
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
 
 __all__ = [
     "HoverConfig",
     "EnvState",
+    "TASK",
     "action_to_omega",
     "omega_to_action",
     "observation",
@@ -59,6 +61,7 @@ __all__ = [
     "random_pose",
     "reset",
     "step",
+    "target_reference",
 ]
 
 
@@ -134,8 +137,8 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     return observation(state, config, k_obs), state
 
 
-def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()):
-    """One control step: ``(obs, state, reward, terminated, truncated, metrics)``.
+def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()) -> StepResult:
+    """One control step (a :class:`~quadjax.envs.task.StepResult`).
 
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.
@@ -147,3 +150,22 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()):
     speed = jnp.linalg.norm(new.x[VEL])
     obs = observation(new, config, key)
     return finish_step(new, a, finite, terminated, err, speed, obs, config)
+
+
+def target_reference(state: EnvState, t_steps, config):
+    """Reference of a fixed target at any time: ``(target, 0, 0)``."""
+    del t_steps, config
+    z = jnp.zeros(3, state.x.dtype)
+    return state.ref, z, z
+
+
+TASK = Task(
+    name="hover",
+    config_cls=HoverConfig,
+    reset=reset,
+    step=step,
+    observation_size=observation_size,
+    reference=target_reference,
+    success=hold_success,
+    error_metric="final_pos_error_m",
+)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -74,15 +73,14 @@ def load_randomization(name_or_path: str | os.PathLike) -> Randomization:
     """Read ``configs/randomization/NAME.yaml`` or a YAML path (safe loader)."""
     import yaml
 
-    from quadjax.params import config_dir
+    from quadjax.resources import ConfigNotFoundError, read_config_text
 
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        path = config_dir().parent / "randomization" / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise ValueError(f"randomization: no such file {str(path)!r}")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text, path = read_config_text("randomization", name_or_path)
+    except ConfigNotFoundError as err:
+        raise ConfigNotFoundError(f"randomization: {err}") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ValueError(f"randomization: {path} is not valid YAML: {err}") from err
     try:

@@ -41,13 +41,23 @@ class QuadjaxVecEnv(VecEnv):
         self.quad_env = env = QuadEnv(task, **kwargs)
         obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
-        self._reset_all, self._step_all = batch_functions(env, num_envs)
+        self._compile()
         self._key = jax.random.PRNGKey(seed)
         self._state = None
         self._actions = None
         self._ep_return = np.zeros(num_envs)
         self._ep_length = np.zeros(num_envs, dtype=np.int64)
         self._t0 = time.time()
+
+    def _compile(self):
+        self._reset_all, self._step_all = batch_functions(self.quad_env, self.num_envs)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_reset_all", "_step_all")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._compile()
 
     def seed(self, seed: int | None = None):
         """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
@@ -72,10 +82,11 @@ class QuadjaxVecEnv(VecEnv):
 
     def step_wait(self):
         """Step every drone; returns ``(obs, rewards, dones, infos)``."""
-        self._key, obs, self._state, rew, term, trunc, final_obs, _ = self._step_all(
-            self._key, self._state, self._actions
+        self._key, out = self._step_all(self._key, self._state, self._actions)
+        self._state = out.state
+        obs, rew, term, trunc, final_obs = jax.device_get(
+            (out.obs, out.reward, out.terminated, out.truncated, out.final_obs)
         )
-        obs, rew, term, trunc, final_obs = jax.device_get((obs, rew, term, trunc, final_obs))
         rew = np.array(rew, np.float32)
         dones = term | trunc
         self._ep_return += rew

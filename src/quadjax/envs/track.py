@@ -42,10 +42,12 @@ from quadjax.envs.common import (
     new_episode,
 )
 from quadjax.envs.hover import random_pose
+from quadjax.envs.task import StepResult, Task, rmse_success
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
 
 __all__ = [
+    "TASK",
     "TRAJECTORIES",
     "TrackConfig",
     "Reference",
@@ -56,6 +58,7 @@ __all__ = [
     "observation",
     "observation_size",
     "reset",
+    "state_reference",
     "step",
 ]
 
@@ -223,8 +226,8 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
     return observation(state, config, k_obs), state
 
 
-def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
-    """One control step: ``(obs, state, reward, terminated, truncated, metrics)``."""
+def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()) -> StepResult:
+    """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
     a, new, finite = apply_action(state, action, config)
     x = new.x
     pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
@@ -235,3 +238,20 @@ def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()):
     terminated = pos_error > config.max_pos_error
     obs = observation(new, config, key)
     return finish_step(new, a, finite, terminated, err, vel_error, obs, config)
+
+
+def state_reference(state: EnvState, t_steps, config: TrackConfig):
+    """Reference position, velocity, acceleration of a state's episode at step ``t_steps``."""
+    return reference(state.ref, t_steps * config.control_dt)
+
+
+TASK = Task(
+    name="track",
+    config_cls=TrackConfig,
+    reset=reset,
+    step=step,
+    observation_size=observation_size,
+    reference=state_reference,
+    success=rmse_success,
+    error_metric="rmse_m",
+)

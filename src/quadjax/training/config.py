@@ -69,6 +69,7 @@ __all__ = [
     "TRAINERS",
     "apply_overrides",
     "check_config",
+    "list_train_configs",
     "load_config",
     "save_config",
 ]
@@ -320,15 +321,24 @@ def make_env(cfg: dict[str, Any]):
     )
 
 
-def _read_yaml(path: Path) -> Any:
+def _read_yaml(name_or_path) -> tuple[Any, str]:
+    from quadjax.resources import ConfigNotFoundError, read_config_text
+
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"config: no such file {str(path)!r}") from None
+        text, label = read_config_text("train", name_or_path)
+    except ConfigNotFoundError as e:
+        raise ConfigNotFoundError(f"config: {e}") from None
     try:
-        return _load_yaml(text)
+        return _load_yaml(text), label
     except yaml.YAMLError as e:
-        raise ValueError(f"config {str(path)!r}: not valid YAML ({e})") from None
+        raise ValueError(f"config {label!r}: not valid YAML ({e})") from None
+
+
+def list_train_configs() -> list[str]:
+    """Names of the shipped training configs (``--config NAME``)."""
+    from quadjax.resources import list_configs
+
+    return list_configs("train")
 
 
 def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
@@ -353,10 +363,15 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
 
 
 def load_config(path: str | os.PathLike, overrides: list[str] = ()) -> dict[str, Any]:
-    """Read, override and validate a training config YAML file."""
-    raw = _read_yaml(Path(path))
+    """Read, override and validate a training config: a name (``hover_brax``) or a path.
+
+    Raises:
+        ValueError: an unknown name (the message lists the shipped ones), a missing file
+            (also a ``FileNotFoundError``), or an invalid config naming the key.
+    """
+    raw, label = _read_yaml(path)
     if not isinstance(raw, dict):
-        raise ValueError(f"config {str(path)!r}: expected a mapping at the top level")
+        raise ValueError(f"config {label!r}: expected a mapping at the top level")
     return check_config(apply_overrides(raw, list(overrides)))
 
 

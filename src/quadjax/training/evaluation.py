@@ -9,10 +9,11 @@ through the same action interface as the policy, so both face the same limits.
 Definitions (all over the episode's own time, metrics stop at a termination):
 
 - crash: the episode terminated (position error limit or non-finite state).
-- hover success: no crash, and over the last 1 s position error < 0.05 m and speed
-  < 0.1 m/s at every control step.
-- tracking success: no crash and tracking RMSE < ``TRACK_SUCCESS_RMSE_M``.
-- ``final_pos_error_m``: mean over non-crashed episodes of the final position error.
+- success: the task's own criterion (:attr:`~quadjax.envs.task.Task.success`). Hover
+  and reach: no crash, and over the last 1 s position error < 0.05 m and speed
+  < 0.1 m/s at every control step. Tracking: no crash and tracking RMSE <
+  ``TRACK_SUCCESS_RMSE_M``.
+- ``final_pos_error_m`` (hold tasks): mean over non-crashed episodes of the final position error.
 - ``rmse_m``: mean over non-crashed episodes of the episode's position RMSE after the
   first second (the initial transient from the random start is excluded).
 - ``control_effort``: mean squared action (per rotor, in action units [-1, 1]) over the
@@ -28,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.dynamics import QUAT, VEL
+from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M
 
 __all__ = [
     "HOVER_SUCCESS",
@@ -37,18 +39,10 @@ __all__ = [
     "summarize",
 ]
 
-HOVER_SUCCESS = {"pos_error_m": 0.05, "speed_m_s": 0.1, "window_s": 1.0}
-TRACK_SUCCESS_RMSE_M = 0.1
-
 
 def _ref_now(env, state, t_steps):
     """Reference (pos, vel, acc) of a state's task at control step ``t_steps``."""
-    if env.task_name == "track":
-        from quadjax.envs.track import reference
-
-        return reference(state.ref, t_steps * env.config.control_dt)
-    z = jnp.zeros(3, state.x.dtype)
-    return state.ref, z, z
+    return env.reference(state, t_steps)
 
 
 def baseline_action(env, knows_physics: bool = False):
@@ -111,8 +105,8 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
     T = env.episode_steps
     dt = env.config.control_dt
-    window = int(round(HOVER_SUCCESS["window_s"] / dt))
     skip = min(int(round(1.0 / dt)), T - 1)
+    task = env.task
 
     def one(key):
         k_reset, k_run = _episode_keys(key)
@@ -121,9 +115,10 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         def body(carry, k):
             obs, s, alive = carry
             a = act(obs, s)
-            obs2, s2, _, term, _, m = env.step(k, s, a)
+            out = env.step(k, s, a)
+            obs2, s2, m = out.obs, out.state, out.metrics
             flew = alive
-            alive = alive & ~term
+            alive = alive & ~out.terminated
             speed = jnp.linalg.norm(s2.x[VEL])
             effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2)
             out = (m["pos_error"], speed, effort, flew, s2.x, _ref_now(env, s2, s2.t)[0])
@@ -133,15 +128,8 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         carry0 = (obs, s, jnp.array(True))
         (_, _, alive), (err, speed, effort, flew, xs, refs) = jax.lax.scan(body, carry0, keys)
         crashed = ~alive
-        last = slice(T - window, T)
-        hover_ok = jnp.all(err[last] < HOVER_SUCCESS["pos_error_m"]) & jnp.all(
-            speed[last] < HOVER_SUCCESS["speed_m_s"]
-        )
         rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
-        if env.task_name == "hover":
-            success = alive & hover_ok
-        else:
-            success = alive & (rmse < TRACK_SUCCESS_RMSE_M)
+        success = task.success(alive, err, speed, rmse, env.config)
         n_flown = jnp.sum(flew)
         out = {
             "crashed": crashed,
@@ -176,7 +164,9 @@ def _mean_or_none(values, mask):
 
 
 def summarize(result: dict[str, Any], task: str) -> dict[str, Any]:
-    """Report numbers from :func:`evaluate`'s per-episode arrays."""
+    """Report numbers from :func:`evaluate`'s per-episode arrays (``task``: its name)."""
+    from quadjax.registry import get_task
+
     ok = ~result["crashed"]
     out = {
         "episodes": int(result["crashed"].size),
@@ -184,7 +174,7 @@ def summarize(result: dict[str, Any], task: str) -> dict[str, Any]:
         "crash_rate": float(np.mean(result["crashed"])),
         "control_effort": float(np.mean(result["control_effort"])),
     }
-    if task == "hover":
+    if get_task(task).error_metric == "final_pos_error_m":
         out["final_pos_error_m"] = _mean_or_none(result["final_pos_error"], ok)
         if np.any(ok):
             out["final_pos_error_median_m"] = float(np.median(result["final_pos_error"][ok]))

@@ -135,7 +135,8 @@ def evaluate_run(
         from quadjax.render import save_gif
 
         traj = np.moveaxis(learned["traj"], 0, 1)  # (T, N, 13+)
-        ref = learned["ref_pos"][0] if policy.task == "track" else learned["ref_pos"][0, :1]
+        ref = learned["ref_pos"][0]
+        ref = ref[:1] if np.allclose(ref, ref[0]) else ref  # a fixed target: one point
         save_gif(traj, env.params, f"{stem}.gif", ref=ref, dt=env.config.control_dt)
         report["gif"] = f"{stem}.gif"
     write_json(json_path, report)

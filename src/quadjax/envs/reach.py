@@ -1,0 +1,100 @@
+"""Reach task: fly to a random goal and hold it, as pure functions for one drone.
+
+Each episode starts near ``config.start`` (the shared initial-state spread, gentler
+than hover's by default) with a goal drawn uniformly in ``start + [-goal_range,
+goal_range]^3``. The observation is the hover task's (position error to the goal,
+rotation matrix, world velocity, body rates, last action, optional extras), so a hover
+policy is a valid starting point. Terminate when the distance to the goal exceeds
+``max_pos_error`` or the state stops being finite; truncate after ``episode_seconds``.
+Success: no crash, and at the goal (hover's hold criterion) over the last second.
+
+This module and one line in :mod:`quadjax.registry` are all the task needs: every
+adapter and the evaluation read :data:`TASK`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from quadjax.dynamics import VEL
+from quadjax.envs.common import (
+    EnvState,
+    TaskConfig,
+    apply_action,
+    check_number,
+    finish_step,
+    integrate_error,
+    new_episode,
+)
+from quadjax.envs.hover import observation, observation_size, random_pose, target_reference
+from quadjax.envs.task import StepResult, Task, hold_success
+from quadjax.params import QuadParams
+
+__all__ = ["TASK", "ReachConfig", "reset", "step"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachConfig(TaskConfig):
+    """Static configuration of the reach task (shared options: :class:`TaskConfig`)."""
+
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre of the initial positions, world frame, m."""
+    goal_range: float = 1.0
+    """Goal offset from ``start``: uniform in [-goal_range, goal_range]^3, m."""
+    # Different defaults from hover: a calmer start, a far goal, room to fly to it.
+    pos_range: float = 0.1
+    max_tilt_deg: float = 30.0
+    vel_range: float = 0.3
+    rate_range: float = 0.3
+    max_pos_error: float = 2.5
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_number("goal_range", self.goal_range, low=0.0)
+        if len(self.start) != 3:
+            raise ValueError(f"start: expected 3 coordinates, got {self.start!r}")
+        object.__setattr__(self, "start", tuple(float(c) for c in self.start))
+        reach = 3**0.5 * (self.goal_range + self.pos_range)
+        if self.max_pos_error <= reach:
+            raise ValueError(
+                f"max_pos_error: must exceed the farthest start-to-goal distance "
+                f"sqrt(3) (goal_range + pos_range) = {reach:.3f} m, got {self.max_pos_error!r}"
+            )
+
+
+def reset(key, params: QuadParams, config: ReachConfig = ReachConfig(), nominal=None):
+    """Start an episode near ``start`` with a random goal: ``(obs, state)``."""
+    k_goal, k_pose, k_obs = jax.random.split(key, 3)
+    dtype = params.mass.dtype
+    start = jnp.asarray(config.start, dtype)
+    r = config.goal_range
+    goal = start + jax.random.uniform(k_goal, (3,), dtype, -r, r)
+    x = random_pose(k_pose, params, start, config)
+    state = new_episode(x, params, goal, nominal, config)
+    return observation(state, config, k_obs), state
+
+
+def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> StepResult:
+    """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
+    a, new, finite = apply_action(state, action, config)
+    err = new.x[0:3] - state.ref
+    new = integrate_error(new, err, config)
+    terminated = jnp.linalg.norm(err) > config.max_pos_error
+    speed = jnp.linalg.norm(new.x[VEL])
+    obs = observation(new, config, key)
+    return finish_step(new, a, finite, terminated, err, speed, obs, config)
+
+
+TASK = Task(
+    name="reach",
+    config_cls=ReachConfig,
+    reset=reset,
+    step=step,
+    observation_size=observation_size,
+    reference=target_reference,
+    success=hold_success,
+    error_metric="final_pos_error_m",
+)
