@@ -24,7 +24,11 @@ __all__ = ["main"]
 def main(argv=None) -> int:
     """Command-line entry point of ``python -m quadjax.demo``."""
     ap = argparse.ArgumentParser(description="Train and evaluate a hover policy (Brax PPO).")
-    ap.add_argument("--config", default=None, help="training config: a name or a YAML path (default hover_brax)")
+    ap.add_argument(
+        "--config",
+        default=None,
+        help="training config: a name or a YAML path (default hover_brax)",
+    )
     ap.add_argument("--out", default=None, help="run folder (must not exist)")
     ap.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")

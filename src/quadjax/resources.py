@@ -84,8 +84,10 @@ def list_configs(kind: str) -> list[str]:
 
 def _looks_like_path(name_or_path) -> bool:
     text = os.fspath(name_or_path)
-    return isinstance(name_or_path, os.PathLike) or text.endswith((".yaml", ".yml")) or (
-        os.sep in text
+    return (
+        isinstance(name_or_path, os.PathLike)
+        or text.endswith((".yaml", ".yml"))
+        or (os.sep in text)
     )
 
 

@@ -41,5 +41,3 @@ __all__ = [
 
 GYM_IDS = {gym_id(name): name for name in task_names()}
 """Gymnasium id -> task name (registered by ``import quadjax``)."""
-
-

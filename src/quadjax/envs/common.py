@@ -37,6 +37,7 @@ __all__ = [
     "extra_observation_size",
     "check_number",
     "config_from_dict",
+    "option_active",
 ]
 
 
@@ -278,6 +279,12 @@ def check_number(name: str, value, *, low=None, high=None, strict_low=False, int
         raise ValueError(f"{name}: must be <= {high}, got {value!r}")
 
 
+def option_active(value) -> bool:
+    """Whether an optional term is computed: a nonzero number, or an array (traced
+    options, as the gymnax adapter passes them, always compute; a 0 weight adds 0)."""
+    return not isinstance(value, int | float) or value != 0
+
+
 def config_from_dict(cls, data: dict[str, Any], what: str):
     """Build a config dataclass from a mapping; unknown keys raise ``ValueError``."""
     if not isinstance(data, dict):
@@ -435,12 +442,12 @@ def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, c
         + config.w_rate * jnp.linalg.norm(new.x[10:13])
         + config.w_action * jnp.sum(a * a)
     )
-    if config.w_pos_z:
+    if option_active(config.w_pos_z):
         cost = cost + config.w_pos_z * jnp.abs(pos_err[2])
-    if config.w_tilt:  # 1 - R_zz of a unit quaternion (w, x, y, z)
+    if option_active(config.w_tilt):  # 1 - R_zz of a unit quaternion (w, x, y, z)
         cost = cost + config.w_tilt * 2.0 * (new.x[4] ** 2 + new.x[5] ** 2)
     bonus = config.alive_bonus
-    if config.w_pos_fine:
+    if option_active(config.w_pos_fine):
         bonus = bonus + config.w_pos_fine * jnp.exp(-pos_error / config.pos_fine_scale)
     reward = jnp.where(terminated, -config.crash_penalty, bonus - cost)
     reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)

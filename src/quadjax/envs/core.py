@@ -33,7 +33,6 @@ __all__ = [
 ]
 
 
-
 class _Tasks(Mapping):
     """Read-only view of the task registry: name -> :class:`~quadjax.envs.task.Task`."""
 

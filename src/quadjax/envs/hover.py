@@ -44,6 +44,7 @@ from quadjax.envs.common import (
     finish_step,
     integrate_error,
     new_episode,
+    option_active,
     omega_to_action,
 )
 from quadjax.envs.task import StepResult, Task, hold_success
@@ -117,7 +118,7 @@ def observation(state: EnvState, config: HoverConfig, key=None):
     err = x[0:3] - state.ref
     parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action]
     obs = jnp.concatenate(parts + extra_observation(state, config))
-    if key is not None and config.obs_noise > 0:
+    if key is not None and option_active(config.obs_noise):
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
 

@@ -40,6 +40,7 @@ from quadjax.envs.common import (
     finish_step,
     integrate_error,
     new_episode,
+    option_active,
 )
 from quadjax.envs.hover import random_pose
 from quadjax.envs.task import StepResult, Task, rmse_success
@@ -188,7 +189,7 @@ def observation(state: EnvState, config: TrackConfig, key=None):
     parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action]
     parts += ahead + extra_observation(state, config)
     obs = jnp.concatenate(parts)
-    if key is not None and config.obs_noise > 0:
+    if key is not None and option_active(config.obs_noise):
         obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
 

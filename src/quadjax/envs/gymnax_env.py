@@ -1,0 +1,233 @@
+"""gymnax adapter: every quadjax task as a ``gymnax.environments.environment.Environment``.
+
+For JAX RL code written against gymnax 1.0 (purejaxrl-style loops, evolution strategies
+through ``gymnax.experimental.RolloutWrapper``, gymnax's wrappers)::
+
+    import jax
+    from quadjax.envs.gymnax_env import make
+
+    env, env_params = make("hover")                     # or "track", "reach"
+    obs, state = env.reset(key, env_params)
+    obs, state, reward, terminated, truncated, info = env.step(key, state, action, env_params)
+
+:class:`EnvParams` carries the vehicle (:class:`~quadjax.params.QuadParams`) and the task's
+numeric options (reward weights, initial-state ranges, termination distance, target or
+trajectory numbers) as array leaves. A new vehicle or new weights therefore do not
+retrace, and domain randomisation is a ``jax.vmap`` over stacked ``EnvParams``. Options
+that change the computation's structure (control period, sub-steps, episode length,
+action mode, observation switches, trajectory kind, look-ahead) stay static in the env.
+Build params with :meth:`QuadjaxGymnaxEnv.make_params`, which validates them by the task
+config's own rules.
+
+Transitions are differentiable (``supports_transition_gradients``):
+``env.with_transition_gradients()`` lets gradients flow through ``step`` (dynamics,
+reward, observation); by default observation and state are detached, as gymnax's base
+class does. Auto-reset is quadjax's own (:func:`~quadjax.envs.core.reset_where`, the one
+every adapter uses), same step as gymnax's: ``info["final_observation"]`` holds the ended
+episode's last observation. Raw ``PRNGKey`` and typed ``jax.random.key`` keys both work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from gymnax.environments import environment, spaces
+
+from quadjax.envs.core import QuadEnv, reset_where
+from quadjax.envs.randomization import sample_params
+from quadjax.params import QuadParams
+from quadjax.registry import gym_id
+
+__all__ = ["STATIC_OPTIONS", "EnvParams", "QuadjaxGymnaxEnv", "make", "numeric_options"]
+
+STATIC_OPTIONS = ("control_dt", "episode_seconds", "hover_estimator_tau")
+"""Float options that stay static: they set the episode length or switch code on."""
+
+
+@struct.dataclass
+class EnvParams:
+    """Everything a gymnax step may vary without retracing (a pytree of arrays)."""
+
+    vehicle: QuadParams
+    """Physics flown (the centre of the env's randomisation ranges, if any)."""
+    nominal: QuadParams
+    """Vehicle the action mapping is centred on, as a flight controller knows it."""
+    options: dict
+    """The task's numeric options by name (:func:`numeric_options`), as arrays."""
+    max_steps_in_episode: int = struct.field(pytree_node=False, default=500)
+    """Control steps before truncation (static: from the env's config)."""
+
+
+def numeric_options(config) -> dict[str, Any]:
+    """The options of a task config that ``EnvParams`` carries: floats and float tuples."""
+    out = {}
+    for f in dataclasses.fields(config):
+        v = getattr(config, f.name)
+        if f.name in STATIC_OPTIONS or isinstance(v, bool):
+            continue
+        if isinstance(v, float) or (
+            isinstance(v, tuple) and v and all(isinstance(t, float) for t in v)
+        ):
+            out[f.name] = v
+    return out
+
+
+def _traced_config(config, options: dict):
+    """A copy of ``config`` whose numeric fields hold ``options``' arrays (no checks:
+    they ran when the params were made, and may be tracers here)."""
+    view = object.__new__(type(config))
+    for f in dataclasses.fields(config):
+        object.__setattr__(view, f.name, options.get(f.name, getattr(config, f.name)))
+    return view
+
+
+class QuadjaxGymnaxEnv(environment.Environment):
+    """A quadjax task as a gymnax environment (one drone; vmap for many).
+
+    Args:
+        task: a registered task name (``"hover"``, ``"track"``, ``"reach"``).
+        **kwargs: as for :class:`~quadjax.envs.QuadEnv` (``params``, ``randomization``,
+            ``motor_dynamics``, task options); they set the defaults and static options.
+    """
+
+    _supports_transition_gradients = True
+
+    def __init__(self, task: str = "hover", **kwargs: Any):
+        super().__init__()
+        self.quad_env = QuadEnv(task, **kwargs)
+
+    # -- gymnax interface ------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        """Environment name: the task's Gymnasium id, e.g. ``quadjax/Hover-v0``."""
+        return gym_id(self.quad_env.task_name)
+
+    @property
+    def num_actions(self) -> int:
+        """Length of the action vector."""
+        return self.quad_env.action_size
+
+    @property
+    def default_params(self) -> EnvParams:
+        """The env's vehicle and options as :class:`EnvParams`."""
+        env = self.quad_env
+        return EnvParams(
+            vehicle=env.params,
+            nominal=env.params,
+            options={k: jnp.asarray(v) for k, v in numeric_options(env.config).items()},
+            max_steps_in_episode=env.episode_steps,
+        )
+
+    def make_params(self, vehicle=None, nominal=None, **options: Any) -> EnvParams:
+        """Validated :class:`EnvParams`: a vehicle (preset name, path or ``QuadParams``) and
+        numeric task options; everything else from the env's defaults.
+
+        Raises:
+            ValueError: an invalid vehicle (naming the field), an unknown option, a
+                static option, or an option value the task config refuses.
+        """
+        env = self.quad_env
+        allowed = numeric_options(env.config)
+        unknown = set(options) - set(allowed)
+        if unknown:
+            raise ValueError(
+                f"options: {sorted(unknown)} are not numeric options of the "
+                f"{env.task_name} task; EnvParams carries {sorted(allowed)}"
+            )
+        checked = dataclasses.replace(env.config, **options)  # the config's own rules
+        n = env.params.num_rotors
+        vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, n)
+        nominal = _vehicle("nominal", env.params if nominal is None else nominal, n)
+        return EnvParams(
+            vehicle=vehicle,
+            nominal=nominal,
+            options={k: jnp.asarray(v) for k, v in numeric_options(checked).items()},
+            max_steps_in_episode=env.episode_steps,
+        )
+
+    def reset_env(self, key: jax.Array, params: EnvParams):
+        """Start an episode: physics drawn around ``params.vehicle``; ``(obs, state)``."""
+        env = self.quad_env
+        k_params, k_reset = jax.random.split(key)
+        physics = sample_params(k_params, params.vehicle, env.randomization)
+        config = _traced_config(env.config, params.options)
+        return env.task.reset(k_reset, physics, config, params.nominal)
+
+    def step_env(self, key: jax.Array, state, action, params: EnvParams):
+        """One control step: ``(obs, state, reward, terminated, info)``."""
+        env = self.quad_env
+        config = _traced_config(env.config, params.options)
+        out = env.task.step(key, state, action, config)
+        obs, new = self._apply_transition_gradient_policy(out.obs, out.state)
+        info = dict(out.metrics)
+        return obs, new, out.reward, out.terminated, info
+
+    @partial(jax.jit, static_argnames=("self",))
+    def step(self, key: jax.Array, state, action, params: EnvParams | None = None):
+        """Step with same-step auto-reset (quadjax's shared one; gymnax's semantics).
+
+        Returns ``(obs, state, reward, terminated, truncated, info)``; where the episode
+        ended, ``obs``/``state`` start the next one and ``info["final_observation"]`` is
+        the ended episode's last observation.
+        """
+        if params is None:
+            params = self.default_params
+        key_step, key_reset = jax.random.split(key)
+        obs, new, reward, terminated, info = self.step_env(key_step, state, action, params)
+        truncated = self.is_truncated(new, params) & ~terminated
+        done = terminated | truncated
+        obs_next, state_next = reset_where(done, self.reset_env(key_reset, params), (obs, new))
+        info = {
+            **info,
+            "terminated": terminated,
+            "truncated": truncated,
+            "final_observation": obs,
+        }
+        return obs_next, state_next, reward, terminated, truncated, info
+
+    def is_truncated(self, state, params: EnvParams) -> jax.Array:
+        """Time limit reached."""
+        return state.t >= params.max_steps_in_episode
+
+    def is_terminated(self, state, params: EnvParams) -> jax.Array:
+        """Not available apart from a step (termination is decided by the step itself)."""
+        raise NotImplementedError("quadjax decides termination inside step_env")
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.Box:
+        """Actions in [-1, 1] per entry (float32)."""
+        return spaces.Box(-1.0, 1.0, (self.quad_env.action_size,), jnp.float32)
+
+    def observation_space(self, params: EnvParams | None = None) -> spaces.Box:
+        """Unbounded float32 observation vector."""
+        n = self.quad_env.observation_size
+        return spaces.Box(-jnp.inf, jnp.inf, (n,), jnp.float32)
+
+
+def _vehicle(name: str, value, num_rotors: int) -> QuadParams:
+    if isinstance(value, str):
+        from quadjax.params import load_params
+
+        value = load_params(value)
+    if not isinstance(value, QuadParams):
+        raise ValueError(f"{name}: expected a preset name or QuadParams, got {value!r}")
+    if value.batch_shape:
+        raise ValueError(f"{name}: one vehicle per EnvParams (stack EnvParams to batch)")
+    if value.num_rotors != num_rotors:
+        raise ValueError(
+            f"{name}: the env was built for {num_rotors} rotors, got {value.num_rotors}"
+        )
+    try:
+        return value.validate()
+    except ValueError as err:
+        raise ValueError(f"{name}.{err}") from None
+
+
+def make(task: str = "hover", **kwargs: Any) -> tuple[QuadjaxGymnaxEnv, EnvParams]:
+    """``(env, env.default_params)``, as ``gymnax.make`` returns them."""
+    env = QuadjaxGymnaxEnv(task, **kwargs)
+    return env, env.default_params
