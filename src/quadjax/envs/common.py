@@ -280,8 +280,10 @@ def check_number(name: str, value, *, low=None, high=None, strict_low=False, int
 
 
 def option_active(value) -> bool:
-    """Whether an optional term is computed: a nonzero number, or an array (traced
-    options, as the gymnax adapter passes them, always compute; a 0 weight adds 0)."""
+    """Whether an optional term is computed: a nonzero number, or an array.
+
+    Traced options (the gymnax adapter passes them) always compute; a 0 weight adds 0.
+    """
     return not isinstance(value, int | float) or value != 0
 
 

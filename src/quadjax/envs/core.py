@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.envs.common import action_size
-from quadjax.envs.task import StepResult, Task
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
+from quadjax.envs.task import StepResult, Task
 from quadjax.params import QuadParams, load_params
 from quadjax.registry import TASK_MODULES, get_task
 

@@ -78,8 +78,10 @@ def numeric_options(config) -> dict[str, Any]:
 
 
 def _traced_config(config, options: dict):
-    """A copy of ``config`` whose numeric fields hold ``options``' arrays (no checks:
-    they ran when the params were made, and may be tracers here)."""
+    """A copy of ``config`` whose numeric fields hold ``options``' arrays.
+
+    No checks: they ran when the params were made, and the arrays may be tracers here.
+    """
     view = object.__new__(type(config))
     for f in dataclasses.fields(config):
         object.__setattr__(view, f.name, options.get(f.name, getattr(config, f.name)))
@@ -124,8 +126,10 @@ class QuadjaxGymnaxEnv(environment.Environment):
         )
 
     def make_params(self, vehicle=None, nominal=None, **options: Any) -> EnvParams:
-        """Validated :class:`EnvParams`: a vehicle (preset name, path or ``QuadParams``) and
-        numeric task options; everything else from the env's defaults.
+        """Validated :class:`EnvParams` for a vehicle and numeric task options.
+
+        ``vehicle`` and ``nominal`` are preset names or ``QuadParams`` (default: the
+        env's vehicle); options not given keep the env's values.
 
         Raises:
             ValueError: an invalid vehicle (naming the field), an unknown option, a

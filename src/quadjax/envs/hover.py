@@ -44,8 +44,8 @@ from quadjax.envs.common import (
     finish_step,
     integrate_error,
     new_episode,
-    option_active,
     omega_to_action,
+    option_active,
 )
 from quadjax.envs.task import StepResult, Task, hold_success
 from quadjax.params import QuadParams
