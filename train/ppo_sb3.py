@@ -1,20 +1,15 @@
-"""Train a quadjax policy with stable-baselines3 PPO.
+"""Train a quadjax policy with stable-baselines3 PPO (the ``quadjax-train-sb3`` console script).
 
 python train/ppo_sb3.py --config configs/train/hover_sb3.yaml --out runs/hover
-python train/ppo_sb3.py --config configs/train/hover_sb3.yaml --out runs/hover --resume
+python train/ppo_sb3.py --config hover_sb3 --out runs/hover --resume
 """
 
 import os
 import sys
-from pathlib import Path
 
-# XLA's C++ log reports each reload from the run's compilation cache as an "error" about
-# CPU tuning flags; harmless. TF_CPP_MIN_LOG_LEVEL=0 brings the log back.
-os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")  # XLA's harmless cache notices
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _cli import train_main  # noqa: E402
+from quadjax.cli import train_main  # noqa: E402
 
 if __name__ == "__main__":
-    sys.exit(train_main("sb3"))
+    sys.exit(train_main("sb3", prog="train/ppo_sb3.py"))

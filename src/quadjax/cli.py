@@ -1,0 +1,136 @@
+"""Command-line entry points, installed as console scripts (``[project.scripts]``).
+
+=======================  ==========================================================
+``quadjax-demo``         train a hover policy with Brax PPO and evaluate it
+``quadjax-train-brax``   train a config with Brax PPO (``--config hover_brax``)
+``quadjax-train-sb3``    train a config with stable-baselines3 PPO
+``quadjax-evaluate``     evaluate a run against the geometric controller
+``quadjax-sysid``        simulate flight logs, fit parameters (``python -m quadjax.sysid``)
+=======================  ==========================================================
+
+The scripts in the repository's ``train/`` folder call the same functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+__all__ = ["evaluate_main", "train_brax_main", "train_main", "train_sb3_main"]
+
+
+def _quiet_xla() -> None:
+    # XLA's C++ log reports each reload from a compilation cache as an "error" about CPU
+    # tuning flags; harmless. TF_CPP_MIN_LOG_LEVEL=0 brings the log back.
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+
+
+def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
+    """``quadjax-train-<trainer> --config C --out RUN_DIR [--resume] [--set K=V ...]``.
+
+    ``--config`` takes a shipped config's name (``hover_brax``) or a YAML path.
+    """
+    parser = argparse.ArgumentParser(
+        prog=prog or f"quadjax-train-{trainer}",
+        description=f"Train a quadjax policy with {'Brax' if trainer == 'brax' else 'SB3'} PPO.",
+    )
+    parser.add_argument(
+        "--config", required=True, help="training config: a name (hover_brax, ...) or a YAML path"
+    )
+    parser.add_argument("--out", required=True, help="run folder: new or empty, or --resume")
+    parser.add_argument("--resume", action="store_true", help="continue RUN_DIR's checkpoint")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. --set ppo.num_timesteps=2000000 (repeatable)",
+    )
+    parser.add_argument("--steps", type=int, help="shortcut for --set ppo.num_timesteps=N")
+    parser.add_argument("--seed", type=int, help="shortcut for --set seed=N")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from quadjax.training.checkpoint import CheckpointError
+    from quadjax.training.config import load_config
+
+    overrides = list(args.overrides)
+    if args.steps is not None:
+        overrides.append(f"ppo.num_timesteps={args.steps}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    try:
+        cfg = load_config(args.config, overrides)
+        if cfg["trainer"] != trainer:
+            raise ValueError(
+                f"{args.config}: trainer is {cfg['trainer']!r}; use quadjax-train-{cfg['trainer']}"
+            )
+        if trainer == "brax":
+            from quadjax.training.brax_ppo import train_brax as train
+        else:
+            from quadjax.training.sb3_ppo import train_sb3 as train
+        summary = train(cfg, args.out, resume=args.resume, show_progress=not args.quiet)
+    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=1))
+    print(f"run folder: {args.out}  (evaluate: quadjax-evaluate {args.out})")
+    return 0
+
+
+def train_brax_main(argv=None) -> int:
+    """``quadjax-train-brax``: :func:`train_main` for Brax PPO."""
+    _quiet_xla()
+    return train_main("brax", argv)
+
+
+def train_sb3_main(argv=None) -> int:
+    """``quadjax-train-sb3``: :func:`train_main` for stable-baselines3 PPO."""
+    _quiet_xla()
+    return train_main("sb3", argv)
+
+
+def evaluate_main(argv=None, prog: str | None = None) -> int:
+    """Parse arguments, evaluate, print the report; exit status 2 on bad input."""
+    parser = argparse.ArgumentParser(
+        prog=prog or "quadjax-evaluate",
+        description="Evaluate a trained run (either trainer) against the classical baseline.",
+    )
+    parser.add_argument("run", help="run folder (newest checkpoint) or a checkpoint folder")
+    parser.add_argument("--episodes", type=int, help="episodes (default: config eval.episodes)")
+    parser.add_argument("--json", help="report path (default RUN/eval/report.json)")
+    parser.add_argument("--seed", type=int, help="episode seed (default: config eval.seed)")
+    parser.add_argument(
+        "--perturb",
+        action="append",
+        default=[],
+        metavar="NAME=FACTOR",
+        help="fly off-nominal physics, e.g. mass=1.2 (repeatable); controllers keep nominal",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-gif", action="store_true", help="skip the GIF")
+    parser.add_argument("--force", action="store_true", help="replace an existing report")
+    args = parser.parse_args(argv)
+
+    from quadjax.training.checkpoint import CheckpointError
+    from quadjax.training.report import evaluate_run, parse_perturbation
+
+    try:
+        report = evaluate_run(
+            args.run,
+            episodes=args.episodes,
+            json_path=args.json,
+            seed=args.seed,
+            perturb=parse_perturbation(args.perturb),
+            plots=not args.no_plots,
+            gif=not args.no_gif,
+            force=args.force,
+        )
+    except (ValueError, FileExistsError, CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(report, indent=1))
+    return 0

@@ -1,0 +1,53 @@
+import pytest
+
+import quadjax as qj
+from quadjax import resources
+from quadjax.resources import ConfigNotFoundError, find_config, list_configs
+from quadjax.training.config import load_config
+
+
+def test_shipped_configs_are_package_data():
+    assert list_configs("train") == [
+        "hover_brax",
+        "hover_dr_brax",
+        "hover_sb3",
+        "track_brax",
+        "track_sb3",
+    ]
+    assert {"default", "corners"} <= set(list_configs("randomization"))
+    assert "quadjax" in str(find_config("params", "crazyflie_x"))
+
+
+def test_unknown_names_list_the_available_ones(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown training config 'hover'.*hover_brax"):
+        load_config("hover")
+    with pytest.raises(FileNotFoundError, match="unknown preset"):
+        qj.load_params("no_such_drone")  # ConfigNotFoundError is both error types
+    with pytest.raises(ConfigNotFoundError, match="is a folder"):
+        load_config(tmp_path)
+    with pytest.raises(ConfigNotFoundError, match="no such file"):
+        load_config(tmp_path / "missing.yaml")
+    with pytest.raises(ValueError, match="kind"):
+        list_configs("weights")
+    (tmp_path / "latin1.yaml").write_bytes(b"mass: \xe9\n")
+    with pytest.raises(ValueError, match="latin1.yaml.*UTF-8"):
+        qj.load_params(tmp_path / "latin1.yaml")
+
+
+def test_config_dir_adds_and_overrides_names(tmp_path, monkeypatch):
+    (tmp_path / "params").mkdir()
+    text = find_config("params", "crazyflie_x").read_text(encoding="utf-8")
+    (tmp_path / "params" / "my_drone.yaml").write_text(text.replace("0.03", "0.031", 1))
+    monkeypatch.setenv("QUADJAX_CONFIG_DIR", str(tmp_path))
+    assert "my_drone" in qj.list_presets() and "quad450_x" in qj.list_presets()
+    assert qj.load_params("my_drone").num_rotors == 4
+    (tmp_path / "params" / "quad450_x.yaml").write_text(text)  # shadows the shipped one
+    assert float(qj.load_params("quad450_x").mass) == pytest.approx(
+        float(qj.load_params("crazyflie_x").mass)
+    )
+
+
+def test_missing_package_data_is_named(monkeypatch, tmp_path):
+    monkeypatch.setattr(resources.resources, "files", lambda pkg: tmp_path / "broken" / pkg)
+    with pytest.raises(ConfigNotFoundError, match=r"package data is missing.*configs/params"):
+        qj.list_presets()
