@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: venv demo test test-all lint format bench clean
+.PHONY: venv demo test test-all lint format bench docs clean
 
 # torch first, pinned: pip takes the local CPU build; anything looser pulls a CUDA build.
 $(STAMP): pyproject.toml
@@ -34,8 +34,13 @@ format: $(STAMP)
 	$(PY) -m ruff format src tests benchmarks notebooks
 	$(PY) -m ruff check --fix src tests benchmarks notebooks
 
+# The documentation site (mkdocs + mkdocstrings API reference), strict: a broken
+# reference or link fails the build.
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict --site-dir build/site
+
 bench: $(STAMP)
 	$(PY) benchmarks/bench_core.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache build

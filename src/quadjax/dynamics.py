@@ -158,7 +158,9 @@ def kinetics(q, v, w, rotor, command, c: Coefficients, motor_dynamics: bool):
     """Body-frame accelerations (1.37, 1.39) and rotor accelerations.
 
     Args:
-        q, v, w: state components (tuples of arrays).
+        q: quaternion components (tuple of arrays).
+        v: body velocity components (tuple of arrays), m/s.
+        w: body rate components (tuple of arrays), rad/s.
         rotor: tuple of rotor speeds in the state (motor dynamics) or ``None``.
         command: rotor speed inputs (..., n), rad/s, clipped to the motor limits here.
         c: coefficients from :func:`coefficients`.

@@ -66,8 +66,9 @@ def geometric_wrench(
     Args:
         x: state (..., 13) (extra rotor-speed entries are ignored).
         params: vehicle parameters (one set or a batch broadcasting with x).
-        pos_ref, vel_ref, acc_ref: world-frame reference position (m), velocity (m/s),
-            acceleration (m/s^2), shape (..., 3).
+        pos_ref: world-frame reference position, m, shape (..., 3).
+        vel_ref: world-frame reference velocity, m/s, shape (..., 3).
+        acc_ref: world-frame reference acceleration, m/s^2, shape (..., 3).
         yaw_ref: reference heading, rad.
         gains: :class:`GeometricGains`.
 

@@ -111,7 +111,12 @@ def mpc(
         x0: initial state (nx,).
         x_ref: reference states (steps + horizon + 1, nx), see ``reference_states``.
         params: the planner's model of the vehicle.
-        horizon, dt, cost, u_limits, iters, substeps: as in :func:`ilqr`.
+        horizon: knots per plan, as in :func:`ilqr`.
+        dt: knot spacing, s, as in :func:`ilqr`.
+        cost: the stage cost, as in :func:`ilqr`.
+        u_limits: rotor-speed limits, as in :func:`ilqr`.
+        iters: iLQR iterations per control period.
+        substeps: RK4 steps per knot, as in :func:`ilqr`.
         steps: control periods to fly.
 
     Raises:
