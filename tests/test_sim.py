@@ -191,13 +191,80 @@ def test_bad_step_arguments():
     x, u = jnp.zeros(13).at[3].set(1.0), jnp.zeros(4)
     with pytest.raises(ValueError, match="method: unknown integrator"):
         qj.step(x, u, p, 0.01, method="rk45")
-    for dt in (0.0, -0.01, float("nan"), "0.01", True):
+    bad = (0.0, -0.01, float("nan"), "0.01", True, None)
+    concrete = (jnp.asarray(-0.01), jnp.asarray(0.0), np.array(True), np.float32(np.inf))
+    for dt in bad + concrete + (jnp.asarray(1j),):
         with pytest.raises(ValueError, match="dt"):
             qj.step(x, u, p, dt)
+        with pytest.raises(ValueError, match="dt"):
+            qj.rollout(x, jnp.zeros((2, 4)), p, dt)
+    for dt in (jnp.asarray(0.01), np.float32(0.01), np.array(0.01)):  # any concrete array type
+        assert qj.step(x, u, p, dt).shape == (13,)
+    traced = jax.jit(lambda dt: qj.step(x, u, p, dt))(0.01)  # traced dt passes through
+    assert traced.shape == (13,)
     with pytest.raises(ValueError, match=r"us: expected shape \(T, \.\.\., n\)"):
         qj.rollout(x, jnp.zeros(4), p, 0.01)
     with pytest.raises(ValueError, match="u: expected shape"):
         qj.rollout(x, jnp.zeros((5, 3)), p, 0.01)
+
+
+def test_rollout_of_zero_steps():
+    p = make_params()
+    x = jnp.broadcast_to(qj.hover_state(p), (3, 13))
+    assert qj.rollout(x, jnp.zeros((0, 3, 4)), p, 0.01).shape == (0, 3, 13)
+    np.testing.assert_array_equal(
+        qj.rollout(x, jnp.zeros((0, 3, 4)), p, 0.01, trajectory=False), x
+    )
+
+
+def test_mixed_precision_promotes_in_rollout_as_in_step(x64):
+    p64 = make_params()
+    with jax.enable_x64(False):
+        p32 = make_params()
+    x32 = jnp.asarray(qj.hover_state(p64), jnp.float32)
+    u64 = jnp.broadcast_to(qj.hover_omega(p64), (3, 4))
+    cases = [
+        (x32, u64, p32, 0.01),  # float64 inputs
+        (x32, u64.astype(jnp.float32), p32, np.float64(0.01)),  # float64 dt
+        (x32, u64.astype(jnp.float32), p64, 0.01),  # float64 parameters
+        (x32, u64.astype(jnp.float32), p32, 0.01),  # all float32
+    ]
+    for x0, us, p, dt in cases:
+        traj = qj.rollout(x0, us, p, dt)
+        one = qj.step(x0, us[0], p, dt)
+        assert traj.dtype == one.dtype
+        np.testing.assert_allclose(traj[0], one, rtol=1e-6, atol=1e-7)
+    assert [qj.rollout(*c).dtype for c in cases] == [jnp.float64] * 3 + [jnp.float32]
+
+
+def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients():
+    p = make_params()
+    x, u = qj.hover_state(p), qj.hover_omega(p)
+    xs = jnp.stack([x, x.at[10:13].set(1e25), x.at[0].set(0.1)])  # drone 1 diverges
+    us = jnp.stack([u * 1.01, u, u * 0.99])
+
+    def loss(k, step, xs, us, rows):
+        pk = p.replace(k_thrust=k)
+
+        def body(x, _):
+            x = step(x, us, pk, 0.01)
+            return x, x[rows, 2]
+
+        return jax.lax.scan(body, xs, None, length=5)[1].sum()
+
+    keep = jnp.array([0, 2])
+    plain = jax.grad(loss)(p.k_thrust, qj.step, xs, us, keep)
+    assert not np.isfinite(float(plain))  # the problem: 0 * NaN from the diverged drone
+    guarded = jax.grad(loss)(p.k_thrust, qj.step_guarded, xs, us, keep)
+    healthy = jax.grad(loss)(p.k_thrust, qj.step, xs[keep], us[keep], jnp.array([0, 1]))
+    np.testing.assert_allclose(guarded, healthy, rtol=1e-5)
+    frozen = qj.step_guarded(xs, us, p, 0.01)
+    np.testing.assert_array_equal(frozen[1], xs[1])  # frozen, not NaN
+    np.testing.assert_allclose(frozen[0], qj.step(xs[0], us[0], p, 0.01), rtol=1e-5, atol=1e-6)
+    # per-drone parameters: the diverged drone's own parameters get zero gradient
+    ps = qj.stack_params([p, p, p])
+    g = jax.grad(lambda m: qj.step_guarded(xs, us, ps.replace(mass=m), 0.01)[:, 9].sum())(ps.mass)
+    assert np.all(np.isfinite(np.asarray(g))) and float(g[1]) == 0.0 and float(g[0]) != 0.0
 
 
 def test_float64_when_user_enables_x64(x64):

@@ -24,7 +24,7 @@ from quadjax.params import (
     stack_params,
 )
 from quadjax.rotations import euler_from_quat, quat_from_euler, quat_to_rotmat
-from quadjax.sim import METHODS, linearize, rollout, rollout_sharded, step
+from quadjax.sim import METHODS, linearize, rollout, rollout_sharded, step, step_guarded
 
 __version__ = "0.2.0"
 
@@ -48,6 +48,7 @@ __all__ = [
     "save_params",
     "stack_params",
     "step",
+    "step_guarded",
     "specific_force",
     "world_velocity",
     "wrench_to_omega",

@@ -338,14 +338,14 @@ def load_params(name_or_path: str | os.PathLike, **overrides: Any) -> QuadParams
     """
     import yaml  # local: YAML is only needed here
 
-    from quadjax.resources import ConfigNotFoundError, read_config_text
+    from quadjax.resources import ConfigNotFoundError, load_yaml, read_config_text
 
     try:
         text, path = read_config_text("params", name_or_path)
     except ConfigNotFoundError as err:
         raise ConfigNotFoundError(f"load_params: {err}") from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as err:
         raise ValueError(f"load_params: {path} is not valid YAML: {err}") from err
     if not isinstance(data, dict):

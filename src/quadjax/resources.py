@@ -18,6 +18,7 @@ available names. It is both a ``ValueError`` and a ``FileNotFoundError``, so eit
 from __future__ import annotations
 
 import os
+import re
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -29,6 +30,7 @@ __all__ = [
     "find_config",
     "list_configs",
     "packaged_dir",
+    "load_yaml",
     "read_config_text",
 ]
 
@@ -131,3 +133,41 @@ def read_config_text(kind: str, name_or_path: str | os.PathLike) -> tuple[str, s
         return found.read_text(encoding="utf-8"), str(found)
     except UnicodeDecodeError as err:
         raise ValueError(f"{_WHAT[kind]} {str(found)!r}: not UTF-8 text ({err})") from None
+
+
+def _yaml_loader():
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        """Safe YAML loader that also reads ``3e-4`` as a number (YAML 1.2 floats)."""
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(
+            r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+            |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+            |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+            |[-+]?\.(?:inf|Inf|INF)
+            |\.(?:nan|NaN|NAN))$""",
+            re.X,
+        ),
+        list("-+0123456789."),
+    )
+    return Loader
+
+
+_LOADER = None
+
+
+def load_yaml(text: str):
+    """Parse YAML safely (no tags, no code), with YAML 1.2 floats such as ``3e-2``.
+
+    Raises:
+        yaml.YAMLError: not valid YAML.
+    """
+    import yaml
+
+    global _LOADER
+    if _LOADER is None:
+        _LOADER = _yaml_loader()
+    return yaml.load(text, Loader=_LOADER)  # noqa: S506 - a SafeLoader subclass

@@ -13,7 +13,7 @@ from quadjax.dynamics import check_inputs, coefficients, dynamics, pack, unpack
 from quadjax.integrators import INTEGRATORS
 from quadjax.params import QuadParams
 
-__all__ = ["step", "rollout", "rollout_sharded", "linearize", "METHODS"]
+__all__ = ["step", "step_guarded", "rollout", "rollout_sharded", "linearize", "METHODS"]
 
 METHODS = tuple(INTEGRATORS)
 
@@ -28,11 +28,16 @@ def _integrator(method: str):
 
 
 def _check_dt(dt) -> None:
-    if isinstance(dt, numbers.Real | np.ndarray) and not isinstance(dt, bool):
-        if not (np.all(np.isfinite(dt)) and np.all(np.asarray(dt) > 0)):
-            raise ValueError(f"dt: time step must be finite and > 0 s, got {dt}")
-    elif isinstance(dt, bool) or not isinstance(dt, jax.Array):
+    """Validate a concrete step length of any array type; a traced one passes through."""
+    if isinstance(dt, jax.core.Tracer):
+        return
+    if not isinstance(dt, numbers.Real | np.ndarray | np.generic | jax.Array):
         raise ValueError(f"dt: expected a positive number of seconds, got {dt!r}")
+    arr = np.asarray(dt)
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
+        raise ValueError(f"dt: expected a positive real number of seconds, got {dt!r}")
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
+        raise ValueError(f"dt: time step must be finite and > 0 s, got {arr.tolist()}")
 
 
 def _renormalise(xs: tuple) -> tuple:
@@ -63,6 +68,82 @@ def step(x, u, params: QuadParams, dt, method: str = "rk4"):
     c = coefficients(params)
     xs = integrator(unpack(x), u, c, params.motor_dynamics, dt)
     return pack(_renormalise(xs))
+
+
+def step_guarded(x, u, params: QuadParams, dt, method: str = "rk4"):
+    """:func:`step` that keeps one diverged drone from poisoning batched gradients.
+
+    A drone whose next state would be non-finite keeps its current state (it is frozen)
+    and passes no gradient to its input or to the parameters (shared or its own); its
+    state's cotangent passes through unchanged, as for the identity it now is. Healthy
+    drones step and differentiate exactly as with :func:`step`. Without the guard, a
+    NaN drone makes the gradient with respect to a shared parameter NaN even when the
+    loss uses only the other drones (``0 * NaN`` in the backward pass).
+
+    Reverse mode only (a ``jax.custom_vjp``); ``jax.jacfwd`` needs :func:`step`. Batch
+    shapes as :func:`step`.
+    """
+    _integrator(method)
+    _check_dt(dt)
+    x = jnp.asarray(x)
+    u = jnp.asarray(u)
+    check_inputs(x, u, params)
+    pb = params.batch_shape
+    batch = jnp.broadcast_shapes(x.shape[:-1], u.shape[:-1], pb)
+    size = math.prod(batch)
+    xb = jnp.broadcast_to(x, batch + x.shape[-1:]).reshape(size, x.shape[-1])
+    ub = jnp.broadcast_to(u, batch + u.shape[-1:]).reshape(size, u.shape[-1])
+    if pb:
+        params = jax.tree_util.tree_map(
+            lambda a: jnp.broadcast_to(a, batch + a.shape[len(pb) :]).reshape(
+                (size,) + a.shape[len(pb) :]
+            ),
+            params,
+        )
+    out = _guarded(method, not pb)(xb, ub, params, jnp.asarray(dt))
+    return out.reshape(batch + x.shape[-1:])
+
+
+def _guarded(method: str, shared: bool):
+    """The custom-VJP core of :func:`step_guarded` on flat (N, nx) / (N, n) batches."""
+    p_axis = None if shared else 0
+
+    def one(x, u, p, dt):
+        return step(x, u, p, dt, method)
+
+    def forward(x, u, p, dt):
+        nxt = jax.vmap(one, in_axes=(0, 0, p_axis, None))(x, u, p, dt)
+        ok = jnp.all(jnp.isfinite(nxt), axis=-1)
+        return jnp.where(ok[:, None], nxt, x), ok
+
+    @jax.custom_vjp
+    def guarded(x, u, p, dt):
+        return forward(x, u, p, dt)[0]
+
+    def fwd(x, u, p, dt):
+        out, ok = forward(x, u, p, dt)
+        return out, (x, u, p, dt, ok)
+
+    def bwd(res, g):
+        x, u, p, dt, ok = res
+
+        def per_drone(x1, u1, p1, g1):
+            _, vjp = jax.vjp(lambda a, b, c: one(a, b, c, dt), x1, u1, p1)
+            return vjp(g1)
+
+        cx, cu, cp = jax.vmap(per_drone, in_axes=(0, 0, p_axis, 0))(x, u, p, g)
+        cx = jnp.where(ok[:, None], cx, g)  # a frozen drone is the identity
+        cu = jnp.where(ok[:, None], cu, 0.0)
+
+        def zero_frozen(c):
+            c = jnp.where(ok.reshape((-1,) + (1,) * (c.ndim - 1)), c, 0.0)
+            return c.sum(axis=0) if shared else c
+
+        cp = jax.tree_util.tree_map(zero_frozen, cp)
+        return cx, cu, cp, jnp.zeros_like(dt)
+
+    guarded.defvjp(fwd, bwd)
+    return guarded
 
 
 def _flat_batch(leaf, batch_shape, size):
@@ -97,10 +178,16 @@ def rollout(x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: 
     us = jnp.asarray(us)
     if us.ndim < 2:
         raise ValueError(f"us: expected shape (T, ..., n), got {us.shape}")
-    check_inputs(x0, us[0], params)
+    check_inputs(x0, jnp.zeros(us.shape[1:], us.dtype), params)
     T, n, nx = us.shape[0], us.shape[-1], x0.shape[-1]
     batch = jnp.broadcast_shapes(x0.shape[:-1], us.shape[1:-1], params.batch_shape)
     size = math.prod(batch)
+    # Promote as step does (so the scan carry keeps one dtype): x0, us, dt, parameters.
+    dtype = jnp.result_type(x0, us, params.mass, dt)
+    x0, us = x0.astype(dtype), us.astype(dtype)
+    if T == 0:  # no steps: no states visited (or the initial state as the final one)
+        x0 = jnp.broadcast_to(x0, batch + (nx,))
+        return x0 if not trajectory else jnp.zeros((0,) + batch + (nx,), dtype)
     xs0 = tuple(jnp.broadcast_to(x0, batch + (nx,)).reshape(size, nx).T)
     us = jnp.broadcast_to(us, (T,) + batch + (n,)).reshape(T, size, n)
     c = jax.tree_util.tree_map(lambda a: _flat_batch(a, batch, size), coefficients(params))

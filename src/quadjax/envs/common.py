@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import jax
@@ -273,6 +274,8 @@ def check_number(name: str, value, *, low=None, high=None, strict_low=False, int
     if isinstance(value, bool) or not isinstance(value, kinds):
         kind = "an integer" if integer else "a number"
         raise ValueError(f"{name}: must be {kind}, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
     if low is not None and (value <= low if strict_low else value < low):
         raise ValueError(f"{name}: must be {'>' if strict_low else '>='} {low}, got {value!r}")
     if high is not None and value > high:
@@ -395,6 +398,15 @@ class TaskConfig:
         weights = ("w_pos", "w_pos_z", "w_vel", "w_rate", "w_action", "w_tilt", "w_pos_fine")
         for name in ranges + weights + ("alive_bonus", "crash_penalty"):
             check_number(name, getattr(self, name), low=0.0)
+
+    @staticmethod
+    def check_point(name: str, value) -> tuple[float, float, float]:
+        """A 3-D point option (target, centre, start): three finite numbers, in metres."""
+        if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 3:
+            raise ValueError(f"{name}: expected 3 coordinates, got {value!r}")
+        for i, v in enumerate(value):
+            check_number(f"{name}[{i}]", v)
+        return tuple(float(v) for v in value)
 
     @property
     def episode_steps(self) -> int:

@@ -78,9 +78,7 @@ class HoverConfig(TaskConfig):
     def __post_init__(self):
         super().__post_init__()
         check_number("p_at_target", self.p_at_target, low=0.0, high=1.0)
-        if len(self.target) != 3:
-            raise ValueError(f"target: expected 3 coordinates, got {self.target!r}")
-        object.__setattr__(self, "target", tuple(float(t) for t in self.target))
+        object.__setattr__(self, "target", self.check_point("target", self.target))
 
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:

@@ -14,6 +14,7 @@ its range instead, so a robust policy trains on the corners it is later judged o
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 
 import jax
@@ -61,6 +62,7 @@ class Randomization:
                 )
             ok = isinstance(rng, list | tuple) and len(rng) == 2
             ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in rng)
+            ok = ok and all(math.isfinite(v) for v in rng)
             if not ok or not 0 < rng[0] <= rng[1]:
                 raise ValueError(
                     f"randomization.{name}: expected [low, high] with 0 < low <= high, got {rng!r}"
@@ -73,14 +75,14 @@ def load_randomization(name_or_path: str | os.PathLike) -> Randomization:
     """Read ``configs/randomization/NAME.yaml`` or a YAML path (safe loader)."""
     import yaml
 
-    from quadjax.resources import ConfigNotFoundError, read_config_text
+    from quadjax.resources import ConfigNotFoundError, load_yaml, read_config_text
 
     try:
         text, path = read_config_text("randomization", name_or_path)
     except ConfigNotFoundError as err:
         raise ConfigNotFoundError(f"randomization: {err}") from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as err:
         raise ValueError(f"randomization: {path} is not valid YAML: {err}") from err
     try:

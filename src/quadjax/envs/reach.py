@@ -54,9 +54,7 @@ class ReachConfig(TaskConfig):
     def __post_init__(self):
         super().__post_init__()
         check_number("goal_range", self.goal_range, low=0.0)
-        if len(self.start) != 3:
-            raise ValueError(f"start: expected 3 coordinates, got {self.start!r}")
-        object.__setattr__(self, "start", tuple(float(c) for c in self.start))
+        object.__setattr__(self, "start", self.check_point("start", self.start))
         reach = 3**0.5 * (self.goal_range + self.pos_range)
         if self.max_pos_error <= reach:
             raise ValueError(

@@ -114,9 +114,7 @@ class TrackConfig(TaskConfig):
             )
         for name in ("scale", "period", "max_speed", "max_acc"):
             check_number(name, getattr(self, name), low=0.0, strict_low=True)
-        if len(self.center) != 3:
-            raise ValueError(f"center: expected 3 coordinates, got {self.center!r}")
-        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+        object.__setattr__(self, "center", self.check_point("center", self.center))
         look = tuple(self.lookahead)
         for h in look:
             check_number("lookahead", h, low=1, integer=True)

@@ -81,7 +81,8 @@ def train_brax(
         ckpt, meta = resume_state(run_dir, cfg, "brax")
         restore = brax_from_bytes(meta, read_file(ckpt, "policy.msgpack"), str(ckpt))
         done = meta["step"]
-    save_config(cfg, run_dir / "config.yaml")
+    if not (run_dir / "config.yaml").exists():  # a resume never rewrites the resolved config
+        save_config(cfg, run_dir / "config.yaml")
 
     quad_env = make_env(cfg)
     privileged = cfg["network"]["value_obs"] == "privileged"

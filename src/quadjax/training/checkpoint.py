@@ -7,16 +7,22 @@ A run folder holds::
       checkpoints/000001228800/    one folder per checkpoint, named by env steps
         policy.msgpack             network weights (flax msgpack)
         meta.json                  trainer, task, sizes, network, step, config
-        sb3_model.zip              (sb3 only) the full SB3 model, for resuming
+        sb3_state.npz / .json      (sb3 only) weights, optimiser state and observation
+                                   statistics for resuming, as plain arrays and JSON
+        manifest.json              sha256 of every file above, verified on load
       tb/                          TensorBoard event files
       progress.jsonl               one line per evaluation during training
 
 Each checkpoint is written into a temporary folder and renamed into place, so a crash
-mid-write leaves no checkpoint rather than a broken one.
+mid-write leaves no checkpoint rather than a broken one. Every file holds data only
+(msgpack, npz read with ``allow_pickle=False``, JSON): nothing in a run folder is
+executed or unpickled, and a checkpoint with pickled files from older versions
+(``*.pkl``, ``sb3_model.zip``) is refused.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -28,12 +34,17 @@ __all__ = [
     "CheckpointError",
     "latest_checkpoint",
     "new_run_dir",
+    "read_file",
     "read_meta",
+    "refuse_pickles",
     "resolve_checkpoint",
     "write_checkpoint",
 ]
 
 FORMAT = "quadjax-policy-1"
+MANIFEST = "manifest.json"
+PICKLED = ("vec_normalize.pkl", "sb3_model.zip")
+"""Files older quadjax versions wrote with pickled content: refused, never read."""
 _META_KEYS = ("format", "trainer", "task", "step", "obs_size", "action_size", "network", "config")
 
 
@@ -71,10 +82,12 @@ def write_checkpoint(run_dir: Path, step: int, files: dict[str, bytes], meta: di
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
+    meta = {"format": FORMAT, **meta, "step": int(step)}
+    files = {**files, "meta.json": json.dumps(meta, indent=1).encode()}
     for name, data in files.items():
         (tmp / name).write_bytes(data)
-    meta = {"format": FORMAT, **meta, "step": int(step)}
-    (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
+    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    (tmp / MANIFEST).write_text(json.dumps({"sha256": digests}, indent=1))
     if final.exists():  # same step written again (a resumed run's first eval): replace it
         shutil.rmtree(final)
     os.replace(tmp, final)
@@ -111,11 +124,8 @@ def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -
         CheckpointError: missing or corrupt metadata, or a trainer / task other than the
             one asked for.
     """
-    path = Path(ckpt) / "meta.json"
     try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json is missing") from None
+        meta = json.loads(read_file(ckpt, "meta.json").decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json is corrupt ({e})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
@@ -135,9 +145,48 @@ def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -
     return meta
 
 
+def _manifest(ckpt: Path) -> dict[str, str]:
+    path = Path(ckpt) / MANIFEST
+    if not path.is_file():
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r}: {MANIFEST} is missing (written by quadjax < 0.2, "
+            "or not a quadjax checkpoint)"
+        )
+    try:
+        digests = json.loads(path.read_text(encoding="utf-8"))["sha256"]
+        if not all(isinstance(v, str) for v in digests.values()):
+            raise TypeError("digests must be strings")
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as e:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {MANIFEST} is corrupt ({e})") from None
+    return digests
+
+
 def read_file(ckpt: Path, name: str) -> bytes:
-    """Bytes of one checkpoint file, with a clear error when it is missing."""
+    """Bytes of one checkpoint file, verified against the manifest's sha256.
+
+    Raises:
+        CheckpointError: the file is missing, not in the manifest, or its content does
+            not match (a corrupt or replaced file), naming the file.
+    """
     path = Path(ckpt) / name
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: {name} is missing")
-    return path.read_bytes()
+    expected = _manifest(ckpt).get(name)
+    if expected is None:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {name} is not in {MANIFEST}")
+    data = path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r}: {name} is corrupt (its sha256 does not match {MANIFEST})"
+        )
+    return data
+
+
+def refuse_pickles(ckpt: Path) -> None:
+    """Refuse a checkpoint that holds pickled files of older versions (never read)."""
+    found = [name for name in PICKLED if (Path(ckpt) / name).exists()]
+    if found:
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r} holds pickled files {found} (quadjax < 0.2); "
+            "quadjax never unpickles a run folder: train a new run"
+        )

@@ -34,34 +34,18 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 import os
-import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 
-class _Loader(yaml.SafeLoader):
-    """Safe YAML loader that also reads ``3e-4`` as a number (YAML 1.1 needs ``3.0e-4``)."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-
 def _load_yaml(text: str):
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    from quadjax.resources import load_yaml
+
+    return load_yaml(text)
 
 
 __all__ = [
@@ -188,6 +172,49 @@ def _check_keys(section: str, data, allowed) -> None:
         raise ValueError(f"{section}: unknown keys {unknown}; allowed: {sorted(allowed)}")
 
 
+_COUNTS = {
+    "num_timesteps", "num_envs", "num_checkpoints", "batch_size", "num_minibatches",
+    "unroll_length", "num_evals", "num_eval_envs", "num_updates_per_batch", "episode_length",
+    "action_repeat", "n_steps", "n_epochs", "num_resets_per_eval",
+}  # fmt: skip
+"""PPO integers that count something: >= 1 (``num_resets_per_eval`` >= 0)."""
+_RANGES = {
+    "learning_rate": (0.0, None, "> 0"),
+    "discounting": (0.0, 1.0, "in (0, 1]"),
+    "gamma": (0.0, 1.0, "in (0, 1]"),
+    "gae_lambda": (-1e-300, 1.0, "in [0, 1]"),
+    "clipping_epsilon": (0.0, None, "> 0"),
+    "clip_range": (0.0, None, "> 0"),
+    "clip_range_vf": (0.0, None, "> 0"),
+    "reward_scaling": (0.0, None, "> 0"),
+    "max_grad_norm": (0.0, None, "> 0"),
+    "target_kl": (0.0, None, "> 0"),
+    "desired_kl": (0.0, None, "> 0"),
+}
+"""PPO floats with a range: ``(exclusive low, inclusive high, text)``; others >= 0."""
+
+
+def _check_ppo_number(name: str, key: str, value, default) -> None:
+    """The range rule for one PPO number (types were checked before)."""
+    if value is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: must be finite, got {value!r}")
+    if isinstance(value, int) and key in _COUNTS:
+        low = 0 if key == "num_resets_per_eval" else 1
+        if value < low:
+            raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+        return
+    if key in _RANGES:
+        low, high, text = _RANGES[key]
+        if not value > low or (high is not None and value > high):
+            raise ValueError(f"{name}: must be {text}, got {value!r}")
+        return
+    floor = min(0, default) if isinstance(default, int | float) else 0
+    if value < floor:  # e.g. SB3's sde_sample_freq defaults to -1
+        raise ValueError(f"{name}: must be >= {floor}, got {value!r}")
+
+
 def _check_ppo_values(section: str, ppo: dict, defaults: dict, choices: dict) -> None:
     for key, value in ppo.items():
         if key in choices:
@@ -199,6 +226,7 @@ def _check_ppo_values(section: str, ppo: dict, defaults: dict, choices: dict) ->
         if not _type_ok(value, defaults[key]):
             want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
             raise ValueError(f"{section}.{key}: expected {want}, got {value!r}")
+        _check_ppo_number(f"{section}.{key}", key, value, defaults[key])
 
 
 def _check_stages(cfg: dict, defaults: dict, choices: dict) -> None:
@@ -256,8 +284,8 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
 
     if out["task"] not in TASKS:
         raise ValueError(f"task: expected one of {sorted(TASKS)}, got {out['task']!r}")
-    if isinstance(out["seed"], bool) or not isinstance(out["seed"], int):
-        raise ValueError(f"seed: expected an integer, got {out['seed']!r}")
+    if isinstance(out["seed"], bool) or not isinstance(out["seed"], int) or out["seed"] < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {out['seed']!r}")
 
     net = out["network"]
     for name in ("policy_hidden", "value_hidden"):
@@ -272,7 +300,7 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
             f"network.activation: expected one of {list(ACTIVATIONS)}, got {net['activation']!r}"
         )
     std = net["init_noise_std"]
-    if isinstance(std, bool) or not isinstance(std, int | float) or not std > 0:
+    if isinstance(std, bool) or not isinstance(std, int | float) or not 0 < std < math.inf:
         raise ValueError(f"network.init_noise_std: expected a number > 0, got {std!r}")
     if net["value_obs"] not in VALUE_OBS:
         raise ValueError(
@@ -297,8 +325,9 @@ def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     _check_stages(out, defaults, choices)
 
     _positive_int("eval.episodes", out["eval"]["episodes"])
-    if isinstance(out["eval"]["seed"], bool) or not isinstance(out["eval"]["seed"], int):
-        raise ValueError(f"eval.seed: expected an integer, got {out['eval']['seed']!r}")
+    es = out["eval"]["seed"]
+    if isinstance(es, bool) or not isinstance(es, int) or es < 0:
+        raise ValueError(f"eval.seed: expected an integer >= 0, got {es!r}")
 
     env = out["env"]
     if not isinstance(env["options"], dict):

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -38,8 +39,8 @@ def parse_perturbation(items) -> dict[str, float]:
             factor = float(value)
         except ValueError:
             raise ValueError(f"--perturb {item!r}: FACTOR must be a number") from None
-        if not factor > 0:
-            raise ValueError(f"--perturb {item!r}: FACTOR must be > 0")
+        if not (factor > 0 and math.isfinite(factor)):
+            raise ValueError(f"--perturb {item!r}: FACTOR must be a finite number > 0")
         out[name] = factor
     return out
 

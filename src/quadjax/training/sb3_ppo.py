@@ -1,29 +1,39 @@
 """Train a quadjax policy with stable-baselines3's PPO on the batched ``QuadjaxVecEnv``.
 
 ``train_sb3(cfg, run_dir)`` trains ``ppo.num_timesteps`` env steps over ``ppo.num_envs``
-drones, writes ``ppo.num_checkpoints`` checkpoints (the SB3 model zip, for resuming with
-its optimiser state, plus the actor exported for :func:`quadjax.training.load_policy`),
-the resolved config, TensorBoard logs and ``progress.jsonl`` into the run folder.
+drones, writes ``ppo.num_checkpoints`` checkpoints (the actor exported for
+:func:`quadjax.training.load_policy`, plus what resuming needs: weights, Adam state and
+``VecNormalize`` statistics as plain arrays and JSON), the resolved config, TensorBoard
+logs and ``progress.jsonl`` into the run folder.
+
+Resuming rebuilds the model from the config and loads those arrays. SB3's own
+``PPO.load`` and ``VecNormalize.load`` are not used: both unpickle their files, so a
+replaced file in a run folder could run code (measured: a crafted ``vec_normalize.pkl``
+ran a shell command on resume).
 """
 
 from __future__ import annotations
 
 import io
+import json
 import math
-import pickle
 import time
 from typing import Any
 
+import numpy as np
+
 from quadjax.training.brax_ppo import resume_state
 from quadjax.training.checkpoint import (
+    CheckpointError,
     new_run_dir,
     read_file,
+    refuse_pickles,
     write_checkpoint,
 )
 from quadjax.training.config import _sb3_ppo_defaults, check_config, save_config
 from quadjax.training.progress import RunLogger
 
-__all__ = ["train_sb3"]
+__all__ = ["build_model", "load_state", "state_files", "train_sb3"]
 
 
 def _torch_activation(name):
@@ -32,26 +42,157 @@ def _torch_activation(name):
     return {"tanh": nn.Tanh, "relu": nn.ReLU, "silu": nn.SiLU, "elu": nn.ELU}[name]
 
 
-def _pickled_stats(venv) -> bytes:
-    """VecNormalize statistics without the wrapped env (SB3's own save does the same)."""
-    inner = venv.venv
-    venv.venv = None
+_RMS = ("obs_rms", "ret_rms")
+
+
+def state_files(model, venv) -> dict[str, bytes]:
+    """What resuming needs, data only: ``sb3_state.npz`` (arrays) and ``sb3_state.json``.
+
+    The arrays: the policy's ``state_dict`` (``policy/<name>``), the optimiser's per-
+    parameter state (``optim/<index>/<key>``) and, with ``VecNormalize``, its running
+    statistics (``norm/<rms>/<mean|var|count>``, ``norm/returns``).
+    """
+    arrays = {
+        f"policy/{k}": v.detach().cpu().numpy() for k, v in model.policy.state_dict().items()
+    }
+    opt = model.policy.optimizer.state_dict()
+    for idx, st in opt["state"].items():
+        for key, val in st.items():
+            arrays[f"optim/{idx}/{key}"] = np.asarray(
+                val.detach().cpu() if hasattr(val, "detach") else val
+            )
+    info = {
+        "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(model._n_updates),
+        "param_groups": opt["param_groups"],
+    }
+    if venv is not None:
+        for rms in _RMS:
+            r = getattr(venv, rms)
+            arrays[f"norm/{rms}/mean"] = np.asarray(r.mean)
+            arrays[f"norm/{rms}/var"] = np.asarray(r.var)
+            arrays[f"norm/{rms}/count"] = np.asarray(r.count)
+        arrays["norm/returns"] = np.asarray(venv.returns)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return {"sb3_state.npz": buf.getvalue(), "sb3_state.json": json.dumps(info).encode()}
+
+
+def load_state(model, venv, ckpt) -> None:
+    """Load :func:`state_files` into a model (and ``VecNormalize``) built from the config.
+
+    Raises:
+        CheckpointError: missing, corrupt or mismatched files, or pickled ones from
+            older versions (refused, never read).
+    """
+    import torch
+
+    refuse_pickles(ckpt)
     try:
-        return pickle.dumps(venv)
-    finally:
-        venv.venv = inner
+        info = json.loads(read_file(ckpt, "sb3_state.json").decode("utf-8"))
+        with np.load(io.BytesIO(read_file(ckpt, "sb3_state.npz")), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        policy = {k[7:]: torch.as_tensor(v) for k, v in arrays.items() if k.startswith("policy/")}
+        model.policy.load_state_dict(policy)
+        state: dict[int, dict] = {}
+        for k, v in arrays.items():
+            if k.startswith("optim/"):
+                _, idx, key = k.split("/", 2)
+                state.setdefault(int(idx), {})[key] = torch.as_tensor(v)
+        model.policy.optimizer.load_state_dict(
+            {"state": state, "param_groups": info["param_groups"]}
+        )
+        model.num_timesteps = int(info["num_timesteps"])
+        model._n_updates = int(info["n_updates"])
+        if venv is not None:
+            for rms in _RMS:
+                r = getattr(venv, rms)
+                r.mean = arrays[f"norm/{rms}/mean"].astype(np.float64)
+                r.var = arrays[f"norm/{rms}/var"].astype(np.float64)
+                r.count = float(arrays[f"norm/{rms}/count"])
+            venv.returns = arrays["norm/returns"].astype(np.float64)
+    except CheckpointError:
+        raise
+    except Exception as e:  # zip, JSON, key or shape errors: the files are not this model's
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r}: sb3_state.npz / sb3_state.json are corrupt or do "
+            f"not match the config's model ({type(e).__name__}: {e})"
+        ) from None
+
+
+def build_model(cfg: dict[str, Any], ckpt=None):
+    """The SB3 ``PPO`` model a (checked) config trains, on its ``QuadjaxVecEnv``.
+
+    With ``ckpt``, the checkpoint's weights, optimiser state and statistics are loaded
+    (:func:`load_state`). Returns ``(model, venv, raw)``: ``venv`` is the
+    ``VecNormalize`` wrapper when the config normalises (else ``raw``), ``raw`` the
+    quadjax vector env.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from quadjax.envs.sb3_env import QuadjaxVecEnv
+
+    ppo_kw = {k: v for k, v in cfg["ppo"].items() if k not in _OWN_KEYS}
+    env_cfg = cfg["env"]
+    raw = QuadjaxVecEnv(
+        cfg["task"],
+        num_envs=cfg["ppo"]["num_envs"],
+        seed=cfg["seed"],
+        params=env_cfg["params"],
+        randomization=env_cfg["randomization"],
+        motor_dynamics=env_cfg["motor_dynamics"],
+        **env_cfg["options"],
+    )
+    venv = raw
+    if _wrapped(cfg):  # running mean / variance of observations, as Brax's PPO does
+        venv = VecNormalize(
+            raw,
+            norm_obs=cfg["ppo"]["normalize_observations"],
+            norm_reward=cfg["ppo"]["normalize_rewards"],
+            clip_obs=10.0,
+            gamma=ppo_kw.get("gamma", _sb3_ppo_defaults()["gamma"]),  # PPO's discount
+        )
+    net = cfg["network"]
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        policy_kwargs={
+            "net_arch": {"pi": net["policy_hidden"], "vf": net["value_hidden"]},
+            "activation_fn": _torch_activation(net["activation"]),
+            "log_std_init": math.log(net["init_noise_std"]),
+        },
+        seed=cfg["seed"],
+        device="cpu",
+        verbose=0,
+        **ppo_kw,
+    )
+    if ckpt is not None:
+        load_state(model, venv if _wrapped(cfg) else None, ckpt)
+    return model, venv, raw
+
+
+_OWN_KEYS = (
+    "num_timesteps",
+    "num_envs",
+    "num_checkpoints",
+    "normalize_observations",
+    "normalize_rewards",
+)
+"""The ``ppo`` keys this trainer uses itself (not ``stable_baselines3.PPO`` arguments)."""
+
+
+def _wrapped(cfg) -> bool:
+    return bool(cfg["ppo"]["normalize_observations"] or cfg["ppo"]["normalize_rewards"])
 
 
 def train_sb3(
     cfg: dict[str, Any], run_dir, resume: bool = False, show_progress: bool = True
 ) -> dict[str, Any]:
     """Train with SB3 PPO; returns a summary (steps, wall time, last logged metrics)."""
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    from quadjax.envs.sb3_env import QuadjaxVecEnv
     from quadjax.training.policy import sb3_to_bytes
 
     cfg = check_config(cfg)
@@ -62,55 +203,14 @@ def train_sb3(
     ckpt = None
     if resume:
         ckpt, _ = resume_state(run_dir, cfg, "sb3")
-    save_config(cfg, run_dir / "config.yaml")
-
-    ppo_kw = dict(cfg["ppo"])
-    total = ppo_kw.pop("num_timesteps")
-    num_envs = ppo_kw.pop("num_envs")
-    n_ckpt = ppo_kw.pop("num_checkpoints")
-    normalize = ppo_kw.pop("normalize_observations")
-    norm_reward = ppo_kw.pop("normalize_rewards")
-    wrapped = normalize or norm_reward
-    env_cfg = cfg["env"]
-    raw = QuadjaxVecEnv(
-        cfg["task"],
-        num_envs=num_envs,
-        seed=cfg["seed"],
-        params=env_cfg["params"],
-        randomization=env_cfg["randomization"],
-        motor_dynamics=env_cfg["motor_dynamics"],
-        **env_cfg["options"],
-    )
-    venv = raw
-    if wrapped:  # running mean / variance of observations, as Brax's PPO does (+ returns)
-        if ckpt is not None:
-            venv = pickle.loads(read_file(ckpt, "vec_normalize.pkl"))
-            venv.set_venv(raw)
-        else:
-            venv = VecNormalize(
-                raw,
-                norm_obs=normalize,
-                norm_reward=norm_reward,
-                clip_obs=10.0,
-                gamma=ppo_kw.get("gamma", _sb3_ppo_defaults()["gamma"]),  # PPO's discount
-            )
+    if not (run_dir / "config.yaml").exists():  # a resume never rewrites the resolved config
+        save_config(cfg, run_dir / "config.yaml")
+    model, venv, raw = build_model(cfg, ckpt)
+    total = cfg["ppo"]["num_timesteps"]
+    n_ckpt = cfg["ppo"]["num_checkpoints"]
+    normalize = cfg["ppo"]["normalize_observations"]
+    wrapped = _wrapped(cfg)
     net = cfg["network"]
-    if ckpt is not None:
-        model = PPO.load(io.BytesIO(read_file(ckpt, "sb3_model.zip")), env=venv, device="cpu")
-    else:
-        model = PPO(
-            "MlpPolicy",
-            venv,
-            policy_kwargs={
-                "net_arch": {"pi": net["policy_hidden"], "vf": net["value_hidden"]},
-                "activation_fn": _torch_activation(net["activation"]),
-                "log_std_init": math.log(net["init_noise_std"]),
-            },
-            seed=cfg["seed"],
-            device="cpu",
-            verbose=0,
-            **ppo_kw,
-        )
     done = int(model.num_timesteps)
     meta = {
         "trainer": "sb3",
@@ -126,12 +226,9 @@ def train_sb3(
     every = max(1, math.ceil(total / n_ckpt))
 
     def save(step):
-        buf = io.BytesIO()
-        model.save(buf)
         norm = venv if normalize else None
-        files = {"policy.msgpack": sb3_to_bytes(model, norm), "sb3_model.zip": buf.getvalue()}
-        if wrapped:
-            files["vec_normalize.pkl"] = _pickled_stats(venv)
+        files = {"policy.msgpack": sb3_to_bytes(model, norm)}
+        files.update(state_files(model, venv if wrapped else None))
         write_checkpoint(run_dir, step, files, {**meta, "wall_s": time.time() - t_start})
 
     class Callback(BaseCallback):
