@@ -18,7 +18,26 @@ import json
 import os
 import sys
 
-__all__ = ["evaluate_main", "train_brax_main", "train_main", "train_sb3_main"]
+__all__ = [
+    "evaluate_main",
+    "exit_cleanly_on_sigterm",
+    "train_brax_main",
+    "train_main",
+    "train_sb3_main",
+]
+
+
+def exit_cleanly_on_sigterm() -> None:
+    """Turn SIGTERM into ``SystemExit``, so ``finally`` blocks run as on Ctrl-C.
+
+    Temporary compilation caches and partial files are then removed.
+    """
+    import signal
+
+    def handler(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def _quiet_xla() -> None:
@@ -57,6 +76,7 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     from quadjax.training.checkpoint import CheckpointError
     from quadjax.training.config import load_config
 
+    exit_cleanly_on_sigterm()
     overrides = list(args.overrides)
     if args.steps is not None:
         overrides.append(f"ppo.num_timesteps={args.steps}")

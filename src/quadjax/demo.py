@@ -35,23 +35,29 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
+    from quadjax.cli import exit_cleanly_on_sigterm
     from quadjax.registry import get_task
     from quadjax.training.brax_ppo import train_brax
     from quadjax.training.config import load_config
     from quadjax.training.report import evaluate_run
 
+    exit_cleanly_on_sigterm()
     run = Path(args.out or f"runs/demo-{time.strftime('%Y%m%d-%H%M%S')}")
     if run.exists():
         raise SystemExit(f"error: run folder {run} already exists; pass another --out")
+    from quadjax.training.evaluation import check_episodes
+
     try:
         cfg = load_config(args.config or "hover_brax", args.overrides)
-    except (ValueError, FileNotFoundError) as e:
+        episodes = check_episodes(
+            cfg["eval"]["episodes"] if args.episodes is None else args.episodes
+        )
+    except (ValueError, FileNotFoundError) as e:  # before anything trains
         raise SystemExit(f"error: {e}") from None
     run.mkdir(parents=True)
     print(f"training {cfg['task']} with Brax PPO: {cfg['ppo']['num_timesteps']:,} env steps")
     summary = train_brax(cfg, run / "train", show_progress=not args.quiet)
     print(f"trained in {summary['wall_s']:.1f} s (compilation included)")
-    episodes = args.episodes or cfg["eval"]["episodes"]
     print(f"evaluating the policy and the geometric controller on {episodes} episodes ...")
     report = evaluate_run(run / "train", episodes=episodes, json_path=run / "report.json")
 

@@ -170,3 +170,63 @@ def test_excitation_signal_properties():
     # channels are nearly uncorrelated over a long window (disjoint frequencies)
     c = np.corrcoef(e.T)
     assert np.max(np.abs(c - np.eye(4))) < 0.1
+
+
+def _constant_flight(omega, seconds=3.0, rate=200.0):
+    """A log of rotor speeds held at ``omega`` from hover (pure hover, or motors off)."""
+    T = int(seconds * rate)
+    x0 = qj.hover_state(P)
+    us = np.broadcast_to(np.asarray(omega, np.float64), (T, 4)).copy()
+    xs = np.concatenate([np.asarray(x0)[None], np.asarray(qj.rollout(x0, us[:-1], P, 1 / rate))])
+    return np.arange(T) / rate, xs, us
+
+
+def test_pure_hover_identifies_only_k_thrust_and_keeps_the_rest():
+    t, xs, us = _constant_flight(qj.hover_omega(P))
+    with pytest.warns(sysid.IdentifiabilityWarning, match="Ixx"):
+        fp, rep = sysid.fit(t, xs, us, GUESS)
+    assert rep.identifiable == {"inertia": ["no", "no", "no"], "k_drag": "no", "k_thrust": "yes"}
+    assert rep.relative_std["inertia"] == [None, None, None] and rep.relative_std["k_drag"] is None
+    np.testing.assert_allclose(fp.inertia, GUESS.inertia)  # kept at the guess, not inf
+    np.testing.assert_allclose(fp.k_drag, GUESS.k_drag)
+    assert abs(float(fp.k_thrust / P.k_thrust) - 1) < 1e-3 and rep.usable
+
+
+def test_motors_off_log_is_not_usable_and_the_cli_writes_nothing(tmp_path, capsys):
+    t, xs, us = _constant_flight(np.zeros(4), seconds=2.0)
+    with pytest.warns(sysid.IdentifiabilityWarning):
+        _, rep = sysid.fit(t, xs, us, GUESS)
+    assert not rep.converged and not rep.usable and "identifiable" in rep.message
+    path = tmp_path / "off.npz"
+    sysid.save_flight(path, t, xs, us)
+    out = tmp_path / "fit.yaml"
+    assert cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out)]) == 2
+    assert not out.exists() and "nothing written" in capsys.readouterr().err
+
+
+def test_fit_options_and_guess_are_validated(tmp_path):
+    t, xs, us = _constant_flight(qj.hover_omega(P), seconds=1.0)
+    for kw, match in (
+        ({"max_iter": -1}, "max_iter"),
+        ({"max_iter": 2.5}, "max_iter"),
+        ({"tol": float("nan")}, "tol"),
+        ({"half_window": 0}, "half_window"),
+        ({"warn": "yes"}, "warn"),
+        ({"seed": 0}, "unknown options"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            sysid.fit(t, xs, us, GUESS, **kw)
+    with pytest.raises(ValueError, match="params0.mass"):
+        sysid.fit(t, xs, us, P.replace(mass=-P.mass))
+    path = tmp_path / "h.npz"
+    sysid.save_flight(path, t, xs, us)
+    out = tmp_path / "fit.yaml"
+    code = cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out),
+                "--report", str(tmp_path / "nodir" / "sub" / "r.json")])  # fmt: skip
+    assert code in (0, 1) and out.exists()  # the report folder is made before the fit
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    out2 = tmp_path / "fit2.yaml"
+    code = cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out2),
+                "--report", str(blocked / "r.json")])  # fmt: skip
+    assert code == 2 and not out2.exists()  # refused before anything was written

@@ -66,9 +66,12 @@ def main(argv=None) -> int:
             save_flight(args.out, t, xs, us)
             print(f"wrote {len(t)} samples to {args.out}")
             return 0
+        from quadjax.training.report import writable_folder
+
         for path in (args.out, args.report):
             if path is not None:
                 _refuse_overwrite(path, args.force)
+                writable_folder(Path(path).parent)  # before the fit, not after it
         flight = load_flight(args.data)
         params0 = load_params(args.params)
         with warnings.catch_warnings():
@@ -81,6 +84,7 @@ def main(argv=None) -> int:
         return 2
     summary = {
         "fitted": report.fitted,
+        "identifiable": report.identifiable,
         "relative_std": report.relative_std,
         "converged": report.converged,
         "message": report.message,
@@ -91,17 +95,27 @@ def main(argv=None) -> int:
         "warnings": report.warnings,
     }
     print(json.dumps(summary, indent=2))
+    if not report.usable:
+        print(f"error: nothing written: {report.message}", file=sys.stderr)
+        return 2
     if report.samples_dropped:
         print(f"note: {report.samples_dropped} non-finite rows were left out of the fit")
     source = (
         f"fitted by quadjax.sysid from {args.data} (initial guess {args.params};"
         f" fitted {', '.join(args.fit)}; final loss {report.final_loss:.3g})"
     )
-    save_params(params, args.out, source=source)
+    from quadjax.training.report import write_json
+
     if args.report is not None:
-        args.report.write_text(json.dumps(report.to_dict(), indent=2))
+        write_json(args.report, report.to_dict())
+    save_params(params, args.out, source=source)
     print(f"wrote {args.out}")
-    return 0 if report.converged else 1
+    kept = [
+        k for k, v in report.identifiable.items() if "no" in (v if isinstance(v, list) else [v])
+    ]
+    if kept:
+        print(f"note: not identifiable from this data, kept at the initial guess: {kept}")
+    return 0 if report.converged and not kept else 1
 
 
 if __name__ == "__main__":

@@ -48,6 +48,11 @@ __all__ = [
 ]
 
 FITTABLE = ("k_thrust", "k_drag", "inertia", "mass", "rotor_inertia", "motor_tau")
+ABSURD_LOSS = 0.5
+"""A final loss above this (residuals half the spread of the measured derivatives, or
+more) means the model does not explain the data: the fit is not usable."""
+ABSURD_RATIO = 1e3
+"""A fitted value more than this factor from its initial guess is not believed."""
 _NAMES = {"inertia": ("Ixx", "Iyy", "Izz")}
 
 
@@ -66,7 +71,12 @@ class FitReport:
     relative_change: dict[str, Any]
     """fitted / initial - 1."""
     relative_std: dict[str, Any]
-    """1-sigma relative uncertainty from the Fisher information (log-parameter space)."""
+    """1-sigma relative uncertainty from the Fisher information (log-parameter space);
+    ``None`` where the data do not determine the parameter on its own."""
+    identifiable: dict[str, Any]
+    """Per parameter (a list for inertia): ``"yes"``; ``"combination"`` (the data fix it
+    only together with others, see ``warnings``; the fitted value is kept); or ``"no"``
+    (no information, or an absurd value: it keeps its initial guess)."""
     initial_loss: float
     final_loss: float
     iterations: int
@@ -82,6 +92,18 @@ class FitReport:
     param_history: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     """Parameter values at the initial guess and after every iteration."""
     method: str = "savitzky-golay equation error, L-BFGS on log-parameters"
+
+    @property
+    def usable(self) -> bool:
+        """Whether the result may be used.
+
+        True when the model explains the data and at least one parameter was identified
+        (the CLI refuses to write anything else).
+        """
+        flat = []
+        for st in self.identifiable.values():
+            flat += st if isinstance(st, list) else [st]
+        return self.final_loss <= ABSURD_LOSS and any(v != "no" for v in flat)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-Python view (JSON-serialisable)."""
@@ -136,9 +158,9 @@ def fit(
         fit: names among ``FITTABLE`` ("inertia" = the three diagonal entries).
         **kwargs: ``half_window`` (Savitzky-Golay half window in samples, default ~40 ms),
             ``poly_order`` (3), ``max_iter`` (200), ``tol`` (1e-12: stop when the loss
-            changes by less than this, relative, over 5 iterations), ``seed`` (0; the
-            method is deterministic), ``warn`` (True: emit
-            :class:`IdentifiabilityWarning` for poorly determined directions).
+            changes by less than this, relative, over 5 iterations), ``warn`` (True: emit
+            :class:`IdentifiabilityWarning` for poorly determined directions). The
+            method is deterministic.
 
     The fit always runs in float64 (weakly identified directions move the loss by less
     than float32 resolves); the returned parameters have ``params0``'s dtype.
@@ -150,15 +172,43 @@ def fit(
         ValueError: bad data (see :func:`quadjax.sysid.check_flight`), unknown names in
             ``fit``, a guess of 0 for a fitted parameter, or data that do not fit params0.
     """
-    unknown_kw = set(kwargs) - {"half_window", "poly_order", "max_iter", "tol", "seed", "warn"}
+    unknown_kw = set(kwargs) - {"half_window", "poly_order", "max_iter", "tol", "warn"}
     if unknown_kw:
         raise ValueError(f"fit: unknown options {sorted(unknown_kw)}")
+    _check_options(**kwargs)
+    if not isinstance(params0, QuadParams):
+        raise ValueError(f"params0: expected QuadParams, got {type(params0).__name__}")
+    try:
+        params0.validate()
+    except ValueError as err:
+        raise ValueError(f"params0.{err}") from None
     dtype = params0.mass.dtype
     with jax.enable_x64(True):
         p64 = jax.tree_util.tree_map(lambda a: jnp.asarray(np.asarray(a), jnp.float64), params0)
         fitted, report = _fit64(t, xs, us, p64, fit, **kwargs)
         fitted = jax.tree_util.tree_map(np.asarray, fitted)
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), fitted), report
+
+
+def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn=True):
+    """Validate :func:`fit`'s keyword options, naming the bad one."""
+
+    def is_int(v):
+        return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+    if half_window is not None and not (is_int(half_window) and half_window >= 1):
+        raise ValueError(f"half_window: expected an integer >= 1 or None, got {half_window!r}")
+    if not (is_int(poly_order) and 1 <= poly_order <= 6):
+        raise ValueError(f"poly_order: expected an integer in [1, 6], got {poly_order!r}")
+    if half_window is not None and 2 * half_window + 1 <= poly_order:
+        raise ValueError(f"half_window: {half_window} is too short for poly_order {poly_order}")
+    if not (is_int(max_iter) and max_iter >= 1):
+        raise ValueError(f"max_iter: expected an integer >= 1, got {max_iter!r}")
+    ok = isinstance(tol, int | float) and not isinstance(tol, bool) and math.isfinite(tol)
+    if not (ok and tol > 0):
+        raise ValueError(f"tol: expected a finite number > 0, got {tol!r}")
+    if not isinstance(warn, bool):
+        raise ValueError(f"warn: expected True or False, got {warn!r}")
 
 
 class _Problem(NamedTuple):
@@ -233,8 +283,15 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
     # blown up into a well-determined one.
     spread = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0)
     groups = [slice(0, 3), slice(3, 6)] + ([slice(6, 6 + n)] if rotor_states else [])
-    scale = jnp.concatenate([jnp.full(g.stop - g.start, spread[g].max()) for g in groups])
-    scale = scale + 1e-12
+    # A floor per group (m/s^2, rad/s^2, rad/s^2) keeps a group the flight did not move at
+    # all (e.g. rates in pure hover) from blowing rounding noise up into "information".
+    floors = (1e-3, 1e-2, 1.0)
+    scale = jnp.concatenate(
+        [
+            jnp.full(g.stop - g.start, jnp.maximum(spread[g].max(), floor))
+            for g, floor in zip(groups, floors, strict=False)
+        ]
+    )
     weight = mask_j[:, None] / scale[None, :]
     n_used = int(mask.sum())
 
@@ -276,11 +333,9 @@ def _fit64(
     poly_order: int = 3,
     max_iter: int = 200,
     tol: float = 1e-12,
-    seed: int = 0,
     warn: bool = True,
 ) -> tuple[QuadParams, FitReport]:
     """:func:`fit` in float64 (called inside ``jax.enable_x64``)."""
-    del seed  # deterministic
     prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order)
     flight, fit, params0, residuals, loss = (
         prob.flight,
@@ -368,12 +423,14 @@ def _fit64(
     # Directions the data do not pin down, from the eigenvectors of the information A:
     # information many orders of magnitude below the best-determined direction (true even
     # for noise-free data), or a large standard deviation along the direction.
-    a_evals, a_evecs = np.linalg.eigh(A)
-    notes = []
+    info_ok = bool(np.all(np.isfinite(A))) and float(np.max(np.diag(A))) > 0
+    a_evals, a_evecs = np.linalg.eigh(A if info_ok else np.zeros_like(A))
+    notes, weak_dirs = [], []
     for lam, vec in zip(a_evals, a_evecs.T, strict=True):
-        std = math.sqrt(max(float(vec @ cov @ vec), 0.0))
-        weak = lam < 1e-7 * a_evals.max()
-        if weak or std > 0.05:
+        std = math.sqrt(max(float(vec @ cov @ vec), 0.0)) if info_ok else math.inf
+        weak = lam <= 1e-7 * a_evals.max()
+        if info_ok and (weak or std > 0.05):
+            weak_dirs.append(vec)
             parts = [(labels[i], vec[i]) for i in np.argsort(-np.abs(vec)) if abs(vec[i]) > 0.2]
             combo = " * ".join(f"{name}^{c:+.2f}" for name, c in parts)
             how = (
@@ -385,16 +442,50 @@ def _fit64(
                 f"not identifiable from this data: the combination {combo} {how};"
                 " other combinations are well fixed"
             )
+    # Per parameter: no information of its own (or an absurd value) -> "no", kept at the
+    # initial guess; on a poorly determined direction -> "combination"; else "yes".
+    flat_best = np.asarray(flat0, dtype=np.float64)
+    flat_init = np.asarray(jax.flatten_util.ravel_pytree(theta0)[0], dtype=np.float64)
+    diag = np.diag(A) if info_ok else np.zeros(len(labels))
+    status = []
+    for i, label in enumerate(labels):
+        absurd = not math.isfinite(flat_best[i]) or abs(flat_best[i] - flat_init[i]) > math.log(
+            ABSURD_RATIO
+        )
+        if not info_ok or diag[i] <= 1e-10 * diag.max() or absurd:
+            status.append("no")
+            why = "moved absurdly far" if absurd and info_ok else "the data carry no information"
+            notes.append(f"not identifiable from this data: {label} ({why}); kept at the guess")
+        elif any(abs(v[i]) > 0.2 for v in weak_dirs):
+            status.append("combination")
+        else:
+            status.append("yes")
+    flat_final = np.where(np.array(status) == "no", flat_init, flat_best)
+    theta = unravel(jnp.asarray(flat_final))
+    rel_std_flat = [
+        float(v) if st == "yes" else None for v, st in zip(rel_std_flat, status, strict=True)
+    ]
+    if not info_ok:
+        converged, message = False, "no parameter is identifiable from this data"
+    elif final_loss > ABSURD_LOSS:
+        converged = False
+        message = (
+            f"the model does not explain the data: final loss {final_loss:.3g} "
+            f"(> {ABSURD_LOSS}: residuals as large as the measured motion)"
+        )
     if warn:
         for note in notes:
             warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
     # Regroup per-name values.
     rel_std: dict[str, Any] = {}
+    ident: dict[str, Any] = {}
     offset = 0
     for name in order:
         size = int(np.size(theta[name]))
-        vals = rel_std_flat[offset : offset + size].tolist()
+        vals = rel_std_flat[offset : offset + size]
+        sts = status[offset : offset + size]
         rel_std[name] = vals if np.ndim(theta[name]) else vals[0]
+        ident[name] = sts if np.ndim(theta[name]) else sts[0]
         offset += size
     fitted = _as_py(theta, fit)
     initial = _as_py(theta0, fit)
@@ -406,6 +497,7 @@ def _fit64(
         initial=initial,
         relative_change=change,
         relative_std=rel_std,
+        identifiable=ident,
         initial_loss=initial_loss,
         final_loss=final_loss,
         iterations=iterations,

@@ -35,6 +35,7 @@ __all__ = [
     "HOVER_SUCCESS",
     "TRACK_SUCCESS_RMSE_M",
     "baseline_action",
+    "check_episodes",
     "evaluate",
     "summarize",
 ]
@@ -101,8 +102,7 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         ``rmse``, ``control_effort``, ``steps``; with ``keep``, ``traj`` (keep, T+1, 13+)
         and ``ref_pos`` (keep, T+1, 3).
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
+    check_episodes(episodes)
     T = env.episode_steps
     dt = env.config.control_dt
     skip = min(int(round(1.0 / dt)), T - 1)
@@ -145,18 +145,49 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         return out, traj, ref_pos
 
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    chunk = min(episodes, CHUNK_EPISODES)
 
     @jax.jit
     def run(keys):
         out, traj, ref = jax.vmap(one)(keys)
         return out, traj[:keep], ref[:keep]
 
-    out, traj, ref = jax.device_get(run(keys))
+    # Fixed-size chunks (the last one padded): memory stays bounded, one compilation.
+    parts = []
+    for start in range(0, episodes, chunk):
+        k = keys[start : start + chunk]
+        if k.shape[0] < chunk:
+            k = jnp.concatenate([k, jnp.broadcast_to(k[-1:], (chunk - k.shape[0],) + k.shape[1:])])
+        parts.append(jax.device_get(run(k)))
+    out = {name: np.concatenate([p[0][name] for p in parts])[:episodes] for name in parts[0][0]}
     result = {k: np.asarray(v) for k, v in out.items()}
     if keep:
-        result["traj"] = np.asarray(traj)
-        result["ref_pos"] = np.asarray(ref)
+        result["traj"] = np.asarray(parts[0][1])
+        result["ref_pos"] = np.asarray(parts[0][2])
     return result
+
+
+CHUNK_EPISODES = 2048
+"""Episodes flown per compiled call of :func:`evaluate`."""
+MAX_EPISODES = 1_000_000
+"""Largest evaluation: its keys and per-episode results take about 40 MB."""
+
+
+def check_episodes(episodes) -> int:
+    """Validate an episode count before any work starts.
+
+    Raises:
+        ValueError: not an integer in [1, :data:`MAX_EPISODES`] (the message says why).
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
+        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
+    if episodes > MAX_EPISODES:
+        raise ValueError(
+            f"episodes: at most {MAX_EPISODES:,} (evaluation results are kept per episode; "
+            f"{episodes:,} would need about {episodes * 40 / 1e6:,.0f} MB and the time of "
+            f"{episodes // CHUNK_EPISODES + 1:,} compiled calls), got {episodes:,}"
+        )
+    return int(episodes)
 
 
 def _mean_or_none(values, mask):

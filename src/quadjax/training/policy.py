@@ -223,6 +223,22 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
     return fn
 
 
+def _check_finite_weights(data: bytes, where: str) -> None:
+    """A policy whose weights hold NaN or inf (a diverged run) is refused, not flown."""
+    from flax import serialization
+
+    try:
+        tree = serialization.msgpack_restore(data)
+    except Exception as e:  # corrupt bytes: reported by the loaders with their context
+        raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
+    for leaf in jax.tree_util.tree_leaves(tree):
+        a = np.asarray(leaf)
+        if np.issubdtype(a.dtype, np.number) and not np.all(np.isfinite(a)):
+            raise CheckpointError(
+                f"{where}: policy.msgpack holds non-finite weights (the run diverged)"
+            )
+
+
 def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str | None = None):
     """Load a trained policy from a run folder (its newest checkpoint) or a checkpoint.
 
@@ -238,6 +254,7 @@ def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str |
     meta = read_meta(ckpt, trainer, task)
     data = read_file(ckpt, "policy.msgpack")
     where = f"checkpoint {str(ckpt)!r}"
+    _check_finite_weights(data, where)
     if meta["trainer"] == "brax":
         fn = _brax_policy(meta, data, where)
     elif meta["trainer"] == "sb3":

@@ -20,6 +20,19 @@ RETURN_KEYS = (
 )
 
 
+def _last_record(path: Path) -> tuple[int, float]:
+    """(largest step, largest wall_s) in a progress log; (-1, 0) without one."""
+    step, wall = -1, 0.0
+    if path.is_file():
+        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+            try:
+                rec = json.loads(line)
+                step, wall = max(step, int(rec["step"])), max(wall, float(rec["wall_s"]))
+            except (ValueError, KeyError, TypeError):
+                continue  # a line cut short by a kill: skipped
+    return step, wall
+
+
 class RunLogger:
     """Log training progress of one run to the console, ``tb/`` and ``progress.jsonl``.
 
@@ -35,7 +48,10 @@ class RunLogger:
         from tqdm.auto import tqdm
 
         self.run_dir = Path(run_dir)
-        self.t0 = time.time()
+        # A resumed run continues the log: wall-clock goes on from the last record, and a
+        # step already logged (the resumed checkpoint's) is not written twice.
+        self.logged_step, wall = _last_record(self.run_dir / "progress.jsonl")
+        self.t0 = time.time() - wall
         self.writer = Writer(str(self.run_dir / "tb"))
         self.bar = tqdm(
             total=total_steps,
@@ -58,8 +74,10 @@ class RunLogger:
                 record[k] = float(v)
                 self.writer.add_scalar(k, float(v), int(step))
         self.writer.flush()
-        with open(self.run_dir / "progress.jsonl", "a") as f:
-            f.write(json.dumps(record) + "\n")
+        if int(step) > self.logged_step:
+            with open(self.run_dir / "progress.jsonl", "a") as f:
+                f.write(json.dumps(record) + "\n")
+            self.logged_step = int(step)
         self.bar.update(max(0, int(step) - self.step))
         self.step = max(self.step, int(step))
         post = {}

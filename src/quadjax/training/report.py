@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ from quadjax.training.evaluation import (
     TRACK_SUCCESS_RMSE_M,
     attitude_deg,
     baseline_action,
+    check_episodes,
     evaluate,
     summarize,
 )
@@ -54,11 +56,34 @@ def fixed_physics(perturb: dict[str, float]) -> dict[str, list[float]]:
     return {name: [factor, factor] for name, factor in perturb.items()}
 
 
+def writable_folder(folder: Path) -> Path:
+    """Create ``folder`` if needed and check it takes files, before any work starts.
+
+    Raises:
+        ValueError: it cannot be created or written, naming it.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".quadjax-write-test-"):
+            pass
+    except OSError as e:
+        raise ValueError(f"output folder {str(folder)!r} is not writable ({e.strerror})") from None
+    return folder
+
+
 def write_json(path: Path, data: dict) -> None:
-    """Write JSON atomically."""
+    """Write JSON atomically (a temporary file renamed into place, removed on failure).
+
+    Non-finite numbers are refused (strict JSON), naming the first one.
+    """
+    text = json.dumps(data, indent=1, allow_nan=False)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def evaluate_run(
@@ -91,8 +116,10 @@ def evaluate_run(
     """
     policy = load_policy(run)
     cfg = policy.meta["config"]
-    episodes = cfg["eval"]["episodes"] if episodes is None else episodes
+    episodes = check_episodes(cfg["eval"]["episodes"] if episodes is None else episodes)
     seed = cfg["eval"]["seed"] if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
     if json_path is None:
         json_path = Path(policy.meta["path"]).parent.parent / "eval" / "report.json"
     json_path = Path(json_path)
@@ -102,10 +129,13 @@ def evaluate_run(
         outputs += [Path(f"{stem}_flights.png"), Path(f"{stem}_paths.png")]
     if gif:
         outputs.append(Path(f"{stem}.gif"))
+    folders = [str(p) for p in outputs if p.is_dir()]
+    if folders:
+        raise ValueError(f"report paths are folders, not files: {folders}")
     existing = [str(p) for p in outputs if p.exists()]
     if existing and not force:
         raise FileExistsError(f"report files exist: {existing}; pass --force to replace them")
-    json_path.parent.mkdir(parents=True, exist_ok=True)
+    writable_folder(json_path.parent)
 
     overrides = {}
     if perturb:
