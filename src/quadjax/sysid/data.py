@@ -16,6 +16,7 @@ Files:
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -107,37 +108,73 @@ def _columns(n: int, rotor_states: bool):
 
 
 def load_flight(path: str | os.PathLike) -> Flight:
-    """Read and validate a flight log from ``.npz`` or ``.csv`` (see module docstring)."""
+    """Read and validate a flight log from ``.npz`` or ``.csv`` (see module docstring).
+
+    Raises:
+        ValueError: a missing file or a folder, an unsupported type, unreadable or
+            malformed content (not UTF-8, no data rows, rows shorter than the header, bad
+            numbers), or data :func:`check_flight` refuses; the message names the file.
+    """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"flight: {str(path)!r} is a folder, not a file")
     if not path.exists():
         raise ValueError(f"flight: no such file {str(path)!r}")
     if path.suffix == ".npz":
-        with np.load(path, allow_pickle=False) as data:
-            missing = {"t", "x", "u"} - set(data.files)
-            if missing:
-                raise ValueError(f"flight: {path} lacks arrays {sorted(missing)} (needs t, x, u)")
-            return check_flight(data["t"], data["x"], data["u"])
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = {"t", "x", "u"} - set(data.files)
+                if missing:
+                    raise ValueError(
+                        f"flight: {path} lacks arrays {sorted(missing)} (needs t, x, u)"
+                    )
+                t, x, u = data["t"], data["x"], data["u"]
+        except (OSError, zipfile.BadZipFile, EOFError) as e:
+            raise ValueError(f"flight: {path} is not a readable .npz file ({e})") from None
+        return check_flight(t, x, u)
     if path.suffix == ".csv":
-        with open(path, encoding="utf-8") as fh:
-            header = [h.strip() for h in fh.readline().split(",")]
-        u_cols = sorted((h for h in header if h.startswith("u") and h[1:].isdigit()), key=len)
-        n = len(u_cols)
-        rotor_states = any(h.startswith("omega") for h in header)
-        expected = _columns(n, rotor_states)
-        unknown = set(header) - set(expected)
-        missing = set(expected) - set(header)
-        if unknown or missing or n == 0:
-            raise ValueError(
-                f"flight: {path} columns: missing {sorted(missing)}, unknown {sorted(unknown)}"
-                f" (expected {expected})"
-            )
-        table = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=np.float64, ndmin=2)
-        col = {h: i for i, h in enumerate(header)}
-        t = table[:, col["t"]]
-        xs = table[:, [col[c] for c in expected[1 : len(expected) - n]]]
-        us = table[:, [col[c] for c in expected[len(expected) - n :]]]
-        return check_flight(t, xs, us)
+        return _load_csv(path)
     raise ValueError(f"flight: unsupported file type {path.suffix!r}; use .npz or .csv")
+
+
+def _load_csv(path: Path) -> Flight:
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        raise ValueError(f"flight: {path} is not UTF-8 text ({e})") from None
+    if not lines:
+        raise ValueError(f"flight: {path} is empty")
+    header = [h.strip() for h in lines[0].split(",")]
+    u_cols = sorted((h for h in header if h.startswith("u") and h[1:].isdigit()), key=len)
+    n = len(u_cols)
+    rotor_states = any(h.startswith("omega") for h in header)
+    expected = _columns(n, rotor_states)
+    unknown = set(header) - set(expected)
+    missing = set(expected) - set(header)
+    if unknown or missing or n == 0 or len(header) != len(set(header)):
+        raise ValueError(
+            f"flight: {path} columns: missing {sorted(missing)}, unknown {sorted(unknown)}"
+            f" (expected {expected}, each once)"
+        )
+    rows = [line for line in lines[1:] if line.strip()]
+    if not rows:
+        raise ValueError(f"flight: {path} has a header but no data rows")
+    table = np.empty((len(rows), len(header)))
+    for i, line in enumerate(rows):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise ValueError(
+                f"flight: {path} line {i + 2}: {len(cells)} values, the header has {len(header)}"
+            )
+        try:
+            table[i] = [float(c) for c in cells]
+        except ValueError:
+            raise ValueError(f"flight: {path} line {i + 2}: not all values are numbers") from None
+    col = {h: i for i, h in enumerate(header)}
+    t = table[:, col["t"]]
+    xs = table[:, [col[c] for c in expected[1 : len(expected) - n]]]
+    us = table[:, [col[c] for c in expected[len(expected) - n :]]]
+    return check_flight(t, xs, us)
 
 
 def save_flight(path: str | os.PathLike, t, xs, us) -> Path:

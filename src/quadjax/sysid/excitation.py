@@ -8,6 +8,8 @@ frequency sets (so the axes stay separable), with Schroeder phases (low crest fa
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -61,8 +63,24 @@ def simulate_excited_flight(
 
     Returns:
         ``(t, xs, us)`` as NumPy arrays: times (T,), true states (T, 13), rotor speeds (T, n).
+
+    Raises:
+        ValueError: a duration, rate or sub-step count that is not a finite positive
+            number, or fewer than 2 samples.
     """
+    for name, value in (("duration", duration), ("rate", rate)):
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        if not (ok and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+    if (
+        isinstance(physics_substeps, bool)
+        or not isinstance(physics_substeps, int)
+        or (physics_substeps < 1)
+    ):
+        raise ValueError(f"physics_substeps: expected an integer >= 1, got {physics_substeps!r}")
     n_samples = int(round(duration * rate))
+    if n_samples < 2:
+        raise ValueError(f"duration: {duration} s at {rate} Hz gives {n_samples} samples; need 2+")
     t = np.arange(n_samples) / rate
     exc = jnp.asarray(multisine(t, seed=seed), dtype=params.mass.dtype)
     w_h = hover_omega(params)

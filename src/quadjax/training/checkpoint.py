@@ -133,6 +133,7 @@ def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -
     missing = [k for k in _META_KEYS if k not in meta]
     if missing:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json lacks {missing}")
+    _check_meta_values(ckpt, meta)
     if trainer is not None and meta["trainer"] != trainer:
         raise CheckpointError(
             f"checkpoint {str(ckpt)!r} was written by the {meta['trainer']!r} trainer, "
@@ -159,6 +160,37 @@ def _manifest(ckpt: Path) -> dict[str, str]:
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as e:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: {MANIFEST} is corrupt ({e})") from None
     return digests
+
+
+def _check_meta_values(ckpt, meta: dict) -> None:
+    """The fields a loader relies on hold values it can use (else a named error)."""
+    from quadjax.registry import TASK_MODULES
+    from quadjax.training.config import ACTIVATIONS, TRAINERS
+
+    where = f"checkpoint {str(ckpt)!r}: meta.json"
+
+    def count(v):
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+    net = meta["network"]
+    problems = []
+    if meta["trainer"] not in TRAINERS:
+        problems.append(f"trainer {meta['trainer']!r} (expected one of {list(TRAINERS)})")
+    if meta["task"] not in TASK_MODULES:
+        problems.append(f"task {meta['task']!r} (expected one of {sorted(TASK_MODULES)})")
+    step_ok = count(meta["step"]) or (isinstance(meta["step"], int) and meta["step"] == 0)
+    if not (count(meta["obs_size"]) and count(meta["action_size"]) and step_ok):
+        problems.append("obs_size / action_size / step must be positive integers")
+    if not isinstance(net, dict) or net.get("activation") not in ACTIVATIONS:
+        got = net.get("activation") if isinstance(net, dict) else net
+        problems.append(f"network.activation {got!r} (expected one of {list(ACTIVATIONS)})")
+    elif not all(
+        isinstance(net.get(k), list) and net[k] and all(count(h) for h in net[k])
+        for k in ("policy_hidden", "value_hidden")
+    ):
+        problems.append("network.policy_hidden / value_hidden must be lists of positive integers")
+    if problems:
+        raise CheckpointError(f"{where} is corrupt: {'; '.join(problems)}")
 
 
 def read_file(ckpt: Path, name: str) -> bytes:
