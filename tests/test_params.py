@@ -171,3 +171,10 @@ def test_stack_and_validate():
         ps.replace(mass=jnp.array([0.4, -0.5, 0.6])).validate()
     with pytest.raises(ValueError, match="same rotors"):
         qj.stack_params([make_params("+"), make_params("hex+")])
+
+
+def test_yaml_1_2_floats_in_presets(tmp_path):
+    text = read_config_text("params", "crazyflie_x")[0].replace("mass: 0.030", "mass: 3e-2")
+    assert "3e-2" in text
+    (tmp_path / "p.yaml").write_text(text)
+    assert float(qj.load_params(tmp_path / "p.yaml").mass) == pytest.approx(0.03)

@@ -220,7 +220,7 @@ class QuadParams:
         w_max = float(_as_float_array("omega_max", omega_max, ndim=0))
         if not w_max > vals["omega_min"]:
             raise ValueError(f"omega_max: must be > omega_min ({vals['omega_min']}), got {w_max}")
-        return cls(
+        out = cls(
             mass=_leaf(vals["mass"]),
             inertia=_leaf(J),
             arm_length=_leaf(vals["arm_length"]),
@@ -236,6 +236,11 @@ class QuadParams:
             rotor_spins=_leaf(spins),
             motor_dynamics=motor_dynamics,
         )
+        try:  # the values as stored: float32 by default turns 1e-300 into 0, 1e39 into inf
+            return out.validate()
+        except ValueError as err:
+            dtype = jnp.result_type(float).name
+            raise ValueError(f"{err} (out of range for {dtype})") from None
 
     @property
     def num_rotors(self) -> int:

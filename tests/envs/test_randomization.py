@@ -122,3 +122,15 @@ def test_drawn_factors_recover_the_sampled_factors():
     g = np.asarray(drawn_factors(heavy, base))
     assert sorted(np.round(g, 6).tolist()).count(1.0) == len(g) - 2
     assert {round(float(v), 6) for v in g if abs(v - 1) > 1e-6} == {1.2, 0.8}
+
+
+def test_non_finite_ranges_are_refused_and_yaml_floats_read(tmp_path):
+    for rng in ([1, float("inf")], [float("nan"), 1.0], [0.9, float("nan")]):
+        with pytest.raises(ValueError, match="randomization.mass"):
+            Randomization.from_dict({"mass": rng})
+    (tmp_path / "r.yaml").write_text("mass: [9e-1, 1.1e0]\nedge_probability: 3e-1\n")
+    r = load_randomization(tmp_path / "r.yaml")
+    assert r.ranges == (("mass", 0.9, 1.1),) and r.edge_probability == 0.3
+    (tmp_path / "n.yaml").write_text("mass: [0.9, .inf]\n")
+    with pytest.raises(ValueError, match="randomization.mass"):
+        load_randomization(tmp_path / "n.yaml")

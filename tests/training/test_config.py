@@ -93,3 +93,37 @@ def test_load_config_errors(tmp_path):
     bad.write_text("- 1\n- 2\n")
     with pytest.raises(ValueError, match="mapping"):
         load_config(bad)
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("ppo.learning_rate=.nan", "ppo.learning_rate: must be finite"),
+        ("ppo.learning_rate=-1", "ppo.learning_rate: must be > 0"),
+        ("ppo.learning_rate=.inf", "ppo.learning_rate: must be finite"),
+        ("ppo.num_envs=0", "ppo.num_envs: expected an integer >= 1"),
+        ("ppo.episode_length=-3", "ppo.episode_length: expected an integer >= 1"),
+        ("ppo.discounting=2.0", r"ppo.discounting: must be in \(0, 1\]"),
+        ("ppo.entropy_cost=-0.1", "ppo.entropy_cost: must be >= 0"),
+        ("env.options.crash_penalty=.nan", "crash_penalty: must be finite"),
+        ("env.options.target=[.nan,0,0]", r"target\[0\]: must be finite"),
+        ("env.options.target=[0,0]", "target: expected 3 coordinates"),
+        ("seed=-1", "seed: expected an integer >= 0"),
+        ("eval.seed=-5", "eval.seed"),
+        ("network.init_noise_std=.inf", "network.init_noise_std"),
+    ],
+)
+def test_every_number_is_finite_and_in_range(override, match):
+    with pytest.raises(ValueError, match=match):
+        load_config("hover_brax", [override])
+
+
+def test_sb3_numbers_are_checked_too():
+    for override, match in (
+        ("ppo.gamma=1.5", "ppo.gamma"),
+        ("ppo.n_steps=0", "ppo.n_steps"),
+        ("ppo.clip_range=0", "ppo.clip_range"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            load_config("hover_sb3", [override])
+    assert load_config("hover_sb3", ["ppo.learning_rate=3e-4"])["ppo"]["learning_rate"] == 3e-4

@@ -79,3 +79,28 @@ def test_evaluation_starts_are_the_states_evaluate_flies():
     # the same draws; jit fuses the quaternion arithmetic differently (last-digit rounding)
     np.testing.assert_allclose(np.asarray(starts.x), out["traj"][:, 0], rtol=1e-5, atol=1e-6)
     assert len(set(np.asarray(starts.params.mass).tolist())) == 5  # physics per episode
+
+
+def test_evaluation_in_chunks_matches_one_batch_and_counts_are_bounded(monkeypatch):
+    import quadjax.training.evaluation as ev
+    from quadjax.training.evaluation import MAX_EPISODES, check_episodes
+
+    env = QuadEnv("hover", episode_seconds=0.5)
+    act = baseline_action(env)
+    whole = evaluate(env, act, episodes=5, seed=2, keep=2)
+    monkeypatch.setattr(ev, "CHUNK_EPISODES", 2)  # 3 chunks, the last one padded
+    chunked = evaluate(env, act, episodes=5, seed=2, keep=2)
+    for key in ("crashed", "success", "final_pos_error", "rmse", "steps"):
+        np.testing.assert_allclose(chunked[key], whole[key], rtol=1e-6)
+        assert chunked[key].shape == (5,)
+    np.testing.assert_allclose(chunked["traj"], whole["traj"], rtol=1e-6)
+    for bad in (0, -1, 2.5, True, MAX_EPISODES + 1, 2**31, 2**40):
+        with pytest.raises(ValueError, match="episodes"):
+            check_episodes(bad)
+
+
+def test_perturbations_must_be_finite_positive_factors():
+    for item in ("mass=inf", "mass=nan", "mass=-1", "mass=0", "mass=x", "wings=2"):
+        with pytest.raises(ValueError, match="perturb"):
+            parse_perturbation([item])
+    assert parse_perturbation(["mass=1.2", "k_thrust=8e-1"]) == {"mass": 1.2, "k_thrust": 0.8}

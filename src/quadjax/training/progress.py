@@ -24,6 +24,9 @@ def _last_record(path: Path) -> tuple[int, float]:
     """(largest step, largest wall_s) in a progress log; (-1, 0) without one."""
     step, wall = -1, 0.0
     if path.is_file():
+        if path.stat().st_size and not path.read_bytes().endswith(b"\n"):
+            with open(path, "a") as f:  # end a line a kill cut short, so appends stay lines
+                f.write("\n")
         for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
             try:
                 rec = json.loads(line)
