@@ -13,6 +13,7 @@ nav:
   - System identification: sysid.md
   - Optimal control: control.md
   - Benchmarks: benchmarks.md
+  - Reliability: reliability.md
   - API reference: api.md
   - Changelog: changelog.md
 validation:

@@ -23,6 +23,8 @@ from quadjax.registry import TASK_MODULES, get_task
 
 __all__ = [
     "TASKS",
+    "BatchFunctions",
+    "CompiledFunctions",
     "QuadEnv",
     "batch_functions",
     "check_num_envs",
@@ -216,6 +218,40 @@ class QuadEnv:
             final_obs=obs,
             metrics={k: jnp.where(mask, 0.0, v) for k, v in out.metrics.items()},
         )
+
+
+class CompiledFunctions:
+    """Mixin for adapters holding jitted functions: they pickle and deep-copy without them.
+
+    Subclasses list the attribute names in ``_compiled`` and build them in ``_compile``;
+    a copy rebuilds them on load (jitted functions do not pickle), keeping the rest of
+    the state (keys, episodes).
+    """
+
+    _compiled: tuple[str, ...] = ()
+
+    def _compile(self) -> None:
+        raise NotImplementedError
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in self._compiled}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._compile()
+
+
+class BatchFunctions(CompiledFunctions):
+    """:class:`CompiledFunctions` holding :func:`batch_functions`' two functions.
+
+    For adapters with ``quad_env`` and ``num_envs``: ``_reset_all`` and ``_step_all``.
+    """
+
+    _compiled = ("_reset_all", "_step_all")
+
+    def _compile(self) -> None:
+        # Keys advance inside the compiled calls: one dispatch per step.
+        self._reset_all, self._step_all = batch_functions(self.quad_env, self.num_envs)
 
 
 def checked_actions(state, actions, shape: tuple, name: str = "actions"):

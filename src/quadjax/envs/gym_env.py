@@ -40,7 +40,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, checked_actions
+from quadjax.envs.core import (
+    BatchFunctions,
+    CompiledFunctions,
+    QuadEnv,
+    check_num_envs,
+    checked_actions,
+)
 from quadjax.envs.task import reference_path
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
@@ -61,7 +67,7 @@ def env_spaces(env: QuadEnv):
     return obs, act
 
 
-class QuadjaxGymEnv(gym.Env):
+class QuadjaxGymEnv(CompiledFunctions, gym.Env):
     """One drone as a ``gymnasium.Env`` (NumPy float32 in and out).
 
     Truncation after the task's episode length is built in (``truncated=True``).
@@ -79,16 +85,11 @@ class QuadjaxGymEnv(gym.Env):
         self._state = None
         self._compile()
 
+    _compiled = ("_reset", "_step")
+
     def _compile(self):
         self._reset = jax.jit(self.quad_env.reset)
         self._step = jax.jit(self.quad_env.step)
-
-    def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_reset", "_step")}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._compile()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``seed`` makes it (and what follows) reproducible."""
@@ -125,7 +126,7 @@ class QuadjaxGymEnv(gym.Env):
         return render_frame(s.x[None], s.params, reference_path(env.task, s, env.config))
 
 
-class QuadjaxVectorEnv(VectorEnv):
+class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
     """``num_envs`` drones stepped by one jitted, vmapped call (no per-env objects)."""
 
     def __init__(
@@ -161,17 +162,6 @@ class QuadjaxVectorEnv(VectorEnv):
         self._key = None
         self._state = None
         self._needs_reset = None
-        self._compile()
-
-    def _compile(self):
-        # Keys advance inside the compiled calls: one dispatch per step.
-        self._reset_all, self._step_all = batch_functions(self.quad_env, self.num_envs)
-
-    def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_reset_all", "_step_all")}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
         self._compile()
 
     def _out(self, x, dtype=np.float32):

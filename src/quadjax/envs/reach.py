@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import VEL
+from quadjax.envs import hover
 from quadjax.envs.common import (
     EnvState,
     TaskConfig,
@@ -29,8 +30,8 @@ from quadjax.envs.common import (
     integrate_error,
     new_episode,
 )
-from quadjax.envs.hover import observation, observation_size, random_pose, target_reference
-from quadjax.envs.task import StepResult, Task, hold_success
+from quadjax.envs.hover import observation, random_pose
+from quadjax.envs.task import StepResult
 from quadjax.params import QuadParams
 
 __all__ = ["TASK", "ReachConfig", "reset", "step"]
@@ -86,13 +87,8 @@ def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> S
     return finish_step(new, a, finite, terminated, err, speed, obs, config)
 
 
-TASK = Task(
-    name="reach",
-    config_cls=ReachConfig,
-    reset=reset,
-    step=step,
-    observation_size=observation_size,
-    reference=target_reference,
-    success=hold_success,
-    error_metric="final_pos_error_m",
+TASK = dataclasses.replace(
+    hover.TASK, name="reach", config_cls=ReachConfig, reset=reset, step=step
 )
+"""Hover's observation, reference, success criterion and headline error; its own reset,
+step and config."""

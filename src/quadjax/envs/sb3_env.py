@@ -25,13 +25,13 @@ import jax
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from quadjax.envs.core import QuadEnv, batch_functions, check_num_envs, checked_actions
+from quadjax.envs.core import BatchFunctions, QuadEnv, check_num_envs, checked_actions
 from quadjax.envs.gym_env import env_spaces
 
 __all__ = ["QuadjaxVecEnv"]
 
 
-class QuadjaxVecEnv(VecEnv):
+class QuadjaxVecEnv(BatchFunctions, VecEnv):
     """``num_envs`` quadjax drones as one stable-baselines3 ``VecEnv``."""
 
     render_mode = None
@@ -48,16 +48,6 @@ class QuadjaxVecEnv(VecEnv):
         self._ep_return = np.zeros(num_envs)
         self._ep_length = np.zeros(num_envs, dtype=np.int64)
         self._t0 = time.time()
-
-    def _compile(self):
-        self._reset_all, self._step_all = batch_functions(self.quad_env, self.num_envs)
-
-    def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_reset_all", "_step_all")}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._compile()
 
     def seed(self, seed: int | None = None):
         """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
