@@ -48,3 +48,10 @@ def test_demo_bad_override_is_a_clear_error(tmp_path):
     with pytest.raises(SystemExit, match="unknown keys"):
         demo.main(["--out", str(tmp_path / "r"), "--set", "ppo.bogus=1"])
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("episodes", ["0", "-1", "2000000"])
+def test_demo_refuses_bad_episode_counts_before_training(tmp_path, episodes):
+    with pytest.raises(SystemExit, match="episodes"):
+        demo.main(["--out", str(tmp_path / "r"), "--episodes", episodes])
+    assert not (tmp_path / "r").exists()  # nothing trained, no run folder

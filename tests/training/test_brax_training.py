@@ -1,4 +1,5 @@
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -176,3 +177,35 @@ assert s["steps"] >= 400
 print("PPO_2DEV_OK")
 """
     run_on_two_host_devices(code, "PPO_2DEV_OK")
+
+
+def test_report_paths_are_checked_before_any_work(brax_run, tmp_path):
+    from quadjax.training.report import evaluate_run
+
+    run, _ = brax_run
+    (tmp_path / "r.json").mkdir()
+    with pytest.raises(ValueError, match="folders, not files"):
+        evaluate_run(run, episodes=2, json_path=tmp_path / "r.json", force=True)
+    assert not (tmp_path / "r_flights.png").exists() and not list(tmp_path.glob("*.tmp"))
+    with pytest.raises(ValueError, match="not writable"):
+        evaluate_run(run, episodes=2, json_path="/proc/quadjax/r.json")
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate_run(run, episodes=0, json_path=tmp_path / "x.json")
+
+
+def test_resume_keeps_the_config_and_a_tampered_checkpoint_is_named(brax_run, tmp_path):
+    run, summary = brax_run
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    saved = (copy / "config.yaml").read_text()
+    train_brax(tiny_config("brax"), copy, resume=True, show_progress=False)  # a no-op resume
+    assert (copy / "config.yaml").read_text() == saved
+    lines = (copy / "progress.jsonl").read_text().splitlines()
+    steps = [json.loads(line)["step"] for line in lines]
+    assert len(steps) == len(set(steps))
+    ckpt = sorted((copy / "checkpoints").iterdir())[-1]
+    meta = json.loads((ckpt / "meta.json").read_text())
+    meta["network"]["activation"] = "swish"
+    (ckpt / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="meta.json is corrupt"):
+        load_policy(copy)

@@ -68,7 +68,9 @@ def state_files(model, venv) -> dict[str, bytes]:
     }
     if venv is not None:
         for rms in _RMS:
-            r = getattr(venv, rms)
+            if rms not in venv.__dict__:  # VecNormalize keeps only what it normalises
+                continue
+            r = venv.__dict__[rms]
             arrays[f"norm/{rms}/mean"] = np.asarray(r.mean)
             arrays[f"norm/{rms}/var"] = np.asarray(r.var)
             arrays[f"norm/{rms}/count"] = np.asarray(r.count)
@@ -106,7 +108,9 @@ def load_state(model, venv, ckpt) -> None:
         model._n_updates = int(info["n_updates"])
         if venv is not None:
             for rms in _RMS:
-                r = getattr(venv, rms)
+                if rms not in venv.__dict__:
+                    continue
+                r = venv.__dict__[rms]
                 r.mean = arrays[f"norm/{rms}/mean"].astype(np.float64)
                 r.var = arrays[f"norm/{rms}/var"].astype(np.float64)
                 r.count = float(arrays[f"norm/{rms}/count"])
