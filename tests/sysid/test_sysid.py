@@ -218,6 +218,12 @@ def test_fit_options_and_guess_are_validated(tmp_path):
             sysid.fit(t, xs, us, GUESS, **kw)
     with pytest.raises(ValueError, match="params0.mass"):
         sysid.fit(t, xs, us, P.replace(mass=-P.mass))
+    for kw, match in (({"duration": 0.0}, "duration"), ({"amplitude": -1.0}, "amplitude"),
+                      ({"rate": float("nan")}, "rate"), ({"seed": -2}, "seed")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            sysid.simulate_excited_flight(P, **{"duration": 1.0, **kw})
+    assert cli(["simulate", str(tmp_path / "z.npz"), "--params", "crazyflie_x",
+                "--duration", "0"]) == 2  # fmt: skip
     path = tmp_path / "h.npz"
     sysid.save_flight(path, t, xs, us)
     out = tmp_path / "fit.yaml"

@@ -38,6 +38,8 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def __init__(self, task: str = "hover", num_envs: int = 1, seed: int = 0, **kwargs: Any):
         check_num_envs(num_envs)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
         self.quad_env = env = QuadEnv(task, **kwargs)
         obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
@@ -51,8 +53,8 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def seed(self, seed: int | None = None):
         """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise ValueError(f"seed: expected an int or None, got {seed!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise ValueError(f"seed: expected an integer >= 0 or None, got {seed!r}")
         return super().seed(seed)
 
     def reset(self) -> np.ndarray:

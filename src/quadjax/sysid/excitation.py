@@ -9,6 +9,7 @@ frequency sets (so the axes stay separable), with Schroeder phases (low crest fa
 from __future__ import annotations
 
 import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -44,6 +45,11 @@ def multisine(t, channels=4, f_min=0.2, f_max=4.0, per_channel=6, seed=0):
     return out
 
 
+def _nonnegative(a) -> bool:
+    real = isinstance(a, numbers.Real) and not isinstance(a, bool | np.bool_)
+    return real and math.isfinite(a) and a >= 0
+
+
 def simulate_excited_flight(
     params: QuadParams,
     duration: float = 10.0,
@@ -66,7 +72,8 @@ def simulate_excited_flight(
 
     Raises:
         ValueError: a duration, rate or sub-step count that is not a finite positive
-            number, or fewer than 2 samples.
+            number, fewer than 2 samples, a negative or non-finite amplitude, or a
+            negative seed.
     """
     for name, value in (("duration", duration), ("rate", rate)):
         ok = isinstance(value, int | float) and not isinstance(value, bool)
@@ -78,6 +85,12 @@ def simulate_excited_flight(
         or (physics_substeps < 1)
     ):
         raise ValueError(f"physics_substeps: expected an integer >= 1, got {physics_substeps!r}")
+    amp = np.asarray(amplitude, dtype=object)
+    flat = amp.reshape(-1).tolist()
+    if amp.ndim > 1 or len(flat) not in (1, 4) or not all(_nonnegative(a) for a in flat):
+        raise ValueError(f"amplitude: expected 1 or 4 finite numbers >= 0, got {amplitude!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
     n_samples = int(round(duration * rate))
     if n_samples < 2:
         raise ValueError(f"duration: {duration} s at {rate} Hz gives {n_samples} samples; need 2+")
