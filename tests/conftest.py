@@ -76,3 +76,24 @@ def _geometric(x, params):
     from quadjax.controllers import geometric_control
 
     return geometric_control(x, params)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _xla_compilation_cache(tmp_path_factory):
+    """One persistent XLA compilation cache for the whole pytest run, in a temporary folder
+    (never the repository): identical programs compiled by several tests (the tiny
+    training runs, the envs' steps) are compiled once. Subprocesses keep their own."""
+    from jax.experimental.compilation_cache import compilation_cache
+
+    folder = tmp_path_factory.mktemp("xla-cache")
+    old = (
+        jax.config.jax_compilation_cache_dir,
+        jax.config.jax_persistent_cache_min_compile_time_secs,
+    )
+    compilation_cache.reset_cache()
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    yield folder
+    jax.config.update("jax_compilation_cache_dir", old[0])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+    compilation_cache.reset_cache()
