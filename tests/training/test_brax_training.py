@@ -209,3 +209,18 @@ def test_resume_keeps_the_config_and_a_tampered_checkpoint_is_named(brax_run, tm
     (ckpt / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(CheckpointError, match="meta.json is corrupt"):
         load_policy(copy)
+
+
+def test_a_policy_with_non_finite_weights_is_refused(brax_run, tmp_path):
+    from quadjax.training.checkpoint import write_checkpoint
+    from quadjax.training.policy import brax_from_bytes, brax_to_bytes
+
+    run, _ = brax_run
+    ckpt = latest_checkpoint(run)
+    meta = read_meta(ckpt)
+    params = brax_from_bytes(meta, read_file(ckpt, "policy.msgpack"))
+    params = jax.tree_util.tree_map(lambda a: a * np.nan, params)  # a diverged run
+    keep = {k: v for k, v in meta.items() if k not in ("format", "step")}
+    write_checkpoint(tmp_path, meta["step"], {"policy.msgpack": brax_to_bytes(params)}, keep)
+    with pytest.raises(CheckpointError, match="non-finite weights"):
+        load_policy(tmp_path)

@@ -118,11 +118,14 @@ class QuadjaxGymnaxEnv(environment.Environment):
     def default_params(self) -> EnvParams:
         """The env's vehicle and options as :class:`EnvParams`."""
         env = self.quad_env
+        return self._env_params(env.params, env.params, env.config)
+
+    def _env_params(self, vehicle: QuadParams, nominal: QuadParams, config) -> EnvParams:
         return EnvParams(
-            vehicle=env.params,
-            nominal=env.params,
-            options={k: jnp.asarray(v) for k, v in numeric_options(env.config).items()},
-            max_steps_in_episode=env.episode_steps,
+            vehicle=vehicle,
+            nominal=nominal,
+            options={k: jnp.asarray(v) for k, v in numeric_options(config).items()},
+            max_steps_in_episode=self.quad_env.episode_steps,
         )
 
     def make_params(self, vehicle=None, nominal=None, **options: Any) -> EnvParams:
@@ -147,12 +150,7 @@ class QuadjaxGymnaxEnv(environment.Environment):
         n = env.params.num_rotors
         vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, n)
         nominal = _vehicle("nominal", env.params if nominal is None else nominal, n)
-        return EnvParams(
-            vehicle=vehicle,
-            nominal=nominal,
-            options={k: jnp.asarray(v) for k, v in numeric_options(checked).items()},
-            max_steps_in_episode=env.episode_steps,
-        )
+        return self._env_params(vehicle, nominal, checked)
 
     def reset_env(self, key: jax.Array, params: EnvParams):
         """Start an episode: physics drawn around ``params.vehicle``; ``(obs, state)``."""

@@ -22,6 +22,7 @@ __all__ = [
     "HOVER_SUCCESS",
     "StepResult",
     "Task",
+    "drawable_path",
     "hold_success",
     "reference_path",
     "rmse_success",
@@ -113,5 +114,10 @@ def reference_path(task: Task, state, config) -> np.ndarray:
     A constant reference (a target) comes back as one point.
     """
     steps = jnp.arange(config.episode_steps + 1)
-    path = np.asarray(jax.vmap(lambda t: task.reference(state, t, config)[0])(steps))
+    return drawable_path(jax.vmap(lambda t: task.reference(state, t, config)[0])(steps))
+
+
+def drawable_path(path) -> np.ndarray:
+    """Reference positions (M, 3) to draw: one point if they never move (a target)."""
+    path = np.asarray(path)
     return path[:1] if np.allclose(path, path[0]) else path

@@ -41,11 +41,6 @@ __all__ = [
 ]
 
 
-def _ref_now(env, state, t_steps):
-    """Reference (pos, vel, acc) of a state's task at control step ``t_steps``."""
-    return env.reference(state, t_steps)
-
-
 def baseline_action(env, knows_physics: bool = False):
     """The classical controller as ``act(obs, state) -> action`` for ``env``.
 
@@ -62,7 +57,7 @@ def baseline_action(env, knows_physics: bool = False):
 
     def act(obs, state):
         # Aim at the reference of the step the action will be applied over.
-        pos_r, vel_r, acc_r = _ref_now(env, state, state.t + 1)
+        pos_r, vel_r, acc_r = env.reference(state, state.t + 1)
         model = state.params if knows_physics else nominal
         w = geometric_control(state.x, model, pos_r, vel_r, acc_r)
         return omega_to_command(w, nominal, cfg, action_hover(state))
@@ -121,7 +116,7 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
             alive = alive & ~out.terminated
             speed = jnp.linalg.norm(s2.x[VEL])
             effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2)
-            out = (m["pos_error"], speed, effort, flew, s2.x, _ref_now(env, s2, s2.t)[0])
+            out = (m["pos_error"], speed, effort, flew, s2.x, env.reference(s2, s2.t)[0])
             return (obs2, s2, alive), out
 
         keys = jax.random.split(k_run, T)
@@ -141,7 +136,7 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         }
         x0 = s.x
         traj = jnp.concatenate([x0[None], xs])
-        ref_pos = jnp.concatenate([_ref_now(env, s, 0)[0][None], refs])
+        ref_pos = jnp.concatenate([env.reference(s, 0)[0][None], refs])
         return out, traj, ref_pos
 
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)

@@ -144,6 +144,7 @@ def brax_from_bytes(meta: dict, data: bytes, where: str = "checkpoint"):
     shapes = jax.tree_util.tree_map(jnp.shape, template)
     if jax.tree_util.tree_map(jnp.shape, params) != shapes:
         raise CheckpointError(f"{where}: policy.msgpack does not match the network in meta.json")
+    _refuse_non_finite(params, where)
     return params
 
 
@@ -206,6 +207,7 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
             clip, eps = float(norm["clip"]), float(norm["eps"])
     except Exception as e:
         raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
+    _refuse_non_finite((mats, norm), where)
     sizes = [meta["obs_size"], *meta["network"]["policy_hidden"], meta["action_size"]]
     if [w.shape for w, _ in mats] != list(zip(sizes[:-1], sizes[1:], strict=True)):
         raise CheckpointError(f"{where}: policy.msgpack does not match the network in meta.json")
@@ -223,14 +225,8 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
     return fn
 
 
-def _check_finite_weights(data: bytes, where: str) -> None:
+def _refuse_non_finite(tree, where: str) -> None:
     """A policy whose weights hold NaN or inf (a diverged run) is refused, not flown."""
-    from flax import serialization
-
-    try:
-        tree = serialization.msgpack_restore(data)
-    except Exception as e:  # corrupt bytes: reported by the loaders with their context
-        raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
     for leaf in jax.tree_util.tree_leaves(tree):
         a = np.asarray(leaf)
         if np.issubdtype(a.dtype, np.number) and not np.all(np.isfinite(a)):
@@ -254,7 +250,6 @@ def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str |
     meta = read_meta(ckpt, trainer, task)
     data = read_file(ckpt, "policy.msgpack")
     where = f"checkpoint {str(ckpt)!r}"
-    _check_finite_weights(data, where)
     if meta["trainer"] == "brax":
         fn = _brax_policy(meta, data, where)
     elif meta["trainer"] == "sb3":

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from quadjax.envs.task import drawable_path
 from quadjax.training.evaluation import (
     HOVER_SUCCESS,
     TRACK_SUCCESS_RMSE_M,
@@ -75,7 +76,7 @@ def writable_folder(folder: Path) -> Path:
 def write_json(path: Path, data: dict) -> None:
     """Write JSON atomically (a temporary file renamed into place, removed on failure).
 
-    Non-finite numbers are refused (strict JSON), naming the first one.
+    Non-finite numbers are refused (strict JSON: ``ValueError``).
     """
     text = json.dumps(data, indent=1, allow_nan=False)
     tmp = path.with_name(path.name + ".tmp")
@@ -166,8 +167,7 @@ def evaluate_run(
         from quadjax.render import save_gif
 
         traj = np.moveaxis(learned["traj"], 0, 1)  # (T, N, 13+)
-        ref = learned["ref_pos"][0]
-        ref = ref[:1] if np.allclose(ref, ref[0]) else ref  # a fixed target: one point
+        ref = drawable_path(learned["ref_pos"][0])
         save_gif(traj, env.params, f"{stem}.gif", ref=ref, dt=env.config.control_dt)
         report["gif"] = f"{stem}.gif"
     write_json(json_path, report)
