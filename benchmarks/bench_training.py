@@ -43,25 +43,23 @@ def main():
     else:
         out = Path(args.out or tempfile.mkdtemp(prefix="quadjax-bench-")) / "run"
         t0 = time.time()
-        if cfg["trainer"] == "brax":
+        if cfg.trainer == "brax":
             from quadjax.training.brax_ppo import train_brax as train
         else:
             from quadjax.training.sb3_ppo import train_sb3 as train
         summary = train(cfg, out, show_progress=False)
         print(f"trained {summary['steps']} steps in {time.time() - t0:.1f} s -> {out}")
 
-    key = "final_pos_error_m" if cfg["task"] == "hover" else "rmse_m"
+    key = "final_pos_error_m" if cfg.task == "hover" else "rmse_m"
     rows = []
     ckpts = sorted((out / "checkpoints").iterdir())
     env = None
     for ckpt in ckpts:
         policy = load_policy(ckpt)
         env = env or policy.make_env()
-        s = summarize(
-            evaluate(env, lambda o, st, f=policy: f(o), args.episodes, 12345), cfg["task"]
-        )
+        s = summarize(evaluate(env, lambda o, st, f=policy: f(o), args.episodes, 12345), cfg.task)
         rows.append({"step": policy.step, "wall_s": round(policy.meta["wall_s"], 1), **s})
-    base = summarize(evaluate(env, baseline_action(env), args.episodes, 12345), cfg["task"])
+    base = summarize(evaluate(env, baseline_action(env), args.episodes, 12345), cfg.task)
     print(f"{'steps':>10} {'wall_s':>7} {'success':>8} {'crash':>6} {key:>18}")
     for r in rows:
         v = r[key]

@@ -107,14 +107,14 @@ def _preset_dict():
 
 def test_yaml_unknown_key(tmp_path):
     d = _preset_dict() | {"mass_kg": 1.0}
-    with pytest.raises(ValueError, match="unknown keys.*mass_kg"):
+    with pytest.raises(ValueError, match="mass_kg: unknown key"):
         qj.load_params(_write(tmp_path, d))
 
 
 def test_yaml_missing_key(tmp_path):
     d = _preset_dict()
     del d["k_thrust"]
-    with pytest.raises(ValueError, match="missing keys.*k_thrust"):
+    with pytest.raises(ValueError, match="k_thrust: required"):
         qj.load_params(_write(tmp_path, d))
 
 

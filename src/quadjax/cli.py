@@ -84,9 +84,9 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
         overrides.append(f"seed={args.seed}")
     try:
         cfg = load_config(args.config, overrides)
-        if cfg["trainer"] != trainer:
+        if cfg.trainer != trainer:
             raise ValueError(
-                f"{args.config}: trainer is {cfg['trainer']!r}; use quadjax-train-{cfg['trainer']}"
+                f"{args.config}: trainer is {cfg.trainer!r}; use quadjax-train-{cfg.trainer}"
             )
         if trainer == "brax":
             from quadjax.training.brax_ppo import train_brax as train

@@ -49,19 +49,17 @@ def main(argv=None) -> int:
 
     try:
         cfg = load_config(args.config or "hover_brax", args.overrides)
-        episodes = check_episodes(
-            cfg["eval"]["episodes"] if args.episodes is None else args.episodes
-        )
+        episodes = check_episodes(cfg.eval.episodes if args.episodes is None else args.episodes)
     except (ValueError, FileNotFoundError) as e:  # before anything trains
         raise SystemExit(f"error: {e}") from None
     run.mkdir(parents=True)
-    print(f"training {cfg['task']} with Brax PPO: {cfg['ppo']['num_timesteps']:,} env steps")
+    print(f"training {cfg.task} with Brax PPO: {cfg.ppo.num_timesteps:,} env steps")
     summary = train_brax(cfg, run / "train", show_progress=not args.quiet)
     print(f"trained in {summary['wall_s']:.1f} s (compilation included)")
     print(f"evaluating the policy and the geometric controller on {episodes} episodes ...")
     report = evaluate_run(run / "train", episodes=episodes, json_path=run / "report.json")
 
-    err = get_task(cfg["task"]).error_metric
+    err = get_task(cfg.task).error_metric
     print(f"\n{'':12}{'success':>9}{'crash':>8}{err:>20}")
     for name, r in (("PPO policy", report), ("geometric", report["baseline"])):
         v = r[err]

@@ -15,11 +15,22 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from pydantic import AfterValidator, BaseModel, model_validator
+
+from quadjax.schema import (
+    STRICT,
+    Finite,
+    NonNegative,
+    Positive,
+    one_of,
+    triple,
+    validate,
+)
 
 __all__ = [
     "QuadParams",
@@ -47,6 +58,122 @@ FRAMES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 }
 
 
+def _spin(value: float) -> float:
+    if value not in (1.0, -1.0):
+        raise ValueError(f"each spin must be +1 or -1, got {value!r}")
+    return value
+
+
+Spin = Annotated[float, AfterValidator(_spin)]
+
+
+class FrameLayout(BaseModel):
+    """An explicit rotor layout: azimuths and spin signs, one entry per rotor."""
+
+    model_config = STRICT
+
+    angles_deg: list[Finite]
+    """Azimuth a_i of rotor i in the body x-y plane, degrees."""
+    spins: list[Spin]
+    """Spin sign s_i: +1 about body +z (counter-clockwise seen from above), -1 otherwise."""
+
+    @model_validator(mode="after")
+    def _same_rotor_count(self):
+        if len(self.angles_deg) != len(self.spins):
+            raise ValueError(
+                f"spins: mismatched rotor count: {len(self.angles_deg)} angles but "
+                f"{len(self.spins)} spins"
+            )
+        if len(self.angles_deg) < 3:
+            raise ValueError(
+                f"angles_deg: a multicopter needs at least 3 rotors, got {len(self.angles_deg)}"
+            )
+        return self
+
+
+FrameName = Literal[tuple(FRAMES)]
+"""The layout names of :data:`FRAMES`."""
+
+
+Frame = one_of(name=(str, FrameName), layout=((dict, FrameLayout), FrameLayout))
+"""A layout name or an explicit layout."""
+
+
+def _plain(value):
+    """NumPy / JAX scalars and arrays as Python numbers and lists (strict types follow)."""
+    if hasattr(value, "__array__") and not isinstance(value, bool | str | bytes):
+        return np.asarray(value).tolist()
+    return value
+
+
+PositiveTriple = triple(Positive)
+NonNegativeTriple = triple(NonNegative)
+
+
+class VehicleSpec(BaseModel):
+    """The physical parameters of one vehicle, as a preset file or ``create`` states them.
+
+    Every validity rule of a vehicle is a type here, stated once: :meth:`QuadParams.create`
+    and :meth:`QuadParams.validate` both check against this model.
+    """
+
+    model_config = STRICT
+
+    mass: Positive
+    """Total mass, kg."""
+    inertia: PositiveTriple
+    """Diagonal (Ixx, Iyy, Izz) about the centre of mass, body frame, kg m^2."""
+    arm_length: Positive
+    """Centre of mass to each rotor axis, m."""
+    k_thrust: Positive
+    """Thrust coefficient, N/(rad/s)^2."""
+    k_drag: NonNegative
+    """Rotor drag-torque coefficient, N m/(rad/s)^2."""
+    frame: Frame = "x"
+    """A layout name ("+", "x": the source's quadrotors; "hex+", "hexx", "octo+",
+    "octox") or an explicit :class:`FrameLayout`."""
+    rotor_inertia: NonNegative = 0.0
+    """One rotor (bell + propeller) about its axis, kg m^2 (0: no gyroscopic term)."""
+    gravity: NonNegative = 9.81
+    """Gravitational acceleration, m/s^2."""
+    motor_tau: Positive = 0.02
+    """First-order motor time constant, s."""
+    omega_min: NonNegative = 0.0
+    """Lowest rotor speed, rad/s."""
+    omega_max: Positive | None = None
+    """Highest rotor speed, rad/s, > omega_min; default 3x the hover speed."""
+    body_drag: NonNegativeTriple = (0.0, 0.0, 0.0)
+    """Linear body drag (cx, cy, cz), body frame, N s/m."""
+    motor_dynamics: bool = False
+    """Rotor speeds as state (x has 13 + n entries), the input u is the command."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plain_values(cls, data):
+        return {k: _plain(v) for k, v in data.items()} if isinstance(data, dict) else data
+
+    @model_validator(mode="after")
+    def _speed_range(self):
+        if self.omega_max is not None and not self.omega_max > self.omega_min:
+            raise ValueError(
+                f"omega_max: must be > omega_min ({self.omega_min}), got {self.omega_max}"
+            )
+        return self
+
+
+class PresetFile(VehicleSpec):
+    """A vehicle preset file (``configs/params/NAME.yaml``): the vehicle plus its record."""
+
+    source: str
+    """Where the numbers come from (required: every preset cites its source)."""
+    units: Literal["SI"]
+    """Always ``SI`` (kg, m, s, rad/s)."""
+    name: str | None = None
+    """The preset's name."""
+    notes: str | None = None
+    """Free text."""
+
+
 def frame_layout(frame: str | Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(angles_rad, spins)`` for a named frame or an explicit layout.
 
@@ -56,53 +183,12 @@ def frame_layout(frame: str | Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray
             (+1 / -1 per rotor).
 
     Raises:
-        ValueError: unknown frame name, mismatched rotor count, or spins not +-1.
+        ConfigError: unknown frame name, mismatched rotor count, or spins not +-1.
     """
-    if isinstance(frame, str):
-        if frame not in FRAMES:
-            raise ValueError(f"frame: unknown frame {frame!r}; expected one of {sorted(FRAMES)}")
-        angles_deg, spins = FRAMES[frame]
-    elif isinstance(frame, Mapping):
-        extra = set(frame) - {"angles_deg", "spins"}
-        missing = {"angles_deg", "spins"} - set(frame)
-        if extra or missing:
-            raise ValueError(
-                "frame: an explicit layout needs exactly the keys 'angles_deg' and 'spins'"
-                f" (missing {sorted(missing)}, unknown {sorted(extra)})"
-            )
-        angles_deg, spins = frame["angles_deg"], frame["spins"]
-    else:
-        raise ValueError(f"frame: expected a name or a mapping, got {type(frame).__name__}")
-    angles = _as_float_array("frame.angles_deg", angles_deg, ndim=1)
-    spins = _as_float_array("frame.spins", spins, ndim=1)
-    if angles.shape != spins.shape:
-        raise ValueError(
-            f"frame: mismatched rotor count: {angles.size} angles but {spins.size} spins"
-        )
-    if angles.size < 3:
-        raise ValueError(f"frame: a multicopter needs at least 3 rotors, got {angles.size}")
-    if not np.all(np.abs(spins) == 1.0):
-        raise ValueError(f"frame.spins: each spin must be +1 or -1, got {spins.tolist()}")
-    return np.deg2rad(angles), spins
-
-
-def _as_float_array(name: str, value: Any, ndim: int | None = None, size: int | None = None):
-    """Convert a user value to a float64 NumPy array, naming the field on failure."""
-    if isinstance(value, bool | str | bytes) or value is None:
-        raise ValueError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
-    if isinstance(value, Sequence) and any(isinstance(v, bool | str | bytes) for v in value):
-        raise ValueError(f"{name}: expected numbers, got {value!r}")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name}: expected a number, got {value!r}") from err
-    if ndim is not None and arr.ndim != ndim:
-        raise ValueError(f"{name}: expected {ndim}-D value, got shape {arr.shape}")
-    if size is not None and arr.size != size:
-        raise ValueError(f"{name}: expected {size} entries, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
-    return arr
+    layout = validate(Frame, frame, "frame")
+    if isinstance(layout, str):
+        layout = FrameLayout(angles_deg=list(FRAMES[layout][0]), spins=list(FRAMES[layout][1]))
+    return np.deg2rad(np.asarray(layout.angles_deg)), np.asarray(layout.spins)
 
 
 def _leaf(x):
@@ -187,54 +273,27 @@ class QuadParams:
         Raises:
             ValueError: naming the offending field.
         """
-        if not isinstance(motor_dynamics, bool):
-            raise ValueError(
-                f"motor_dynamics: expected True or False, got {type(motor_dynamics).__name__}"
-            )
-        angles, spins = frame_layout(frame)
-        n = angles.size
-        scalars = {
-            "mass": (mass, "> 0"),
-            "arm_length": (arm_length, "> 0"),
-            "k_thrust": (k_thrust, "> 0"),
-            "k_drag": (k_drag, ">= 0"),
-            "rotor_inertia": (rotor_inertia, ">= 0"),
-            "gravity": (gravity, ">= 0"),
-            "motor_tau": (motor_tau, "> 0"),
-            "omega_min": (omega_min, ">= 0"),
-        }
-        vals = {}
-        for name, (value, rule) in scalars.items():
-            v = float(_as_float_array(name, value, ndim=0))
-            if (rule == "> 0" and not v > 0) or (rule == ">= 0" and not v >= 0):
-                raise ValueError(f"{name}: must be {rule[0:2].strip()} 0, got {v}")
-            vals[name] = v
-        J = _as_float_array("inertia", inertia, ndim=1, size=3)
-        if not np.all(J > 0):
-            raise ValueError(f"inertia: each diagonal entry must be > 0, got {J.tolist()}")
-        drag = _as_float_array("body_drag", body_drag, ndim=1, size=3)
-        if not np.all(drag >= 0):
-            raise ValueError(f"body_drag: each entry must be >= 0, got {drag.tolist()}")
-        if omega_max is None:
-            omega_max = 3.0 * math.sqrt(vals["mass"] * vals["gravity"] / (n * vals["k_thrust"]))
-        w_max = float(_as_float_array("omega_max", omega_max, ndim=0))
-        if not w_max > vals["omega_min"]:
-            raise ValueError(f"omega_max: must be > omega_min ({vals['omega_min']}), got {w_max}")
+        # The arguments as one mapping: VehicleSpec holds every rule.
+        spec = validate(VehicleSpec, {k: v for k, v in locals().items() if k != "cls"})
+        angles, spins = frame_layout(spec.frame)
+        w_max = spec.omega_max
+        if w_max is None:
+            w_max = 3.0 * math.sqrt(spec.mass * spec.gravity / (angles.size * spec.k_thrust))
         out = cls(
-            mass=_leaf(vals["mass"]),
-            inertia=_leaf(J),
-            arm_length=_leaf(vals["arm_length"]),
-            k_thrust=_leaf(vals["k_thrust"]),
-            k_drag=_leaf(vals["k_drag"]),
-            rotor_inertia=_leaf(vals["rotor_inertia"]),
-            gravity=_leaf(vals["gravity"]),
-            motor_tau=_leaf(vals["motor_tau"]),
-            omega_min=_leaf(vals["omega_min"]),
+            mass=_leaf(spec.mass),
+            inertia=_leaf(spec.inertia),
+            arm_length=_leaf(spec.arm_length),
+            k_thrust=_leaf(spec.k_thrust),
+            k_drag=_leaf(spec.k_drag),
+            rotor_inertia=_leaf(spec.rotor_inertia),
+            gravity=_leaf(spec.gravity),
+            motor_tau=_leaf(spec.motor_tau),
+            omega_min=_leaf(spec.omega_min),
             omega_max=_leaf(w_max),
-            body_drag=_leaf(drag),
+            body_drag=_leaf(spec.body_drag),
             rotor_angles=_leaf(angles),
             rotor_spins=_leaf(spins),
-            motor_dynamics=motor_dynamics,
+            motor_dynamics=spec.motor_dynamics,
         )
         try:  # the values as stored: float32 by default turns 1e-300 into 0, 1e39 into inf
             return out.validate()
@@ -264,35 +323,25 @@ class QuadParams:
     def validate(self) -> QuadParams:
         """Check a (possibly modified or stacked) parameter set on the host.
 
+        Each vehicle of a batch is checked against :class:`VehicleSpec`, the rules
+        :meth:`create` applies.
+
         Raises:
-            ValueError: naming the first invalid field.
+            ConfigError: naming the first invalid field (and the batch index, if any).
         """
         for f in dataclasses.fields(self):
-            if f.name == "motor_dynamics":
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, jax.core.Tracer):
+            if isinstance(getattr(self, f.name), jax.core.Tracer):
                 raise ValueError(f"{f.name}: validate() needs concrete values, not a tracer")
-            a = np.asarray(v)
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{f.name}: must be finite")
-        positive = ("mass", "inertia", "arm_length", "k_thrust", "motor_tau")
-        nonneg = ("k_drag", "rotor_inertia", "gravity", "omega_min", "body_drag")
-        for name in positive:
-            if not np.all(np.asarray(getattr(self, name)) > 0):
-                raise ValueError(f"{name}: must be > 0")
-        for name in nonneg:
-            if not np.all(np.asarray(getattr(self, name)) >= 0):
-                raise ValueError(f"{name}: must be >= 0")
-        if not np.all(np.asarray(self.omega_max) > np.asarray(self.omega_min)):
-            raise ValueError("omega_max: must be > omega_min")
         if self.rotor_angles.shape != self.rotor_spins.shape:
             raise ValueError(
                 f"rotor_spins: mismatched rotor count: angles {self.rotor_angles.shape}"
                 f" vs spins {self.rotor_spins.shape}"
             )
-        if not np.all(np.abs(np.asarray(self.rotor_spins)) == 1):
-            raise ValueError("rotor_spins: each spin must be +1 or -1")
+        host = jax.tree_util.tree_map(np.asarray, self)
+        for index in np.ndindex(*self.batch_shape):
+            one = jax.tree_util.tree_map(lambda a, i=index: a[i], host)
+            where = f" (vehicle {list(index)} of the batch)" if index else ""
+            validate(VehicleSpec, params_to_dict(one), what=where)
         return self
 
 
@@ -309,18 +358,6 @@ def stack_params(params: Sequence[QuadParams]) -> QuadParams:
 
 
 # ----------------------------------------------------------------------------- YAML presets
-
-_YAML_META = {"name", "source", "units", "notes"}
-_YAML_REQUIRED = {"mass", "inertia", "arm_length", "k_thrust", "k_drag", "frame"}
-_YAML_OPTIONAL = {
-    "rotor_inertia",
-    "gravity",
-    "motor_tau",
-    "omega_min",
-    "omega_max",
-    "body_drag",
-    "motor_dynamics",
-}
 
 
 def list_presets() -> list[str]:
@@ -341,39 +378,19 @@ def load_params(name_or_path: str | os.PathLike, **overrides: Any) -> QuadParams
         ValueError: unknown preset (the message lists the presets), unreadable or
             malformed file, or invalid values.
     """
-    import yaml  # local: YAML is only needed here
-
-    from quadjax.resources import ConfigNotFoundError, load_yaml, read_config_text
+    from quadjax.resources import ConfigNotFoundError, read_config
 
     try:
-        text, path = read_config_text("params", name_or_path)
+        data, path = read_config("params", name_or_path)
     except ConfigNotFoundError as err:
         raise ConfigNotFoundError(f"load_params: {err}") from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"load_params: {path} is not valid YAML: {err}") from err
     if not isinstance(data, dict):
         raise ValueError(f"load_params: {path} must hold a mapping of parameter names")
-    unknown = set(data) - _YAML_META - _YAML_REQUIRED - _YAML_OPTIONAL
-    if unknown:
-        raise ValueError(f"load_params: {path}: unknown keys {sorted(unknown)}")
-    missing = (_YAML_REQUIRED | {"source", "units"}) - set(data)
-    if missing:
-        raise ValueError(f"load_params: {path}: missing keys {sorted(missing)}")
-    if data["units"] != "SI":
-        raise ValueError(
-            f"units: {path}: only 'SI' is accepted (kg, m, s, rad/s), got {data['units']!r}"
-        )
-    kwargs = {k: v for k, v in data.items() if k not in _YAML_META}
-    unknown = set(overrides) - _YAML_REQUIRED - _YAML_OPTIONAL
+    unknown = set(overrides) - set(VehicleSpec.model_fields)
     if unknown:
         raise ValueError(f"load_params: unknown override keys {sorted(unknown)}")
-    kwargs.update(overrides)
-    try:
-        return QuadParams.create(**kwargs)
-    except ValueError as err:
-        raise ValueError(f"{err} (in {path})") from err
+    preset = validate(PresetFile, {**data, **overrides}, what=f"(in {path})")
+    return QuadParams.create(**preset.model_dump(include=set(VehicleSpec.model_fields)))
 
 
 def params_to_dict(params: QuadParams) -> dict[str, Any]:

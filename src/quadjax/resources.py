@@ -18,7 +18,6 @@ available names. It is both a ``ValueError`` and a ``FileNotFoundError``, so eit
 from __future__ import annotations
 
 import os
-import re
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -31,6 +30,7 @@ __all__ = [
     "list_configs",
     "packaged_dir",
     "load_yaml",
+    "read_config",
     "read_config_text",
 ]
 
@@ -135,39 +135,29 @@ def read_config_text(kind: str, name_or_path: str | os.PathLike) -> tuple[str, s
         raise ValueError(f"{_WHAT[kind]} {str(found)!r}: not UTF-8 text ({err})") from None
 
 
-def _yaml_loader():
-    import yaml
+def load_yaml(text: str, label: str = "YAML"):
+    """Parse YAML 1.2 safely (no tags, no code): ``3e-4`` is a number, ``yes`` a string.
 
-    class Loader(yaml.SafeLoader):
-        """Safe YAML loader that also reads ``3e-4`` as a number (YAML 1.2 floats)."""
-
-    Loader.add_implicit_resolver(
-        "tag:yaml.org,2002:float",
-        re.compile(
-            r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-            |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-            |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-            |[-+]?\.(?:inf|Inf|INF)
-            |\.(?:nan|NaN|NAN))$""",
-            re.X,
-        ),
-        list("-+0123456789."),
-    )
-    return Loader
-
-
-_LOADER = None
-
-
-def load_yaml(text: str):
-    """Parse YAML safely (no tags, no code), with YAML 1.2 floats such as ``3e-2``.
+    ruamel.yaml's safe loader implements YAML 1.2, the version whose numbers are JSON's.
 
     Raises:
-        yaml.YAMLError: not valid YAML.
+        ValueError: not valid YAML (the message says where).
     """
-    import yaml
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
 
-    global _LOADER
-    if _LOADER is None:
-        _LOADER = _yaml_loader()
-    return yaml.load(text, Loader=_LOADER)  # noqa: S506 - a SafeLoader subclass
+    try:
+        return YAML(typ="safe", pure=True).load(text)
+    except YAMLError as err:
+        raise ValueError(f"{label}: not valid YAML ({err})") from None
+
+
+def read_config(kind: str, name_or_path: str | os.PathLike) -> tuple[object, str]:
+    """``(data, label)``: a config file parsed (:func:`load_yaml`); ``label`` names it.
+
+    Raises:
+        ConfigNotFoundError: see :func:`find_config`.
+        ValueError: not UTF-8 text, or not valid YAML.
+    """
+    text, label = read_config_text(kind, name_or_path)
+    return load_yaml(text, f"{_WHAT[kind]} {label!r}"), label

@@ -7,11 +7,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
-from quadjax.envs.common import (
-    omega_to_thrust_torque,
-    thrust_torque_basis,
-    thrust_torque_to_omega,
-)
+from quadjax.envs.mixer import omega_to_thrust_torque, thrust_torque_basis, thrust_torque_to_omega
 from quadjax.training.evaluation import baseline_action, evaluate
 
 P = qj.load_params("crazyflie_x")

@@ -8,7 +8,7 @@ import pytest
 import quadjax as qj
 from quadjax.controllers import geometric_control
 from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
-from quadjax.envs.common import action_hover, estimate_hover_scale
+from quadjax.envs.episode import action_hover, estimate_hover_scale
 from quadjax.rotations import quat_from_axis_angle, quat_to_rotmat
 
 P = qj.load_params("crazyflie_x")
@@ -258,9 +258,9 @@ def test_bad_config(kw, field):
 
 
 def test_unknown_option_and_wrong_action_shape():
-    with pytest.raises(ValueError, match="unknown options.*hover_height"):
+    with pytest.raises(ValueError, match="hover_height: unknown key"):
         hover.HoverConfig.from_dict({"hover_height": 1.0})
-    with pytest.raises(ValueError, match="unknown options.*hover_height"):
+    with pytest.raises(ValueError, match="hover_height: unknown key"):
         QuadEnv("hover", hover_height=1.0)
     with pytest.raises(ValueError, match="task: unknown task"):
         QuadEnv("loop")

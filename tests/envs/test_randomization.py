@@ -81,12 +81,12 @@ def test_edge_probability_zero_keeps_the_uniform_draws():
 @pytest.mark.parametrize(
     "data,match",
     [
-        ({"wingspan": [0.9, 1.1]}, "unknown parameter"),
-        ({"mass": [1.2, 0.8]}, "0 < low <= high"),
-        ({"mass": [0.0, 1.2]}, "0 < low <= high"),
-        ({"mass": 1.1}, "expected \\[low, high\\]"),
-        ({"mass": ["a", "b"]}, "expected \\[low, high\\]"),
-        ({"mass": [0.8, 1.2], "edge_probability": 1.5}, "edge_probability.*\\[0, 1\\]"),
+        ({"wingspan": [0.9, 1.1]}, "randomization.wingspan: unknown key"),
+        ({"mass": [1.2, 0.8]}, r"randomization.mass: expected \[low, high\] with low <= high"),
+        ({"mass": [0.0, 1.2]}, r"randomization.mass\[0\]: must be > 0"),
+        ({"mass": 1.1}, "randomization.mass: expected a list"),
+        ({"mass": ["a", "b"]}, r"randomization.mass\[0\]: expected a number"),
+        ({"mass": [0.8, 1.2], "edge_probability": 1.5}, "edge_probability: must be <= 1"),
         ({"mass": [0.8, 1.2], "edge_probability": "often"}, "edge_probability"),
         ({"mass": [0.8, 1.2], "edge_probability": True}, "edge_probability"),
     ],

@@ -13,18 +13,18 @@ def test_all_four_shipped_configs_exist_and_validate():
     assert {"hover_brax.yaml", "track_brax.yaml", "hover_sb3.yaml", "track_sb3.yaml"} <= names
     for path in CONFIGS:
         cfg = load_config(path)
-        assert cfg["trainer"] in path.name and cfg["task"] in path.name
-        assert cfg["ppo"]["num_timesteps"] > 0
+        assert cfg.trainer in path.name and cfg.task in path.name
+        assert cfg.ppo.num_timesteps > 0
 
 
 def test_overrides_parse_yaml_values_and_nest():
     cfg = apply_overrides(tiny_config(), ["ppo.learning_rate=3e-4", "env.options.pos_range=0.1"])
     assert cfg["ppo"]["learning_rate"] == 3e-4
     assert cfg["env"]["options"]["pos_range"] == 0.1
-    assert check_config(cfg)["ppo"]["learning_rate"] == 3e-4
+    assert check_config(cfg).ppo.learning_rate == 3e-4
     # Brax's enum-valued argument takes its names.
     cfg = apply_overrides(tiny_config(), ["ppo.learning_rate_schedule=ADAPTIVE_KL"])
-    assert check_config(cfg)["ppo"]["learning_rate_schedule"] == "ADAPTIVE_KL"
+    assert check_config(cfg).ppo.learning_rate_schedule == "ADAPTIVE_KL"
     with pytest.raises(ValueError, match="KEY=VALUE"):
         apply_overrides(tiny_config(), ["ppo.learning_rate"])
 
@@ -32,22 +32,25 @@ def test_overrides_parse_yaml_values_and_nest():
 @pytest.mark.parametrize(
     "edit,match",
     [
-        (lambda c: c.update(bogus=1), r"config: unknown keys \['bogus'\]"),
-        (lambda c: c["network"].update(layers=3), r"network: unknown keys \['layers'\]"),
-        (lambda c: c["ppo"].update(learning_rat=1e-3), "learning_rat"),
-        (lambda c: c["ppo"].update(num_envs="many"), r"ppo.num_envs: expected int"),
-        (lambda c: c["ppo"].update(learning_rate="fast"), r"ppo.learning_rate: expected float"),
+        (lambda c: c.update(bogus=1), "bogus: unknown key"),
+        (lambda c: c["network"].update(layers=3), "network.layers: unknown key"),
+        (lambda c: c["ppo"].update(learning_rat=1e-3), "ppo.learning_rat: unknown key"),
+        (lambda c: c["ppo"].update(num_envs="many"), r"ppo.num_envs: expected an integer"),
+        (lambda c: c["ppo"].update(learning_rate="fast"), r"ppo.learning_rate: expected a number"),
         (
             lambda c: c["ppo"].update(learning_rate_schedule="COSINE"),
-            r"ppo.learning_rate_schedule: expected null or one of \['NONE', 'ADAPTIVE_KL'\]",
+            "ppo.learning_rate_schedule: expected one of 'NONE' or 'ADAPTIVE_KL'",
         ),
         (lambda c: c["ppo"].pop("num_timesteps"), "ppo.num_timesteps: required"),
         (lambda c: c.update(trainer="rllib"), "trainer: expected one of"),
-        (lambda c: c.update(task="loop"), "task: expected one of"),
+        (lambda c: c.update(task="loop"), "task: expected one of 'hover', 'track' or 'reach'"),
         (lambda c: c["network"].update(activation="gelu"), "network.activation"),
         (lambda c: c["network"].update(policy_hidden=[0]), "network.policy_hidden"),
-        (lambda c: c["network"].update(value_obs="state"), "network.value_obs: expected one"),
-        (lambda c: c["env"]["options"].update(bogus=1), "unknown options"),
+        (
+            lambda c: c["network"].update(value_obs="state"),
+            "network.value_obs: expected one of 'observation' or 'privileged'",
+        ),
+        (lambda c: c["env"]["options"].update(bogus=1), "env.options.bogus: unknown key"),
         (lambda c: c["env"].update(params="no_such_drone"), "no_such_drone"),
         (lambda c: c["eval"].update(episodes=0), "eval.episodes"),
         (lambda c: c.update(stages={"num_timesteps": 900}), "stages: expected a list"),
@@ -57,10 +60,13 @@ def test_overrides_parse_yaml_values_and_nest():
             lambda c: c.update(stages=[{"num_timesteps": 900, "normalize_observations": False}]),
             r"stages\[0\].normalize_observations",
         ),
-        (lambda c: c.update(stages=[{"num_timesteps": 900, "lr": 1}]), r"stages\[0\]: unknown"),
+        (
+            lambda c: c.update(stages=[{"num_timesteps": 900, "lr": 1}]),
+            r"stages\[0\].lr: unknown key",
+        ),
         (
             lambda c: c.update(stages=[{"num_timesteps": 900, "learning_rate": "low"}]),
-            r"stages\[0\].learning_rate: expected float",
+            r"stages\[0\].learning_rate: expected a number",
         ),
     ],
 )
@@ -101,14 +107,14 @@ def test_load_config_errors(tmp_path):
         ("ppo.learning_rate=.nan", "ppo.learning_rate: must be finite"),
         ("ppo.learning_rate=-1", "ppo.learning_rate: must be > 0"),
         ("ppo.learning_rate=.inf", "ppo.learning_rate: must be finite"),
-        ("ppo.num_envs=0", "ppo.num_envs: expected an integer >= 1"),
-        ("ppo.episode_length=-3", "ppo.episode_length: expected an integer >= 1"),
-        ("ppo.discounting=2.0", r"ppo.discounting: must be in \(0, 1\]"),
+        ("ppo.num_envs=0", "ppo.num_envs: must be >= 1"),
+        ("ppo.episode_length=-3", "ppo.episode_length: must be >= 1"),
+        ("ppo.discounting=2.0", "ppo.discounting: must be <= 1"),
         ("ppo.entropy_cost=-0.1", "ppo.entropy_cost: must be >= 0"),
-        ("env.options.crash_penalty=.nan", "crash_penalty: must be finite"),
-        ("env.options.target=[.nan,0,0]", r"target\[0\]: must be finite"),
-        ("env.options.target=[0,0]", "target: expected 3 coordinates"),
-        ("seed=-1", "seed: expected an integer >= 0"),
+        ("env.options.crash_penalty=.nan", "env.options.crash_penalty: must be finite"),
+        ("env.options.target=[.nan,0,0]", r"env.options.target\[0\]: must be finite"),
+        ("env.options.target=[0,0]", r"env.options.target\[2\]: required"),
+        ("seed=-1", "seed: must be >= 0"),
         ("eval.seed=-5", "eval.seed"),
         ("network.init_noise_std=.inf", "network.init_noise_std"),
     ],
@@ -126,4 +132,4 @@ def test_sb3_numbers_are_checked_too():
     ):
         with pytest.raises(ValueError, match=match):
             load_config("hover_sb3", [override])
-    assert load_config("hover_sb3", ["ppo.learning_rate=3e-4"])["ppo"]["learning_rate"] == 3e-4
+    assert load_config("hover_sb3", ["ppo.learning_rate=3e-4"]).ppo.learning_rate == 3e-4

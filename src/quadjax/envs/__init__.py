@@ -7,14 +7,14 @@ and optional domain randomisation. Framework wrappers (``brax_env``,
 """
 
 from quadjax.envs import hover, reach, track
-from quadjax.envs.common import (
-    EnvState,
+from quadjax.envs.actions import (
     action_to_omega,
     command_to_omega,
     omega_to_action,
     omega_to_command,
 )
 from quadjax.envs.core import TASKS, QuadEnv, make
+from quadjax.envs.episode import EnvState
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.envs.task import StepResult, Task
 from quadjax.registry import gym_id, register_gymnasium, task_names

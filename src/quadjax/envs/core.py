@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.envs.common import action_size
+from quadjax.envs.actions import action_size
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.envs.task import StepResult, Task
 from quadjax.params import QuadParams, load_params

@@ -19,37 +19,31 @@ the accelerometer reading (3, body frame, m/s^2), in that order.
 
 Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`), or with
 ``action_mode="thrust_torque"`` (collective, roll, pitch, yaw) in [-1, 1]^4 through an
-attitude-first mixer (:func:`~quadjax.envs.common.thrust_torque_to_omega`). Non-finite
+attitude-first mixer (:func:`~quadjax.envs.mixer.thrust_torque_to_omega`). Non-finite
 action entries are replaced by 0 (hover) and the rest clipped to [-1, 1], so no NaN enters
 the physics.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import QUAT, RATE, VEL, hover_omega, hover_state
-from quadjax.envs.common import (
+from quadjax.envs.actions import action_size, action_to_omega, omega_to_action
+from quadjax.envs.episode import (
     EnvState,
-    TaskConfig,
-    action_size,
-    action_to_omega,
-    apply_action,
-    check_number,
     extra_observation,
     extra_observation_size,
-    finish_step,
     integrate_error,
     new_episode,
-    omega_to_action,
-    option_active,
 )
 from quadjax.envs.task import StepResult, Task, hold_success
+from quadjax.envs.task_config import TaskConfig
+from quadjax.envs.transition import apply_action, finish_step, option_active
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
+from quadjax.schema import Point, Probability, config_dataclass
 
 __all__ = [
     "HoverConfig",
@@ -66,19 +60,14 @@ __all__ = [
 ]
 
 
-@dataclasses.dataclass(frozen=True)
+@config_dataclass
 class HoverConfig(TaskConfig):
     """Static configuration of the hover task (shared options: :class:`TaskConfig`)."""
 
-    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    target: Point = (0.0, 0.0, 0.0)
     """Target position in the world frame, m."""
-    p_at_target: float = 0.1
+    p_at_target: Probability = 0.1
     """Probability that an episode starts at the target, at rest."""
-
-    def __post_init__(self):
-        super().__post_init__()
-        check_number("p_at_target", self.p_at_target, low=0.0, high=1.0)
-        object.__setattr__(self, "target", self.check_point("target", self.target))
 
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:

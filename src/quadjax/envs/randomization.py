@@ -14,17 +14,20 @@ its range instead, so a robust policy trains on the corners it is later judged o
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
+from typing import Annotated
 
 import jax
 import jax.numpy as jnp
+from pydantic import AfterValidator, BeforeValidator, create_model
 
 from quadjax.params import QuadParams
+from quadjax.schema import STRICT, Positive, Probability, as_tuple, validate
 
 __all__ = [
     "RANDOMIZABLE",
     "Randomization",
+    "RandomizationSpec",
     "drawn_factors",
     "load_randomization",
     "sample_params",
@@ -33,9 +36,34 @@ __all__ = [
 RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "motor_tau", "rotor_inertia")
 
 
+def _ordered(bounds: tuple[float, float]) -> tuple[float, float]:
+    if not bounds[0] <= bounds[1]:
+        raise ValueError(f"expected [low, high] with low <= high, got {list(bounds)}")
+    return bounds
+
+
+FactorRange = Annotated[
+    tuple[Positive, Positive], BeforeValidator(as_tuple), AfterValidator(_ordered)
+]
+"""Multiplicative factors ``[low, high]``, 0 < low <= high (dimensionless)."""
+
+RandomizationSpec = create_model(
+    "RandomizationSpec",
+    __config__=STRICT,
+    __doc__="A randomisation file: ``{parameter: [low, high], edge_probability: p}``.",
+    edge_probability=(Probability, 0.0),
+    **{name: (FactorRange | None, None) for name in RANDOMIZABLE},
+)
+"""The schema of ``configs/randomization/*.yaml``: a factor range per parameter."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Randomization:
-    """Multiplicative ranges per parameter: ``{name: (low, high)}`` with 0 < low <= high."""
+    """Multiplicative ranges per parameter: ``{name: (low, high)}`` with 0 < low <= high.
+
+    Frozen and hashable (a jit static argument); built or loaded, it is checked against
+    :data:`RandomizationSpec`.
+    """
 
     ranges: tuple[tuple[str, float, float], ...] = ()
     """``(name, low, high)`` per randomised parameter (factors, dimensionless)."""
@@ -43,52 +71,32 @@ class Randomization:
     """Probability per episode of drawing every factor at ``low`` or ``high`` (each end with
     probability 1/2, independently per parameter and inertia axis) instead of uniformly."""
 
+    def __post_init__(self):
+        spec = {name: [low, high] for name, low, high in self.ranges}
+        validate(
+            RandomizationSpec, {**spec, "edge_probability": self.edge_probability}, "randomization"
+        )
+
     @classmethod
-    def from_dict(cls, data) -> Randomization:
-        """Validate and build from ``{name: [low, high], ..., "edge_probability": p}``."""
-        if not isinstance(data, dict):
-            raise ValueError(f"randomization: expected a mapping, got {type(data).__name__}")
-        data = dict(data)
-        edge = data.pop("edge_probability", 0.0)
-        if isinstance(edge, bool) or not isinstance(edge, int | float) or not 0 <= edge <= 1:
-            raise ValueError(
-                f"randomization.edge_probability: expected a number in [0, 1], got {edge!r}"
-            )
-        out = []
-        for name, rng in data.items():
-            if name not in RANDOMIZABLE:
-                raise ValueError(
-                    f"randomization: unknown parameter {name!r}; expected one of {RANDOMIZABLE}"
-                )
-            ok = isinstance(rng, list | tuple) and len(rng) == 2
-            ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in rng)
-            ok = ok and all(math.isfinite(v) for v in rng)
-            if not ok or not 0 < rng[0] <= rng[1]:
-                raise ValueError(
-                    f"randomization.{name}: expected [low, high] with 0 < low <= high, got {rng!r}"
-                )
-            out.append((name, float(rng[0]), float(rng[1])))
-        return cls(tuple(out), float(edge))
+    def from_dict(cls, data, what: str = "") -> Randomization:
+        """Validate and build from ``{name: [low, high], ..., "edge_probability": p}``.
+
+        The ranges keep the mapping's order (it fixes which random draw each one takes).
+        """
+        spec = validate(RandomizationSpec, data, "randomization", what)
+        ranges = tuple((name, *getattr(spec, name)) for name in data if name != "edge_probability")
+        return cls(ranges, spec.edge_probability)
 
 
 def load_randomization(name_or_path: str | os.PathLike) -> Randomization:
     """Read ``configs/randomization/NAME.yaml`` or a YAML path (safe loader)."""
-    import yaml
-
-    from quadjax.resources import ConfigNotFoundError, load_yaml, read_config_text
+    from quadjax.resources import ConfigNotFoundError, read_config
 
     try:
-        text, path = read_config_text("randomization", name_or_path)
+        data, path = read_config("randomization", name_or_path)
     except ConfigNotFoundError as err:
         raise ConfigNotFoundError(f"randomization: {err}") from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"randomization: {path} is not valid YAML: {err}") from err
-    try:
-        return Randomization.from_dict(data)
-    except ValueError as err:
-        raise ValueError(f"{err} (in {path})") from err
+    return Randomization.from_dict(data, f"(in {path})")
 
 
 def sample_params(key, base: QuadParams, randomization: Randomization | None) -> QuadParams:

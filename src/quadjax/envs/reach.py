@@ -21,41 +21,34 @@ import jax.numpy as jnp
 
 from quadjax.dynamics import VEL
 from quadjax.envs import hover
-from quadjax.envs.common import (
-    EnvState,
-    TaskConfig,
-    apply_action,
-    check_number,
-    finish_step,
-    integrate_error,
-    new_episode,
-)
+from quadjax.envs.episode import EnvState, integrate_error, new_episode
 from quadjax.envs.hover import observation, random_pose
 from quadjax.envs.task import StepResult
+from quadjax.envs.task_config import Degrees180, TaskConfig
+from quadjax.envs.transition import apply_action, finish_step
 from quadjax.params import QuadParams
+from quadjax.schema import NonNegative, Point, Positive, config_dataclass
 
 __all__ = ["TASK", "ReachConfig", "reset", "step"]
 
 
-@dataclasses.dataclass(frozen=True)
+@config_dataclass
 class ReachConfig(TaskConfig):
     """Static configuration of the reach task (shared options: :class:`TaskConfig`)."""
 
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start: Point = (0.0, 0.0, 0.0)
     """Centre of the initial positions, world frame, m."""
-    goal_range: float = 1.0
+    goal_range: NonNegative = 1.0
     """Goal offset from ``start``: uniform in [-goal_range, goal_range]^3, m."""
     # Different defaults from hover: a calmer start, a far goal, room to fly to it.
-    pos_range: float = 0.1
-    max_tilt_deg: float = 30.0
-    vel_range: float = 0.3
-    rate_range: float = 0.3
-    max_pos_error: float = 2.5
+    pos_range: NonNegative = 0.1
+    max_tilt_deg: Degrees180 = 30.0
+    vel_range: NonNegative = 0.3
+    rate_range: NonNegative = 0.3
+    max_pos_error: Positive = 2.5
 
     def __post_init__(self):
         super().__post_init__()
-        check_number("goal_range", self.goal_range, low=0.0)
-        object.__setattr__(self, "start", self.check_point("start", self.start))
         reach = 3**0.5 * (self.goal_range + self.pos_range)
         if self.max_pos_error <= reach:
             raise ValueError(

@@ -85,7 +85,7 @@ class Task:
     name: str
     """Registry name, e.g. ``"hover"``."""
     config_cls: type
-    """Its frozen config dataclass (a :class:`~quadjax.envs.common.TaskConfig`)."""
+    """Its frozen config dataclass (a :class:`~quadjax.envs.task_config.TaskConfig`)."""
     reset: Callable
     """``reset(key, params, config, nominal=None) -> (obs, EnvState)``."""
     step: Callable

@@ -22,30 +22,28 @@ w_action |a|^2`` (plus the optional tilt cost ``- w_tilt (1 - cos tilt)``, altit
 
 from __future__ import annotations
 
-import dataclasses
-from typing import NamedTuple
+from typing import Annotated, Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
+from pydantic import BeforeValidator
 
 from quadjax.dynamics import QUAT, RATE, VEL
-from quadjax.envs.common import (
+from quadjax.envs.actions import action_size
+from quadjax.envs.episode import (
     EnvState,
-    TaskConfig,
-    action_size,
-    apply_action,
-    check_number,
     extra_observation,
     extra_observation_size,
-    finish_step,
     integrate_error,
     new_episode,
-    option_active,
 )
 from quadjax.envs.hover import random_pose
 from quadjax.envs.task import StepResult, Task, rmse_success
+from quadjax.envs.task_config import Degrees180, TaskConfig
+from quadjax.envs.transition import apply_action, finish_step, option_active
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
+from quadjax.schema import Count, NonNegative, Point, Positive, as_tuple, config_dataclass
 
 __all__ = [
     "TASK",
@@ -63,7 +61,8 @@ __all__ = [
     "step",
 ]
 
-TRAJECTORIES = ("figure8", "circle", "random", "mixed")
+Trajectory = Literal["figure8", "circle", "random", "mixed"]
+TRAJECTORIES = get_args(Trajectory)
 NUM_TERMS = 3
 
 
@@ -80,45 +79,31 @@ class Reference(NamedTuple):
     """(3, K) rad."""
 
 
-@dataclasses.dataclass(frozen=True)
+@config_dataclass
 class TrackConfig(TaskConfig):
     """Static configuration of the tracking task (shared options: :class:`TaskConfig`)."""
 
-    trajectory: str = "figure8"
+    trajectory: Trajectory = "figure8"
     """"figure8", "circle", "random", or "mixed" (one of the three per episode)."""
-    scale: float = 1.0
+    scale: Positive = 1.0
     """Figure-eight x amplitude / circle radius, m."""
-    period: float = 6.0
+    period: Positive = 6.0
     """Period of the figure-eight and circle, s."""
-    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    center: Point = (0.0, 0.0, 0.0)
     """Centre of the reference, m."""
-    max_speed: float = 1.5
+    max_speed: Positive = 1.5
     """Random trajectories: speed bound per axis, m/s."""
-    max_acc: float = 3.0
+    max_acc: Positive = 3.0
     """Random trajectories: acceleration bound per axis, m/s^2."""
-    lookahead: tuple[int, ...] = (10, 20, 30)
+    lookahead: Annotated[tuple[Count, ...], BeforeValidator(as_tuple)] = (10, 20, 30)
     """Future reference points in the observation, in control steps ahead."""
     # Different defaults from the hover task: start on the reference, moving with it.
-    episode_seconds: float = 6.0
-    pos_range: float = 0.05
-    max_tilt_deg: float = 10.0
-    vel_range: float = 0.1
-    rate_range: float = 0.1
-    max_pos_error: float = 1.0
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.trajectory not in TRAJECTORIES:
-            raise ValueError(
-                f"trajectory: unknown {self.trajectory!r}; expected one of {TRAJECTORIES}"
-            )
-        for name in ("scale", "period", "max_speed", "max_acc"):
-            check_number(name, getattr(self, name), low=0.0, strict_low=True)
-        object.__setattr__(self, "center", self.check_point("center", self.center))
-        look = tuple(self.lookahead)
-        for h in look:
-            check_number("lookahead", h, low=1, integer=True)
-        object.__setattr__(self, "lookahead", look)
+    episode_seconds: Positive = 6.0
+    pos_range: NonNegative = 0.05
+    max_tilt_deg: Degrees180 = 10.0
+    vel_range: NonNegative = 0.1
+    rate_range: NonNegative = 0.1
+    max_pos_error: Positive = 1.0
 
 
 def _ref(center, rows, dtype):

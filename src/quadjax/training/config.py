@@ -26,27 +26,36 @@ A config has these sections (``configs/train/*.yaml``)::
 ``normalize_observations`` (SB3's ``VecNormalize`` on observations, default true) and
 ``normalize_rewards`` (``VecNormalize`` scaling rewards by the running return's std, for
 PPO's value targets; default false);
-each value must have the type of the trainer's own default. Unknown keys anywhere raise
-``ValueError`` naming them. Overrides use dotted keys with YAML values: ``ppo.learning_rate=3e-4``.
+each value must have the type of the trainer's own default.
+
+The schema is pydantic (:mod:`quadjax.schema`): :func:`load_config` returns a
+:class:`BraxTrainConfig` or :class:`SB3TrainConfig` with typed access
+(``cfg.ppo.num_timesteps``); unknown keys, wrong types and bad values raise
+:class:`~quadjax.schema.ConfigError` naming the key. Overrides use dotted keys with YAML
+values, ``ppo.learning_rate=3e-4``, and go through the same schema.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import inspect
-import math
 import os
+import typing
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Union
 
-import yaml
+from pydantic import BaseModel, Field, create_model, field_serializer, model_validator
 
-
-def _load_yaml(text: str):
-    from quadjax.resources import load_yaml
-
-    return load_yaml(text)
-
+from quadjax.registry import TASK_MODULES, get_task
+from quadjax.schema import (
+    STRICT,
+    ConfigError,
+    Count,
+    NonNegativeInt,
+    Positive,
+    validate,
+)
 
 __all__ = [
     "ACTIVATIONS",
@@ -55,312 +64,297 @@ __all__ = [
     "check_config",
     "list_train_configs",
     "load_config",
+    "make_env",
     "save_config",
+    "train_config_schema",
 ]
 
 TRAINERS = ("brax", "sb3")
-ACTIVATIONS = ("tanh", "relu", "silu", "elu")
-VALUE_OBS = ("observation", "privileged")
+Activation = Literal["tanh", "relu", "silu", "elu"]
+ACTIVATIONS = typing.get_args(Activation)
+ValueObs = Literal["observation", "privileged"]
 """What the value network reads: the policy's observation, or that plus the episode's
 physics factors (an asymmetric actor-critic; Brax only)."""
+TaskName = Literal[tuple(TASK_MODULES)]
+LayerSizes = Annotated[list[Count], Field(min_length=1)]
 
-_DEFAULTS: dict[str, Any] = {
-    "trainer": None,
-    "task": "hover",
-    "seed": 0,
-    "env": {"params": "crazyflie_x", "randomization": None, "motor_dynamics": None, "options": {}},
-    "network": {
-        "policy_hidden": [32, 32],
-        "value_hidden": [64, 64],
-        "activation": "tanh",
-        "init_noise_std": 0.5,
-        "value_obs": "observation",
-    },
-    "ppo": {},
-    "stages": [],
-    "eval": {"episodes": 1000, "seed": 12345},
-}
 
+class EnvSection(BaseModel):
+    """The environment a policy trains on (a :class:`~quadjax.envs.QuadEnv`)."""
+
+    model_config = STRICT
+
+    params: str = "crazyflie_x"
+    """Vehicle preset name or YAML path."""
+    randomization: str | None = None
+    """``null``, a name in ``configs/randomization``, or a YAML path."""
+    motor_dynamics: bool | None = None
+    """``null`` keeps the vehicle's own setting."""
+    options: dict[str, Any] = {}
+    """Task options: the fields of the task's config (e.g. ``HoverConfig``)."""
+
+
+class NetworkSection(BaseModel):
+    """Policy and value networks (multi-layer perceptrons)."""
+
+    model_config = STRICT
+
+    policy_hidden: LayerSizes = [32, 32]
+    """Hidden layer sizes of the policy."""
+    value_hidden: LayerSizes = [64, 64]
+    """Hidden layer sizes of the value function."""
+    activation: Activation = "tanh"
+    """Hidden-layer activation."""
+    init_noise_std: Positive = 0.5
+    """Initial action noise (std of the Gaussian policy)."""
+    value_obs: ValueObs = "observation"
+    """``privileged``: the critic also reads the episode's physics (Brax only)."""
+
+
+class EvalSection(BaseModel):
+    """The evaluation after training (``quadjax-evaluate``'s defaults)."""
+
+    model_config = STRICT
+
+    episodes: Count = 1000
+    """Evaluation episodes."""
+    seed: NonNegativeInt = 12345
+    """Seed of the evaluation episodes."""
+
+
+class _TrainConfigBase(BaseModel):
+    model_config = STRICT
+
+    task: TaskName = "hover"
+    """A registered task (:mod:`quadjax.registry`)."""
+    seed: NonNegativeInt = 0
+    """Training seed."""
+    env: EnvSection = EnvSection()
+    network: NetworkSection = NetworkSection()
+    eval: EvalSection = EvalSection()
+
+    @model_validator(mode="after")
+    def _task_options(self):  # the options are the task config's own fields
+        get_task(self.task).config_cls.from_dict(self.env.options, "env.options")
+        return self
+
+    @field_serializer("ppo", check_fields=False)
+    def _set_ppo_keys(self, ppo):  # a saved config lists what the file set, not defaults
+        return ppo.model_dump(exclude_unset=True)
+
+    def raw(self) -> dict[str, Any]:
+        """The config as plain YAML-ready data (``config.yaml`` of a run)."""
+        return self.model_dump(mode="json")
+
+
+class _BraxChecks(_TrainConfigBase):
+    @model_validator(mode="after")
+    def _stages_continue(self):
+        end = self.ppo.num_timesteps
+        for i, stage in enumerate(self.stages):
+            if (
+                "normalize_observations" in stage.model_fields_set
+                and not stage.normalize_observations
+            ):
+                raise ValueError(
+                    f"stages[{i}].normalize_observations: quadjax policies are saved normalised"
+                )
+            if stage.num_timesteps <= end:
+                raise ValueError(
+                    f"stages[{i}].num_timesteps: must exceed the previous stage's end {end}, "
+                    f"got {stage.num_timesteps!r}"
+                )
+            end = stage.num_timesteps
+        return self
+
+    @field_serializer("stages", check_fields=False)
+    def _set_stage_keys(self, stages):
+        return [s.model_dump(exclude_unset=True) for s in stages]
+
+
+class _SB3Checks(_TrainConfigBase):
+    @model_validator(mode="after")
+    def _critic(self):
+        if self.network.value_obs == "privileged":
+            raise ValueError(
+                "network.value_obs: 'privileged' (the asymmetric critic) is Brax-only"
+            )
+        return self
+
+
+# ---------------------------------------------------------------------------- PPO sections
 # Brax ppo.train arguments a YAML file may set: its scalar options. The rest (environment,
 # network_factory, callbacks, checkpoint paths) belong to quadjax's trainer.
 _BRAX_OWNED = {
-    "environment",
-    "eval_env",
-    "network_factory",
-    "progress_fn",
-    "policy_params_fn",
-    "randomization_fn",
-    "wrap_env_fn",
-    "save_checkpoint_path",
-    "restore_checkpoint_path",
-    "restore_params",
-    "restore_value_fn",
-    "seed",
-    "vision",
-    "augment_pixels",
-}
+    "environment", "eval_env", "network_factory", "progress_fn", "policy_params_fn",
+    "randomization_fn", "wrap_env_fn", "save_checkpoint_path", "restore_checkpoint_path",
+    "restore_params", "restore_value_fn", "seed", "vision", "augment_pixels",
+}  # fmt: skip
 # stable-baselines3 PPO arguments a YAML file may set, besides num_timesteps / num_envs.
 _SB3_KEYS = (
-    "learning_rate",
-    "n_steps",
-    "batch_size",
-    "n_epochs",
-    "gamma",
-    "gae_lambda",
-    "clip_range",
-    "ent_coef",
-    "vf_coef",
-    "max_grad_norm",
-    "target_kl",
-    "normalize_advantage",
-)
+    "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
+    "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "target_kl", "normalize_advantage",
+)  # fmt: skip
+_SB3_OWN = {
+    "num_envs": (Count, 1),
+    "num_checkpoints": (Count, 5),
+    "normalize_observations": (bool, True),
+    "normalize_rewards": (bool, False),
+}
+"""The SB3 trainer's own ``ppo`` keys (not ``stable_baselines3.PPO`` arguments)."""
+_COUNTS = {
+    "num_envs", "batch_size", "num_minibatches", "unroll_length", "num_evals",
+    "num_eval_envs", "num_updates_per_batch", "episode_length", "action_repeat", "n_steps",
+    "n_epochs", "max_devices_per_host", "normalize_until_count", "training_metrics_steps",
+}  # fmt: skip
+"""PPO integers that count something: >= 1 (every other integer >= 0)."""
+_BOUNDS = {
+    "learning_rate": {"gt": 0},
+    "discounting": {"gt": 0, "le": 1},
+    "gamma": {"gt": 0, "le": 1},
+    "gae_lambda": {"ge": 0, "le": 1},
+    "clipping_epsilon": {"gt": 0},
+    "clipping_epsilon_value": {"gt": 0},
+    "clip_range": {"gt": 0},
+    "reward_scaling": {"gt": 0},
+    "max_grad_norm": {"gt": 0},
+    "target_kl": {"gt": 0},
+    "desired_kl": {"gt": 0},
+}
+"""PPO numbers with a range; every other number is >= 0."""
 
 
-def _brax_ppo_defaults() -> dict[str, Any]:
+def _number_type(key: str, default: Any, annotation: Any):
+    """The schema type of one PPO argument, from its default (and annotation, if None)."""
+    if isinstance(default, bool):
+        return bool
+    kind = type(default)
+    if default is None:  # Optional[int] / Optional[float] (a float if unannotated)
+        args = set(typing.get_args(annotation)) - {type(None)}
+        kind = int if args == {int} else float
+    if kind is int:
+        out = Annotated[int, Field(ge=1 if key in _COUNTS else 0)]
+    elif kind is float:
+        out = Annotated[float, Field(allow_inf_nan=False, **_BOUNDS.get(key, {"ge": 0}))]
+    else:
+        out = kind
+    return out | None if default is None else out
+
+
+def _brax_fields() -> dict[str, tuple]:
     from brax.training.agents.ppo import train as brax_ppo
-
-    out = {}
-    for name, p in inspect.signature(brax_ppo.train).parameters.items():
-        if name in _BRAX_OWNED or p.default is inspect.Parameter.empty:
-            if name == "num_timesteps":
-                out[name] = 0
-            continue
-        if p.default is None or isinstance(p.default, bool | int | float | str):
-            out[name] = p.default
-    return out
-
-
-def _brax_ppo_choices() -> dict[str, list[str]]:
-    """Brax PPO arguments that take one of a few names (enums) instead of a number."""
     from brax.training.agents.ppo.optimizer import LRSchedule
 
-    return {"learning_rate_schedule": [e.value for e in LRSchedule]}
+    fields = {"num_timesteps": (Count, ...)}
+    for name, p in inspect.signature(brax_ppo.train).parameters.items():
+        if name in _BRAX_OWNED or p.default is inspect.Parameter.empty:
+            continue
+        if name == "learning_rate_schedule":  # one of a few names (an enum)
+            fields[name] = (Literal[tuple(e.value for e in LRSchedule)] | None, p.default)
+        elif p.default is None or isinstance(p.default, bool | int | float | str):
+            fields[name] = (_number_type(name, p.default, p.annotation), p.default)
+    return fields
 
 
-def _sb3_ppo_defaults() -> dict[str, Any]:
+def _sb3_fields() -> dict[str, tuple]:
     from stable_baselines3 import PPO
 
     sig = inspect.signature(PPO.__init__).parameters
-    out = {
-        "num_timesteps": 0,
-        "num_envs": 1,
-        "num_checkpoints": 5,
-        "normalize_observations": True,
-        "normalize_rewards": False,
-    }
-    out.update({k: sig[k].default for k in _SB3_KEYS})
-    return out
+    fields = {"num_timesteps": (Count, ...), **_SB3_OWN}
+    for key in _SB3_KEYS:
+        fields[key] = (_number_type(key, sig[key].default, sig[key].annotation), sig[key].default)
+    return fields
 
 
-def _type_ok(value, default) -> bool:
-    if default is None:  # optional numbers (max_grad_norm, target_kl, episode_length)
-        return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
-    if isinstance(default, bool):
-        return isinstance(value, bool)
-    if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if isinstance(default, float):
-        return isinstance(value, int | float) and not isinstance(value, bool)
-    return isinstance(value, type(default))
+@functools.cache
+def _models() -> dict[str, type[BaseModel]]:
+    """The two trainers' config models, built on first use.
 
-
-def _check_keys(section: str, data, allowed) -> None:
-    if not isinstance(data, dict):
-        raise ValueError(f"{section}: expected a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(allowed))
-    if unknown:
-        raise ValueError(f"{section}: unknown keys {unknown}; allowed: {sorted(allowed)}")
-
-
-_COUNTS = {
-    "num_timesteps", "num_envs", "num_checkpoints", "batch_size", "num_minibatches",
-    "unroll_length", "num_evals", "num_eval_envs", "num_updates_per_batch", "episode_length",
-    "action_repeat", "n_steps", "n_epochs", "num_resets_per_eval",
-}  # fmt: skip
-"""PPO integers that count something: >= 1 (``num_resets_per_eval`` >= 0)."""
-_RANGES = {
-    "learning_rate": (0.0, None, "> 0"),
-    "discounting": (0.0, 1.0, "in (0, 1]"),
-    "gamma": (0.0, 1.0, "in (0, 1]"),
-    "gae_lambda": (-1e-300, 1.0, "in [0, 1]"),
-    "clipping_epsilon": (0.0, None, "> 0"),
-    "clip_range": (0.0, None, "> 0"),
-    "clip_range_vf": (0.0, None, "> 0"),
-    "reward_scaling": (0.0, None, "> 0"),
-    "max_grad_norm": (0.0, None, "> 0"),
-    "target_kl": (0.0, None, "> 0"),
-    "desired_kl": (0.0, None, "> 0"),
-}
-"""PPO floats with a range: ``(exclusive low, inclusive high, text)``; others >= 0."""
-
-
-def _check_ppo_number(name: str, key: str, value, default) -> None:
-    """The range rule for one PPO number (types were checked before)."""
-    if value is None or isinstance(value, bool) or not isinstance(value, int | float):
-        return
-    if not math.isfinite(value):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
-    if isinstance(value, int) and key in _COUNTS:
-        low = 0 if key == "num_resets_per_eval" else 1
-        if value < low:
-            raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
-        return
-    if key in _RANGES:
-        low, high, text = _RANGES[key]
-        if not value > low or (high is not None and value > high):
-            raise ValueError(f"{name}: must be {text}, got {value!r}")
-        return
-    floor = min(0, default) if isinstance(default, int | float) else 0
-    if value < floor:  # e.g. SB3's sde_sample_freq defaults to -1
-        raise ValueError(f"{name}: must be >= {floor}, got {value!r}")
-
-
-def _check_ppo_values(section: str, ppo: dict, defaults: dict, choices: dict) -> None:
-    for key, value in ppo.items():
-        if key in choices:
-            if value is not None and value not in choices[key]:
-                raise ValueError(
-                    f"{section}.{key}: expected null or one of {choices[key]}, got {value!r}"
-                )
-            continue
-        if not _type_ok(value, defaults[key]):
-            want = "null or a number" if defaults[key] is None else type(defaults[key]).__name__
-            raise ValueError(f"{section}.{key}: expected {want}, got {value!r}")
-        _check_ppo_number(f"{section}.{key}", key, value, defaults[key])
-
-
-def _check_stages(cfg: dict, defaults: dict, choices: dict) -> None:
-    """Validate ``stages``: later phases of one run (brax trainer only).
-
-    Each is ``num_timesteps`` (the run's total at its end, increasing) plus the PPO
-    settings it changes, e.g. a lower learning rate.
+    They read Brax's and SB3's own signatures, so the ``ppo`` schema follows the
+    installed versions.
     """
-    stages = cfg["stages"]
-    if not isinstance(stages, list):
-        raise ValueError(f"stages: expected a list of mappings, got {stages!r}")
-    if stages and cfg["trainer"] != "brax":
-        raise ValueError("stages: only the brax trainer trains in stages")
-    end = cfg["ppo"]["num_timesteps"]
-    for i, stage in enumerate(stages):
-        name = f"stages[{i}]"
-        _check_keys(name, stage, defaults)
-        if "num_timesteps" not in stage:
-            raise ValueError(f"{name}.num_timesteps: required (the run's total at its end)")
-        _check_ppo_values(name, stage, defaults, choices)
-        if stage.get("normalize_observations") is False:
-            raise ValueError(
-                f"{name}.normalize_observations: quadjax policies are saved normalised"
-            )
-        if stage["num_timesteps"] <= end:
-            raise ValueError(
-                f"{name}.num_timesteps: must exceed the previous stage's end {end}, "
-                f"got {stage['num_timesteps']!r}"
-            )
-        end = stage["num_timesteps"]
+    brax = _brax_fields()
+    brax_ppo = create_model("BraxPPO", __config__=STRICT, **brax)
+    stage = create_model(
+        "BraxStage",
+        __config__=STRICT,
+        **{k: (v[0], ...) if k == "num_timesteps" else v for k, v in brax.items()},
+    )
+    sb3_ppo = create_model("SB3PPO", __config__=STRICT, **_sb3_fields())
+    return {
+        "brax": create_model(
+            "BraxTrainConfig",
+            __base__=_BraxChecks,
+            trainer=(Literal["brax"], ...),
+            ppo=(brax_ppo, ...),
+            stages=(list[stage], []),
+        ),
+        "sb3": create_model(
+            "SB3TrainConfig",
+            __base__=_SB3Checks,
+            trainer=(Literal["sb3"], ...),
+            ppo=(sb3_ppo, ...),
+        ),
+    }
 
 
-def _positive_int(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+def __getattr__(name: str):  # BraxTrainConfig / SB3TrainConfig / TrainConfig, built lazily
+    models = _models()
+    if name == "BraxTrainConfig":
+        return models["brax"]
+    if name == "SB3TrainConfig":
+        return models["sb3"]
+    if name == "TrainConfig":
+        return Annotated[Union[tuple(models.values())], Field(discriminator="trainer")]  # noqa: UP007
+    raise AttributeError(name)
 
 
-def check_config(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Fill defaults and validate a config mapping; returns the resolved config.
+def train_config_schema() -> dict[str, Any]:
+    """JSON Schema of a training config file (either trainer)."""
+    from pydantic import TypeAdapter
+
+    return TypeAdapter(__getattr__("TrainConfig")).json_schema()
+
+
+# ---------------------------------------------------------------------------- loading
+def check_config(cfg) -> BaseModel:
+    """Validate a config mapping (or re-validate a config); returns the typed config.
 
     Raises:
-        ValueError: unknown keys, wrong types, bad values (the message names the key).
+        ConfigError: unknown keys, wrong types, bad values (the message names the key).
+        ConfigNotFoundError: the vehicle preset or randomisation named does not exist.
     """
-    _check_keys("config", cfg, _DEFAULTS)
-    out = copy.deepcopy(_DEFAULTS)
-    for key, value in cfg.items():
-        if isinstance(_DEFAULTS[key], dict):
-            _check_keys(key, value, _DEFAULTS[key] if key != "ppo" else value)
-            out[key].update(copy.deepcopy(value))
-        else:
-            out[key] = value
-    if out["trainer"] not in TRAINERS:
-        raise ValueError(f"trainer: expected one of {list(TRAINERS)}, got {out['trainer']!r}")
-    from quadjax.envs.core import TASKS
-
-    if out["task"] not in TASKS:
-        raise ValueError(f"task: expected one of {sorted(TASKS)}, got {out['task']!r}")
-    if isinstance(out["seed"], bool) or not isinstance(out["seed"], int) or out["seed"] < 0:
-        raise ValueError(f"seed: expected an integer >= 0, got {out['seed']!r}")
-
-    net = out["network"]
-    for name in ("policy_hidden", "value_hidden"):
-        sizes = net[name]
-        if not isinstance(sizes, list | tuple) or not sizes:
-            raise ValueError(f"network.{name}: expected a list of layer sizes, got {sizes!r}")
-        for s in sizes:
-            _positive_int(f"network.{name}", s)
-        net[name] = [int(s) for s in sizes]
-    if net["activation"] not in ACTIVATIONS:
-        raise ValueError(
-            f"network.activation: expected one of {list(ACTIVATIONS)}, got {net['activation']!r}"
-        )
-    std = net["init_noise_std"]
-    if isinstance(std, bool) or not isinstance(std, int | float) or not 0 < std < math.inf:
-        raise ValueError(f"network.init_noise_std: expected a number > 0, got {std!r}")
-    if net["value_obs"] not in VALUE_OBS:
-        raise ValueError(
-            f"network.value_obs: expected one of {list(VALUE_OBS)}, got {net['value_obs']!r}"
-        )
-    if net["value_obs"] == "privileged" and out["trainer"] != "brax":
-        raise ValueError("network.value_obs: 'privileged' (the asymmetric critic) is Brax-only")
-
-    defaults = _brax_ppo_defaults() if out["trainer"] == "brax" else _sb3_ppo_defaults()
-    _check_keys(f"ppo ({out['trainer']})", out["ppo"], defaults)
-    choices = _brax_ppo_choices() if out["trainer"] == "brax" else {}
-    _check_ppo_values("ppo", out["ppo"], defaults, choices)
-    if "num_timesteps" not in out["ppo"]:
-        raise ValueError("ppo.num_timesteps: required (the training budget in env steps)")
-    _positive_int("ppo.num_timesteps", out["ppo"]["num_timesteps"])
-    if out["trainer"] == "sb3":  # the trainer's own keys, defaults from _sb3_ppo_defaults
-        for key in ("num_envs", "num_checkpoints", "normalize_observations", "normalize_rewards"):
-            out["ppo"].setdefault(key, defaults[key])
-        _positive_int("ppo.num_envs", out["ppo"]["num_envs"])
-        _positive_int("ppo.num_checkpoints", out["ppo"]["num_checkpoints"])
-
-    _check_stages(out, defaults, choices)
-
-    _positive_int("eval.episodes", out["eval"]["episodes"])
-    es = out["eval"]["seed"]
-    if isinstance(es, bool) or not isinstance(es, int) or es < 0:
-        raise ValueError(f"eval.seed: expected an integer >= 0, got {es!r}")
-
-    env = out["env"]
-    if not isinstance(env["options"], dict):
-        raise ValueError(f"env.options: expected a mapping, got {env['options']!r}")
-    make_env(out)  # builds the env: the task and vehicle options are validated here
+    if isinstance(cfg, BaseModel):
+        cfg = cfg.model_dump(exclude_unset=True)
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"config: expected a mapping, got {type(cfg).__name__}")
+    trainer = cfg.get("trainer")
+    if trainer not in TRAINERS:
+        raise ConfigError(f"trainer: expected one of {list(TRAINERS)}, got {trainer!r}")
+    out = validate(_models()[trainer], cfg)
+    make_env(out)  # builds the env: the vehicle preset and randomisation are loaded here
     return out
 
 
-def make_env(cfg: dict[str, Any]):
-    """The :class:`~quadjax.envs.QuadEnv` a config trains on."""
+def make_env(cfg, **overrides):
+    """The :class:`~quadjax.envs.QuadEnv` a config trains on.
+
+    ``cfg`` is a loaded config or the plain ``config`` a checkpoint's ``meta.json``
+    records; keyword arguments replace entries of its ``env`` section (e.g.
+    ``randomization=None``, or a :class:`~quadjax.envs.Randomization`).
+    """
     from quadjax.envs.core import QuadEnv
 
-    env = cfg["env"]
+    if isinstance(cfg, BaseModel):
+        cfg = cfg.model_dump()
+    env = {**cfg["env"], **overrides}
     return QuadEnv(
         cfg["task"],
         params=env["params"],
-        randomization=env["randomization"],
-        motor_dynamics=env["motor_dynamics"],
-        **env["options"],
+        randomization=env.get("randomization"),
+        motor_dynamics=env.get("motor_dynamics"),
+        **env.get("options", {}),
     )
-
-
-def _read_yaml(name_or_path) -> tuple[Any, str]:
-    from quadjax.resources import ConfigNotFoundError, read_config_text
-
-    try:
-        text, label = read_config_text("train", name_or_path)
-    except ConfigNotFoundError as e:
-        raise ConfigNotFoundError(f"config: {e}") from None
-    try:
-        return _load_yaml(text), label
-    except yaml.YAMLError as e:
-        raise ValueError(f"config {label!r}: not valid YAML ({e})") from None
 
 
 def list_train_configs() -> list[str]:
@@ -372,15 +366,14 @@ def list_train_configs() -> list[str]:
 
 def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Apply ``section.key=value`` overrides (values parsed as YAML) to a raw config."""
+    from quadjax.resources import load_yaml
+
     cfg = copy.deepcopy(cfg)
     for item in overrides:
         if "=" not in item:
             raise ValueError(f"override {item!r}: expected KEY=VALUE, e.g. ppo.learning_rate=3e-4")
         key, text = item.split("=", 1)
-        try:
-            value = _load_yaml(text)
-        except yaml.YAMLError as e:
-            raise ValueError(f"override {item!r}: value is not valid YAML ({e})") from None
+        value = load_yaml(text, f"override {item!r}: value")
         node = cfg
         parts = key.strip().split(".")
         for part in parts[:-1]:
@@ -391,22 +384,30 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
     return cfg
 
 
-def load_config(path: str | os.PathLike, overrides: list[str] = ()) -> dict[str, Any]:
+def load_config(path: str | os.PathLike, overrides: list[str] = ()):
     """Read, override and validate a training config: a name (``hover_brax``) or a path.
 
     Raises:
-        ValueError: an unknown name (the message lists the shipped ones), a missing file
-            (also a ``FileNotFoundError``), or an invalid config naming the key.
+        ConfigNotFoundError: an unknown name (the message lists the shipped ones) or a
+            missing file (a ``ValueError`` and a ``FileNotFoundError``).
+        ConfigError: an invalid config, naming the key.
     """
-    raw, label = _read_yaml(path)
+    from quadjax.resources import ConfigNotFoundError, read_config
+
+    try:
+        raw, label = read_config("train", path)
+    except ConfigNotFoundError as e:
+        raise ConfigNotFoundError(f"config: {e}") from None
     if not isinstance(raw, dict):
-        raise ValueError(f"config {label!r}: expected a mapping at the top level")
+        raise ConfigError(f"config {label!r}: expected a mapping at the top level")
     return check_config(apply_overrides(raw, list(overrides)))
 
 
-def save_config(cfg: dict[str, Any], path: str | os.PathLike) -> None:
-    """Write a resolved config as YAML, atomically."""
+def save_config(cfg, path: str | os.PathLike) -> None:
+    """Write a config as YAML, atomically."""
+    import yaml
+
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    tmp.write_text(yaml.safe_dump(check_config(cfg).raw(), sort_keys=False))
     os.replace(tmp, path)

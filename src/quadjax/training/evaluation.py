@@ -50,7 +50,8 @@ def baseline_action(env, knows_physics: bool = False):
             nominal vehicle's: an oracle, to judge how hard an off-nominal vehicle is.
     """
     from quadjax.controllers import geometric_control
-    from quadjax.envs.common import action_hover, omega_to_command
+    from quadjax.envs.actions import omega_to_command
+    from quadjax.envs.episode import action_hover
 
     nominal = env.params
     cfg = env.config

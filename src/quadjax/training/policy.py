@@ -70,9 +70,7 @@ class Policy:
         """
         from quadjax.training.config import make_env
 
-        cfg = dict(self.meta["config"])
-        cfg["env"] = {**cfg["env"], **overrides}
-        return make_env(cfg)
+        return make_env(self.meta["config"], **overrides)
 
 
 def brax_networks(obs_size, action_size: int, network: dict):

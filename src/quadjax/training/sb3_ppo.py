@@ -22,16 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from quadjax.training.brax_ppo import resume_state
 from quadjax.training.checkpoint import (
     CheckpointError,
-    new_run_dir,
     read_file,
     refuse_pickles,
     write_checkpoint,
 )
-from quadjax.training.config import _sb3_ppo_defaults, check_config, save_config
-from quadjax.training.progress import RunLogger
+from quadjax.training.run import RunStart, start_run
 
 __all__ = ["build_model", "load_state", "state_files", "train_sb3"]
 
@@ -124,7 +121,7 @@ def load_state(model, venv, ckpt) -> None:
         ) from None
 
 
-def build_model(cfg: dict[str, Any], ckpt=None):
+def build_model(cfg, ckpt=None):
     """The SB3 ``PPO`` model a (checked) config trains, on its ``QuadjaxVecEnv``.
 
     With ``ckpt``, the checkpoint's weights, optimiser state and statistics are loaded
@@ -137,39 +134,38 @@ def build_model(cfg: dict[str, Any], ckpt=None):
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
 
-    ppo_kw = {k: v for k, v in cfg["ppo"].items() if k not in _OWN_KEYS}
-    env_cfg = cfg["env"]
+    ppo = cfg.ppo
     raw = QuadjaxVecEnv(
-        cfg["task"],
-        num_envs=cfg["ppo"]["num_envs"],
-        seed=cfg["seed"],
-        params=env_cfg["params"],
-        randomization=env_cfg["randomization"],
-        motor_dynamics=env_cfg["motor_dynamics"],
-        **env_cfg["options"],
+        cfg.task,
+        num_envs=ppo.num_envs,
+        seed=cfg.seed,
+        params=cfg.env.params,
+        randomization=cfg.env.randomization,
+        motor_dynamics=cfg.env.motor_dynamics,
+        **cfg.env.options,
     )
     venv = raw
     if _wrapped(cfg):  # running mean / variance of observations, as Brax's PPO does
         venv = VecNormalize(
             raw,
-            norm_obs=cfg["ppo"]["normalize_observations"],
-            norm_reward=cfg["ppo"]["normalize_rewards"],
+            norm_obs=ppo.normalize_observations,
+            norm_reward=ppo.normalize_rewards,
             clip_obs=10.0,
-            gamma=ppo_kw.get("gamma", _sb3_ppo_defaults()["gamma"]),  # PPO's discount
+            gamma=ppo.gamma,  # PPO's discount
         )
-    net = cfg["network"]
+    net = cfg.network
     model = PPO(
         "MlpPolicy",
         venv,
         policy_kwargs={
-            "net_arch": {"pi": net["policy_hidden"], "vf": net["value_hidden"]},
-            "activation_fn": _torch_activation(net["activation"]),
-            "log_std_init": math.log(net["init_noise_std"]),
+            "net_arch": {"pi": net.policy_hidden, "vf": net.value_hidden},
+            "activation_fn": _torch_activation(net.activation),
+            "log_std_init": math.log(net.init_noise_std),
         },
-        seed=cfg["seed"],
+        seed=cfg.seed,
         device="cpu",
         verbose=0,
-        **ppo_kw,
+        **ppo.model_dump(exclude_unset=True, exclude=set(_OWN_KEYS)),
     )
     if ckpt is not None:
         load_state(model, venv if _wrapped(cfg) else None, ckpt)
@@ -187,53 +183,55 @@ _OWN_KEYS = (
 
 
 def _wrapped(cfg) -> bool:
-    return bool(cfg["ppo"]["normalize_observations"] or cfg["ppo"]["normalize_rewards"])
+    return bool(cfg.ppo.normalize_observations or cfg.ppo.normalize_rewards)
 
 
-def train_sb3(
-    cfg: dict[str, Any], run_dir, resume: bool = False, show_progress: bool = True
-) -> dict[str, Any]:
+def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) -> dict[str, Any]:
     """Train with SB3 PPO; returns a summary (steps, wall time, last logged metrics)."""
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
 
-    from quadjax.training.policy import sb3_to_bytes
-
-    cfg = check_config(cfg)
-    if cfg["trainer"] != "sb3":
-        raise ValueError(f"trainer: this script trains 'sb3' configs, got {cfg['trainer']!r}")
-    t_start = time.time()
-    run_dir = new_run_dir(run_dir, resume)
-    ckpt = None
-    if resume:
-        ckpt, _ = resume_state(run_dir, cfg, "sb3")
-    if not (run_dir / "config.yaml").exists():  # a resume never rewrites the resolved config
-        save_config(cfg, run_dir / "config.yaml")
-    model, venv, raw = build_model(cfg, ckpt)
-    total = cfg["ppo"]["num_timesteps"]
-    n_ckpt = cfg["ppo"]["num_checkpoints"]
-    normalize = cfg["ppo"]["normalize_observations"]
-    wrapped = _wrapped(cfg)
-    net = cfg["network"]
-    done = int(model.num_timesteps)
-    meta = {
-        "trainer": "sb3",
-        "task": cfg["task"],
-        "obs_size": raw.quad_env.observation_size,
-        "action_size": raw.quad_env.action_size,
-        "network": net,
-        "config": cfg,
-    }
+    run = start_run(cfg, run_dir, resume, "sb3")
+    cfg = run.cfg
+    model, venv, raw = build_model(cfg, run.ckpt)
+    total, done = cfg.ppo.num_timesteps, int(model.num_timesteps)
     if total - done <= 0:
         return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
-    logger = RunLogger(run_dir, total, done, show_progress)
-    every = max(1, math.ceil(total / n_ckpt))
+    meta = run.meta_for(raw.quad_env.observation_size, raw.quad_env.action_size)
+    logger = run.logger(total, done, show_progress)
+    saver = _Saver(run, model, venv, meta)
+    # SB3's own logger would make an empty SB3-<date> folder in the temp dir on every run;
+    # progress, TensorBoard and checkpoints are this trainer's job (RunLogger above).
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    try:
+        every = max(1, math.ceil(total / cfg.ppo.num_checkpoints))
+        callback = _callback(logger, saver, done, every, run)
+        model.learn(total - done, callback=callback, reset_num_timesteps=False)
+    finally:
+        logger.close()
+    saver(int(model.num_timesteps))
+    return logger.summary("sb3", cfg.task, run.t_start)
 
-    def save(step):
-        norm = venv if normalize else None
-        files = {"policy.msgpack": sb3_to_bytes(model, norm)}
-        files.update(state_files(model, venv if wrapped else None))
-        write_checkpoint(run_dir, step, files, {**meta, "wall_s": time.time() - t_start})
+
+class _Saver:
+    """Writes one checkpoint: the exported actor plus the data-only resume state."""
+
+    def __init__(self, run: RunStart, model, venv, meta: dict):
+        self.run, self.model, self.venv, self.meta = run, model, venv, meta
+
+    def __call__(self, step: int) -> None:
+        from quadjax.training.policy import sb3_to_bytes
+
+        ppo = self.run.cfg.ppo
+        norm = self.venv if ppo.normalize_observations else None
+        files = {"policy.msgpack": sb3_to_bytes(self.model, norm)}
+        files.update(state_files(self.model, self.venv if _wrapped(self.run.cfg) else None))
+        meta = {**self.meta, "wall_s": self.run.elapsed()}
+        write_checkpoint(self.run.run_dir, step, files, meta)
+
+
+def _callback(logger, save, done: int, every: int, run: RunStart):
+    """The SB3 callback: log each rollout's statistics, checkpoint every ``every`` steps."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
     class Callback(BaseCallback):
         def __init__(self):
@@ -252,18 +250,10 @@ def train_sb3(
             if buf:
                 metrics["train/episode_return"] = sum(e["r"] for e in buf) / len(buf)
                 metrics["train/episode_length"] = sum(e["l"] for e in buf) / len(buf)
-            metrics["wall_clock_s"] = now - t_start
+            metrics["wall_clock_s"] = run.elapsed()
             logger.log(n, metrics)
             if n >= self.next_ckpt:
                 save(n)
                 self.next_ckpt = (n // every + 1) * every
 
-    # SB3's own logger would make an empty SB3-<date> folder in the temp dir on every run;
-    # progress, TensorBoard and checkpoints are this trainer's job (RunLogger above).
-    model.set_logger(Logger(folder=None, output_formats=[]))
-    try:
-        model.learn(total - done, callback=Callback(), reset_num_timesteps=False)
-    finally:
-        logger.close()
-    save(int(model.num_timesteps))
-    return logger.summary("sb3", cfg["task"], t_start)
+    return Callback()

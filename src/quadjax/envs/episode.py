@@ -1,0 +1,126 @@
+"""Episode state shared by every task, and the estimates it carries between steps."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from quadjax.dynamics import hover_omega, specific_force
+from quadjax.envs.actions import action_size
+from quadjax.params import QuadParams
+
+if TYPE_CHECKING:
+    from quadjax.envs.task_config import TaskConfig
+
+__all__ = [
+    "EnvState",
+    "action_hover",
+    "estimate_hover_scale",
+    "extra_observation",
+    "extra_observation_size",
+    "integrate_error",
+    "new_episode",
+]
+
+
+class EnvState(NamedTuple):
+    """State of one episode of any quadjax task (a pytree; vmap it for a batch)."""
+
+    x: jax.Array
+    """Simulator state (13,), or (13 + n,) with motor dynamics."""
+    params: QuadParams
+    """The physics this drone flies in this episode (domain randomisation samples it)."""
+    last_action: jax.Array
+    """Previous action (n,), part of the observation."""
+    t: jax.Array
+    """Control steps taken in this episode (int32)."""
+    ref: Any
+    """Task reference: the target position (hover) or the trajectory's coefficients."""
+    u_hover: jax.Array
+    """Rotor speeds (n,) that action 0 commands: hover of the NOMINAL vehicle (rad/s).
+
+    With domain randomisation the true physics in ``params`` differ; the action mapping,
+    like a real flight controller's, only knows the nominal vehicle."""
+    err_int: jax.Array
+    """Time integral of the position error since the episode start (3, world, m s),
+    clipped to +-``integral_limit``; observed when the task's ``integral_obs`` is on, so a
+    memoryless policy can cancel steady offsets (integral action)."""
+    hover_scale: jax.Array
+    """Online estimate of the hover thrust over the nominal vehicle's (dimensionless, 1 at
+    the start); with the task's ``hover_estimator_tau`` the action mapping is centred on
+    it (:func:`action_hover`), else it stays 1."""
+    last_omega: jax.Array
+    """Rotor speed commands (n,) of the previous control period, rad/s (the hover
+    command at the start): what the accelerometer reading is taken under."""
+
+
+def new_episode(
+    x, params: QuadParams, ref, nominal: QuadParams | None = None, config=None
+) -> EnvState:
+    """Episode state at step 0: no previous action, action mapping on ``nominal``."""
+    u_hover = hover_omega(params if nominal is None else nominal)
+    n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
+    return EnvState(
+        x=x,
+        params=params,
+        last_action=jnp.zeros(n_act, dtype=x.dtype),
+        t=jnp.zeros((), jnp.int32),
+        ref=ref,
+        u_hover=u_hover,
+        err_int=jnp.zeros(3, dtype=x.dtype),
+        hover_scale=jnp.ones((), dtype=x.dtype),
+        last_omega=u_hover,
+    )
+
+
+def action_hover(state: EnvState):
+    """Rotor speeds (n,) that action 0 commands now: nominal hover x sqrt(hover estimate)."""
+    return state.u_hover * jnp.sqrt(state.hover_scale)
+
+
+_HOVER_SCALE_LIMITS = (0.5, 2.0)
+"""Clip of the hover-thrust estimate, in nominal hover thrusts."""
+
+
+def estimate_hover_scale(state: EnvState, config) -> jax.Array:
+    """One update of the hover-thrust estimate from the accelerometer (cf. PX4's).
+
+    The body-z specific force under the last rotor command, over what the nominal vehicle
+    would give under it (``g * mean((omega / u_hover)^2)``, as ``u_hover`` hovers the
+    nominal vehicle), is the true thrust per unit mass relative to nominal, rho, whatever
+    the attitude; hover then needs ``1 / rho`` times the nominal thrust. A first-order
+    filter with time constant ``config.hover_estimator_tau`` follows it; readings under
+    less than a third of the nominal hover thrust (rotors near idle) are skipped.
+    """
+    p = state.params
+    w = state.last_omega
+    f_z = specific_force(state.x, w, p)[2]
+    predicted = p.gravity * jnp.mean((w / state.u_hover) ** 2)
+    valid = (predicted > p.gravity / 3.0) & (f_z > 0.0)
+    # A non-finite state fails `valid` (NaN > 0 is false): the estimate is kept as it was.
+    target = jnp.clip(predicted / jnp.where(valid, f_z, 1.0), *_HOVER_SCALE_LIMITS)
+    gain = config.control_dt / config.hover_estimator_tau
+    new = state.hover_scale + jnp.where(valid, gain * (target - state.hover_scale), 0.0)
+    return new.astype(state.hover_scale.dtype)
+
+
+def integrate_error(state: EnvState, err, config: TaskConfig) -> EnvState:
+    """Add one control period of position error ``err`` (3,) to ``state.err_int``."""
+    lim = config.integral_limit
+    err = jnp.nan_to_num(err, nan=0.0, posinf=lim, neginf=-lim)
+    return state._replace(err_int=jnp.clip(state.err_int + err * config.control_dt, -lim, lim))
+
+
+def extra_observation_size(config) -> int:
+    """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``."""
+    return 3 * (int(config.integral_obs) + int(config.accel_obs))
+
+
+def extra_observation(state: EnvState, config) -> list:
+    """The optional tail of every task's observation: error integral, accelerometer."""
+    parts = [state.err_int] if config.integral_obs else []
+    if config.accel_obs:
+        parts.append(specific_force(state.x, state.last_omega, state.params))
+    return parts

@@ -1,0 +1,233 @@
+"""One schema for every configuration quadjax reads, in pydantic v2.
+
+Vehicle presets (:class:`quadjax.params.VehicleSpec`), randomisation ranges
+(:class:`quadjax.envs.randomization.RandomizationSpec`), task options (the task config
+dataclasses, e.g. :class:`quadjax.envs.hover.HoverConfig`) and training configs
+(:mod:`quadjax.training.config`) are all pydantic models or pydantic dataclasses built
+from the types below, so each rule is written once, as a type: ``Positive`` is a finite
+number > 0 everywhere. Models are strict (``True`` is not a number, ``"3"`` is not an
+integer; an integer is a number) and forbid unknown keys.
+
+Errors are :class:`ConfigError` (a ``ValueError``) with one line per problem, each
+naming its key in dotted form: ``ppo.learning_rate: input should be greater than 0, got
+-1``. :func:`json_schemas` exports the JSON Schema of every file kind for editors
+(``quadjax-schema --out DIR``; see the docs' Configuration page).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import re
+from pathlib import Path
+from typing import Annotated, Any, Union
+
+from pydantic import (
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+)
+from pydantic import dataclasses as pydantic_dataclasses
+
+__all__ = [
+    "STRICT",
+    "ConfigError",
+    "Count",
+    "Finite",
+    "NonNegative",
+    "NonNegativeInt",
+    "Point",
+    "Positive",
+    "Probability",
+    "as_tuple",
+    "triple",
+    "config_dataclass",
+    "format_errors",
+    "one_of",
+    "json_schemas",
+    "validate",
+]
+
+STRICT = ConfigDict(extra="forbid", strict=True)
+"""Every quadjax model: no unknown keys, no silent type conversion."""
+
+
+def as_tuple(value):
+    """YAML gives lists; the frozen (hashable) configs hold tuples."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+"""A finite number (an integer is accepted and stored as a float)."""
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+"""A finite number > 0."""
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+"""A finite number >= 0."""
+Probability = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+"""A number in [0, 1]."""
+Count = Annotated[int, Field(ge=1)]
+"""An integer >= 1."""
+NonNegativeInt = Annotated[int, Field(ge=0)]
+"""An integer >= 0 (seeds)."""
+
+
+def triple(kind):
+    """Three values of one type (a 3-vector), given as a list or a tuple."""
+    return Annotated[tuple[kind, kind, kind], BeforeValidator(as_tuple)]
+
+
+Point = triple(Finite)
+"""A 3-D point (x, y, z), m, world frame."""
+
+
+def config_dataclass(cls):
+    """A frozen, hashable pydantic dataclass (a jit static argument), validated on init."""
+    return pydantic_dataclasses.dataclass(frozen=True, config=STRICT)(cls)
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message names every bad key."""
+
+
+def _dotted(loc: tuple, prefix: str) -> str:
+    out = prefix
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part.isidentifier():  # not a union member's tag ("literal[...]", ...)
+            out = f"{out}.{part}" if out else part
+    return out
+
+
+_MESSAGES = {
+    "missing": "required",
+    "extra_forbidden": "unknown key",
+    "unexpected_keyword_argument": "unknown key",
+    "greater_than": "must be > {gt}",
+    "greater_than_equal": "must be >= {ge}",
+    "less_than": "must be < {lt}",
+    "less_than_equal": "must be <= {le}",
+    "finite_number": "must be finite",
+    "float_type": "expected a number",
+    "int_type": "expected an integer",
+    "bool_type": "expected true or false",
+    "string_type": "expected a string",
+    "literal_error": "expected one of {expected}",
+    "too_short": "expected at least {min_length} entries",
+    "too_long": "expected at most {max_length} entries",
+    "tuple_type": "expected a list",
+    "list_type": "expected a list",
+    "dict_type": "expected a mapping",
+    "model_type": "expected a mapping",
+    "model_attributes_type": "expected a mapping",
+    "dataclass_type": "expected a mapping",
+    "union_tag_not_found": "unexpected type",
+}
+"""Short messages by pydantic error type; others keep pydantic's own wording."""
+
+_RELATIVE_KEY = re.compile(r"^[A-Za-z_][\w.\[\]]*: ")
+
+
+def format_errors(err: ValidationError, prefix: str = "") -> str:
+    """One line per error: ``dotted.key: what is wrong, got VALUE``.
+
+    A validator's own message may start with a key relative to where it runs
+    (``"hover_estimator_tau: expected ..."``); it is put under that place.
+    """
+    lines = []
+    for e in err.errors(include_url=False):
+        where = _dotted(e["loc"], prefix)
+        kind, msg = e["type"], e["msg"]
+        if kind == "value_error":  # our own validators
+            msg = msg.removeprefix("Value error, ")
+            if _RELATIVE_KEY.match(msg):
+                lines.append(f"{where}.{msg}" if where else msg)
+            else:
+                lines.append(f"{where or 'config'}: {msg}")
+            continue
+        if kind in _MESSAGES:
+            text = _MESSAGES[kind].format(**e.get("ctx", {}))
+        else:
+            text = msg[0].lower() + msg[1:]
+        if kind not in ("missing", "extra_forbidden", "unexpected_keyword_argument"):
+            text += f", got {e.get('input')!r}"
+        lines.append(f"{where or 'config'}: {text}")
+    return "; ".join(dict.fromkeys(lines))
+
+
+def one_of(**members):
+    """A union that picks its member by a test on the input, so errors name only that one.
+
+    ``one_of(name=(str, FrameName), layout=(dict, FrameLayout))``: a ``str`` input is
+    validated as ``FrameName``, a ``dict`` as ``FrameLayout``; anything else is refused.
+    """
+
+    def pick(value):
+        for tag, (kind, _) in members.items():
+            if isinstance(value, kind):
+                return f"<{tag}>"
+        return None
+
+    tagged = tuple(Annotated[schema, Tag(f"<{tag}>")] for tag, (_, schema) in members.items())
+    return Annotated[Union[tagged], Discriminator(pick)]  # noqa: UP007 - built at run time
+
+
+def validate(schema, data: Any, prefix: str = "", what: str = ""):
+    """Validate ``data`` against a model, dataclass or type; raise :class:`ConfigError`.
+
+    Args:
+        schema: a pydantic model or dataclass, or any type a ``TypeAdapter`` takes.
+        data: the mapping (or value) read from a file or given by the user.
+        prefix: dotted key the data sits under, for the messages (``env.options``).
+        what: appended to the message, e.g. ``(in configs/params/x.yaml)``.
+    """
+    try:
+        if dataclasses.is_dataclass(schema) and isinstance(data, dict):
+            return schema(**data)  # strict dataclasses take keywords, not a dict
+        return _adapter(schema).validate_python(data)
+    except ValidationError as err:
+        raise ConfigError(format_errors(err, prefix) + (f" {what}" if what else "")) from None
+
+
+@functools.cache
+def _adapter(schema) -> TypeAdapter:
+    return TypeAdapter(schema)
+
+
+def json_schemas() -> dict[str, dict]:
+    """JSON Schema of every configuration file kind, by file name (for editors)."""
+    from quadjax.envs.randomization import RandomizationSpec
+    from quadjax.params import PresetFile
+    from quadjax.registry import get_task, task_names
+    from quadjax.training.config import train_config_schema
+
+    out = {
+        "params.schema.json": PresetFile.model_json_schema(),
+        "randomization.schema.json": RandomizationSpec.model_json_schema(),
+        "train.schema.json": train_config_schema(),
+    }
+    for name in task_names():
+        out[f"task-{name}.schema.json"] = TypeAdapter(get_task(name).config_cls).json_schema()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``quadjax-schema --out DIR``: write every JSON Schema file into DIR."""
+    parser = argparse.ArgumentParser(prog="quadjax-schema", description=main.__doc__)
+    parser.add_argument("--out", required=True, type=Path, help="folder to write into")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name, schema in json_schemas().items():
+        (args.out / name).write_text(json.dumps(schema, indent=2) + "\n")
+        print(args.out / name)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
