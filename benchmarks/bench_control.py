@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 import quadjax as qj
 from quadjax.controllers import make_mpc, make_solver, reference_states
-from quadjax.controllers.ilqr import _limits, _unsquash
+from quadjax.controllers.rotor_limits import rotor_limits, unsquash
 from quadjax.envs.track import figure_eight, reference
 
 
@@ -112,8 +112,8 @@ def main():
     args = ap.parse_args()
     p = qj.load_params("crazyflie_x")
     H, dt = args.horizon, 0.02
-    lo, hi = _limits(p, None)
-    w_hover = _unsquash(jnp.broadcast_to(qj.hover_omega(p), (H, 4)), lo, hi)
+    lo, hi = rotor_limits(p, None)
+    w_hover = unsquash(jnp.broadcast_to(qj.hover_omega(p), (H, 4)), lo, hi)
     x0 = qj.hover_state(p).at[0:3].set(jnp.array([0.5, -0.3, 0.2]))
     x_ref = jnp.broadcast_to(qj.hover_state(p), (H + 1, 13))
 

@@ -130,21 +130,22 @@ def test_solver_cost_derivatives_are_exact(x64):
     # The closed-form tangent-space gradient and Hessian the solver uses (E'QE plus the log
     # map's and the tanh's curvature) equal jax.grad / jax.hessian of the stage cost, far
     # from the reference attitude where the curvature terms matter.
-    from quadjax.controllers.ilqr import _limits, _squash, stage_derivatives
+    from quadjax.controllers.ilqr import stage_derivatives
+    from quadjax.controllers.rotor_limits import rotor_limits, squash
     from quadjax.controllers.tangent import difference, retract
 
     P = qj.load_params("crazyflie_x")  # float64 inside the x64 fixture
     rng = np.random.default_rng(3)
     A = rng.normal(size=(12, 12))
     cost = quadratic_cost(P, Q=A @ A.T / 12 + np.eye(12), R=np.diag([1e-6, 2e-6, 3e-6, 4e-6]))
-    lo, hi = _limits(P, None)
+    lo, hi = rotor_limits(P, None)
     xr = qj.hover_state(P).at[3:7].set(qj.quat_from_euler(0.3, -0.2, 1.0))
     x = jnp.asarray(rng.normal(size=13)).at[3:7].set(qj.quat_from_euler(-0.9, 0.6, -2.0))
     w = jnp.asarray(rng.normal(size=4))
 
     def stage(z):
         e = difference(xr, retract(x, z[:12]))
-        du = _squash(w + z[12:], lo, hi) - cost.u_ref
+        du = squash(w + z[12:], lo, hi) - cost.u_ref
         return 0.5 * e @ cost.Q @ e + 0.5 * du @ cost.R @ du
 
     z0 = jnp.zeros(16)

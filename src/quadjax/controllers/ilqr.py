@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quadjax.controllers.rotor_limits import rotor_limits, squash, squash_derivative, unsquash
 from quadjax.controllers.tangent import difference, quat_exp, quat_log, retract
 from quadjax.dynamics import hover_omega, hover_state
 from quadjax.params import QuadParams
@@ -170,49 +171,6 @@ def reference_states(pos, vel=None, yaw=None, params: QuadParams | None = None):
     return x
 
 
-def _limits(params: QuadParams, u_limits):
-    n = params.num_rotors
-    lo_m = np.broadcast_to(np.asarray(params.omega_min, np.float64), (n,))
-    hi_m = np.broadcast_to(np.asarray(params.omega_max, np.float64), (n,))
-    if u_limits is None:
-        lo, hi = lo_m, hi_m
-    else:
-        if len(u_limits) != 2:
-            raise ValueError("u_limits: expected (low, high), scalars or (n,) arrays, rad/s")
-        lo = np.broadcast_to(np.asarray(u_limits[0], np.float64), (n,))
-        hi = np.broadcast_to(np.asarray(u_limits[1], np.float64), (n,))
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise ValueError("u_limits: must be finite")
-    if np.any(lo >= hi):
-        raise ValueError(f"u_limits: infeasible, low {lo} must be below high {hi}")
-    if np.any(lo < lo_m - 1e-6) or np.any(hi > hi_m + 1e-6):
-        raise ValueError(
-            f"u_limits: must lie within the motor limits [{lo_m.min()}, {hi_m.max()}] rad/s"
-        )
-    u_h = np.asarray(hover_omega(params), np.float64)
-    if np.any(u_h <= lo) or np.any(u_h >= hi):
-        raise ValueError(
-            f"u_limits: infeasible, hover needs {u_h.max():.1f} rad/s, limits are [{lo}, {hi}]"
-        )
-    dtype = params.mass.dtype
-    return jnp.asarray(lo, dtype), jnp.asarray(hi, dtype)
-
-
-def _squash(w, lo, hi):
-    return lo + (hi - lo) * 0.5 * (1.0 + jnp.tanh(w))
-
-
-def _dsquash(w, lo, hi):
-    """du/dw of :func:`_squash`."""
-    t = jnp.tanh(w)
-    return (hi - lo) * 0.5 * (1.0 - t * t)
-
-
-def _unsquash(u, lo, hi):
-    r = jnp.clip((u - lo) / (hi - lo), 1e-4, 1.0 - 1e-4)
-    return jnp.arctanh(2.0 * r - 1.0)
-
-
 def _mm(a, b):
     """``a @ b`` for small matrices (b a matrix or a vector) as a fused multiply-sum."""
     if b.ndim == 1:
@@ -282,9 +240,9 @@ def stage_derivatives(x, w, x_ref, cost: QuadraticCost, lo, hi):
     ``(l_x (d,), l_u (n,), l_xx (d, d), l_uu (n, n))``; the cross term is zero.
     """
     lx, lxx = tracking_derivatives(x_ref, x, cost.Q)
-    s1 = _dsquash(w, lo, hi)
+    s1 = squash_derivative(w, lo, hi)
     s2 = -2.0 * jnp.tanh(w) * s1  # d2u/dw2
-    Rdu = _mm(cost.R, _squash(w, lo, hi) - cost.u_ref)
+    Rdu = _mm(cost.R, squash(w, lo, hi) - cost.u_ref)
     luu = s1[:, None] * cost.R * s1[None, :] + jnp.diag(s2 * Rdu)
     return lx, s1 * Rdu, lxx, luu
 
@@ -356,10 +314,10 @@ def ilqr(
     solve = make_solver(params, horizon, dt, cost, u_limits, iters, substeps, tol, reg_init)
     x_ref = check_problem(x0, x_ref, params, horizon, dt, substeps)
     if w_init is None:
-        lo, hi = _limits(params, u_limits)
+        lo, hi = rotor_limits(params, u_limits)
         u = hover_omega(params) if u_init is None else jnp.asarray(u_init, params.mass.dtype)
         u = jnp.broadcast_to(u, (horizon, params.num_rotors))
-        w_init = _unsquash(u, lo, hi)
+        w_init = unsquash(u, lo, hi)
     elif jnp.shape(w_init) != (horizon, params.num_rotors):
         raise ValueError(f"w_init: expected shape ({horizon}, {params.num_rotors})")
     return solve(jnp.asarray(x0, params.mass.dtype), x_ref, jnp.asarray(w_init))
@@ -388,7 +346,7 @@ def make_solver(
     if not isinstance(cost, QuadraticCost):
         raise ValueError("cost: expected a QuadraticCost (see quadratic_cost)")
     cost = quadratic_cost(params, cost.Q, cost.R, cost.Qf, cost.u_ref)  # validates shapes
-    lo, hi = _limits(params, u_limits)
+    lo, hi = rotor_limits(params, u_limits)
     return functools.partial(
         _solve,
         params=params,
@@ -404,144 +362,198 @@ def make_solver(
     )
 
 
+class _Problem(NamedTuple):
+    """What one solve is about (a pytree inside the trace; ``substeps`` a Python int)."""
+
+    params: QuadParams
+    cost: QuadraticCost
+    lo: jax.Array
+    hi: jax.Array
+    x_ref: jax.Array
+    h: float
+    substeps: int
+
+
+class _Iterate(NamedTuple):
+    """The state of the iLQR loop between iterations."""
+
+    i: jax.Array
+    """Iterations done."""
+    xs: jax.Array
+    """States (horizon + 1, nx) of the current plan."""
+    w: jax.Array
+    """Unconstrained controls (horizon, n) of the current plan."""
+    K: jax.Array
+    """Feedback gains (horizon, n, d) in w-space of the last accepted step."""
+    J: jax.Array
+    """Cost of the current plan."""
+    reg: jax.Array
+    """Regularisation of Q_uu."""
+    hist: jax.Array
+    """Cost after each iteration (iters + 1,)."""
+    status: jax.Array
+    """0 running, 1 converged, 2 stalled."""
+
+
+def _transition(p: _Problem, x, w):
+    u = squash(w, p.lo, p.hi)
+    for _ in range(p.substeps):
+        x = sim_step(x, u, p.params, p.h)
+    return x
+
+
+def _stage_cost(p: _Problem, x, w, xr):
+    e = difference(xr, x)
+    du = squash(w, p.lo, p.hi) - p.cost.u_ref
+    return 0.5 * e @ p.cost.Q @ e + 0.5 * du @ p.cost.R @ du
+
+
+def _final_cost(p: _Problem, x, xr):
+    e = difference(xr, x)
+    return 0.5 * e @ p.cost.Qf @ e
+
+
+def _rollout(p: _Problem, x0, w):
+    """States (horizon + 1, nx) and total cost of the open-loop controls ``w``."""
+
+    def body(x, inp):
+        w_t, xr = inp
+        return _transition(p, x, w_t), (x, _stage_cost(p, x, w_t, xr))
+
+    xT, (xs, ls) = jax.lax.scan(body, x0, (w, p.x_ref[:-1]))
+    xs = jnp.concatenate([xs, xT[None]], axis=0)
+    return xs, jnp.sum(ls) + _final_cost(p, xT, p.x_ref[-1])
+
+
+def _derivatives(p: _Problem, xs, w):
+    """Tangent-space dynamics Jacobians and cost derivatives at every knot."""
+    d = xs.shape[-1] - 1
+
+    def per_knot(xbar, xnext, w_t, xr):
+        def fz(z):
+            # The barrier stops XLA from fusing the whole RK4 step into each element
+            # of the log map's output (it recomputed the step per element: 35x slower).
+            x = jax.lax.optimization_barrier(_transition(p, retract(xbar, z[:d]), w_t + z[d:]))
+            return difference(xnext, x)
+
+        J = jax.jacfwd(fz)(jnp.zeros(d + w_t.shape[0], xs.dtype))
+        lx, lu, lxx, luu = stage_derivatives(xbar, w_t, xr, p.cost, p.lo, p.hi)
+        return J[:, :d], J[:, d:], lx, lu, lxx, luu
+
+    out = jax.vmap(per_knot)(xs[:-1], xs[1:], w, p.x_ref[:-1])
+    vT, VT = tracking_derivatives(p.x_ref[-1], xs[-1], p.cost.Qf)
+    return out, vT, VT
+
+
+def _backward_knot(reg, carry, inp):
+    """One knot of the backward pass: the gains and the value function before it."""
+    Vx, Vxx, ok, dV1, dV2 = carry
+    A_t, B_t, lx_t, lu_t, lxx_t, luu_t = inp
+    Qx = lx_t + _tmm(A_t, Vx)
+    Qu = lu_t + _tmm(B_t, Vx)
+    VA = _mm(Vxx, A_t)
+    Qxx = lxx_t + _tmm(A_t, VA)
+    Quu = luu_t + _tmm(B_t, _mm(Vxx, B_t))
+    Qux = _tmm(B_t, VA)  # the stage cost has no u-x cross term
+    Quu = 0.5 * (Quu + Quu.T)
+    n = Quu.shape[0]
+    X, ok_t = _cholesky_solve(
+        Quu + reg * jnp.eye(n, dtype=Quu.dtype), jnp.concatenate([Qu[:, None], Qux], 1)
+    )
+    ok = ok & ok_t & jnp.all(jnp.isfinite(X))
+    k, K = -X[:, 0], -X[:, 1:]
+    Quu_k = _mm(Quu, k)
+    Vx = Qx + _tmm(K, Quu_k) + _tmm(K, Qu) + _tmm(Qux, k)
+    Vxx = Qxx + _tmm(K, _mm(Quu, K)) + _tmm(K, Qux) + _tmm(Qux, K)
+    Vxx = 0.5 * (Vxx + Vxx.T)
+    return (Vx, Vxx, ok, dV1 + k @ Qu, dV2 + 0.5 * k @ Quu_k), (k, K)
+
+
+def _backward(derivs, vT, VT, reg):
+    """Feed-forward ``k``, gains ``K``, success and the expected decrease terms."""
+    z = jnp.zeros((), vT.dtype)
+    (_, _, ok, dV1, dV2), (k, K) = jax.lax.scan(
+        functools.partial(_backward_knot, reg),
+        (vT, VT, jnp.array(True), z, z),
+        derivs,
+        reverse=True,
+    )
+    return k, K, ok, dV1, dV2
+
+
+def _forward(p: _Problem, x0, xs, w, k, K, alpha):
+    """Closed-loop rollout of a step of size ``alpha``: states, controls, cost."""
+
+    def body(x, inp):
+        xbar, w_t, k_t, K_t, xr = inp
+        w_new = w_t + alpha * k_t + _mm(K_t, difference(xbar, x))
+        return _transition(p, x, w_new), (x, w_new, _stage_cost(p, x, w_new, xr))
+
+    xT, (xs_new, w_new, ls) = jax.lax.scan(body, x0, (xs[:-1], w, k, K, p.x_ref[:-1]))
+    J = jnp.sum(ls) + _final_cost(p, xT, p.x_ref[-1])
+    J = jnp.where(jnp.isfinite(J) & jnp.all(jnp.isfinite(xT)), J, jnp.inf)
+    return jnp.concatenate([xs_new, xT[None]], 0), w_new, J
+
+
+def _iteration(p: _Problem, x0, it: _Iterate, tol: float) -> _Iterate:
+    """One iLQR iteration: derivatives, backward pass, line search, regularisation."""
+    alphas = jnp.asarray(_ALPHAS, it.xs.dtype)
+    derivs, vT, VT = _derivatives(p, it.xs, it.w)
+    k, K, ok, dV1, dV2 = _backward(derivs, vT, VT, it.reg)
+    xs_t, w_t, J_t = jax.vmap(lambda a: _forward(p, x0, it.xs, it.w, k, K, a))(alphas)
+    expected = -(alphas * dV1 + alphas**2 * dV2)
+    accept = ok & (J_t < it.J) & ((it.J - J_t) >= 0.1 * jnp.maximum(expected, 0.0))
+    j = jnp.argmin(jnp.where(accept, J_t, jnp.inf))
+    take = accept[j]
+    J_new = jnp.where(take, J_t[j], it.J)
+    rel = (it.J - J_new) / jnp.maximum(jnp.abs(it.J), 1e-12)
+    # Converged: an accepted step gained less than tol, or the model predicts less
+    # than tol from a full step (a stationary point). Stalled: no step decreases the
+    # cost even with heavy regularisation (rounding at the optimum, or a bad model).
+    predicted = -(dV1 + dV2) / jnp.maximum(jnp.abs(it.J), 1e-12)
+    converged = (take & (rel < tol)) | (ok & (predicted < tol))
+    stuck = ~take & (it.reg >= _REG_MAX)
+    return _Iterate(
+        i=it.i + 1,
+        xs=jnp.where(take, xs_t[j], it.xs),
+        w=jnp.where(take, w_t[j], it.w),
+        K=jnp.where(take, K, it.K),
+        J=J_new,
+        reg=jnp.where(take, jnp.maximum(it.reg / 3.0, 1e-8), it.reg * 10.0),
+        hist=jnp.where(jnp.arange(it.hist.shape[0]) > it.i, J_new, it.hist),
+        status=jnp.where(converged, 1, jnp.where(stuck, 2, 0)),
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("horizon", "substeps", "iters", "tol"))
 def _solve(x0, x_ref, w0, *, params, cost, lo, hi, dt, reg_init, horizon, substeps, iters, tol):
-    h = dt / substeps
-
-    def f(x, w):
-        u = _squash(w, lo, hi)
-        for _ in range(substeps):
-            x = sim_step(x, u, params, h)
-        return x
-
-    def stage(x, w, xr):
-        e = difference(xr, x)
-        du = _squash(w, lo, hi) - cost.u_ref
-        return 0.5 * e @ cost.Q @ e + 0.5 * du @ cost.R @ du
-
-    def final(x, xr):
-        e = difference(xr, x)
-        return 0.5 * e @ cost.Qf @ e
-
-    def rollout_cost(x0, w, x_ref):
-        def body(x, inp):
-            w_t, xr = inp
-            return f(x, w_t), (x, stage(x, w_t, xr))
-
-        xT, (xs, ls) = jax.lax.scan(body, x0, (w, x_ref[:-1]))
-        xs = jnp.concatenate([xs, xT[None]], axis=0)
-        return xs, jnp.sum(ls) + final(xT, x_ref[-1])
-
-    def derivatives(xs, w, x_ref):
-        d = xs.shape[-1] - 1
-
-        def per_knot(xbar, xnext, w_t, xr):
-            def fz(z):
-                # The barrier stops XLA from fusing the whole RK4 step into each element
-                # of the log map's output (it recomputed the step per element: 35x slower).
-                x = jax.lax.optimization_barrier(f(retract(xbar, z[:d]), w_t + z[d:]))
-                return difference(xnext, x)
-
-            J = jax.jacfwd(fz)(jnp.zeros(d + w_t.shape[0], xs.dtype))
-            lx, lu, lxx, luu = stage_derivatives(xbar, w_t, xr, cost, lo, hi)
-            return J[:, :d], J[:, d:], lx, lu, lxx, luu
-
-        out = jax.vmap(per_knot)(xs[:-1], xs[1:], w, x_ref[:-1])
-        vT, VT = tracking_derivatives(x_ref[-1], xs[-1], cost.Qf)
-        return out, vT, VT
-
-    def backward(derivs, vT, VT, reg):
-        def body(carry, inp):
-            Vx, Vxx, ok, dV1, dV2 = carry
-            A_t, B_t, lx_t, lu_t, lxx_t, luu_t = inp
-            Qx = lx_t + _tmm(A_t, Vx)
-            Qu = lu_t + _tmm(B_t, Vx)
-            VA = _mm(Vxx, A_t)
-            Qxx = lxx_t + _tmm(A_t, VA)
-            Quu = luu_t + _tmm(B_t, _mm(Vxx, B_t))
-            Qux = _tmm(B_t, VA)  # the stage cost has no u-x cross term
-            Quu = 0.5 * (Quu + Quu.T)
-            n = Quu.shape[0]
-            X, ok_t = _cholesky_solve(
-                Quu + reg * jnp.eye(n, dtype=Quu.dtype), jnp.concatenate([Qu[:, None], Qux], 1)
-            )
-            ok = ok & ok_t & jnp.all(jnp.isfinite(X))
-            k, K = -X[:, 0], -X[:, 1:]
-            Quu_k = _mm(Quu, k)
-            Vx = Qx + _tmm(K, Quu_k) + _tmm(K, Qu) + _tmm(Qux, k)
-            Vxx = Qxx + _tmm(K, _mm(Quu, K)) + _tmm(K, Qux) + _tmm(Qux, K)
-            Vxx = 0.5 * (Vxx + Vxx.T)
-            return (Vx, Vxx, ok, dV1 + k @ Qu, dV2 + 0.5 * k @ Quu_k), (k, K)
-
-        z = jnp.zeros((), vT.dtype)
-        (_, _, ok, dV1, dV2), (k, K) = jax.lax.scan(
-            body, (vT, VT, jnp.array(True), z, z), derivs, reverse=True
-        )
-        return k, K, ok, dV1, dV2
-
-    def forward(x0, xs, w, k, K, x_ref, alpha):
-        def body(x, inp):
-            xbar, w_t, k_t, K_t, xr = inp
-            w_new = w_t + alpha * k_t + _mm(K_t, difference(xbar, x))
-            return f(x, w_new), (x, w_new, stage(x, w_new, xr))
-
-        xT, (xs_new, w_new, ls) = jax.lax.scan(body, x0, (xs[:-1], w, k, K, x_ref[:-1]))
-        J = jnp.sum(ls) + final(xT, x_ref[-1])
-        J = jnp.where(jnp.isfinite(J) & jnp.all(jnp.isfinite(xT)), J, jnp.inf)
-        return jnp.concatenate([xs_new, xT[None]], 0), w_new, J
-
-    alphas = jnp.asarray(_ALPHAS, params.mass.dtype)
-
-    xs, J = rollout_cost(x0, w0, x_ref)
-    n = w0.shape[-1]
-    d = xs.shape[-1] - 1
-    K0 = jnp.zeros((horizon, n, d), xs.dtype)
-    hist = jnp.full((iters + 1,), J)
-
-    def cond(c):
-        i, *_, status = c
-        return (i < iters) & (status == 0)
-
-    def body(c):
-        i, xs, w, K_prev, J, reg, hist, status = c
-        derivs, vT, VT = derivatives(xs, w, x_ref)
-        k, K, ok, dV1, dV2 = backward(derivs, vT, VT, reg)
-        trial = jax.vmap(lambda a: forward(x0, xs, w, k, K, x_ref, a))(alphas)
-        xs_t, w_t, J_t = trial
-        expected = -(alphas * dV1 + alphas**2 * dV2)
-        accept = ok & (J_t < J) & ((J - J_t) >= 0.1 * jnp.maximum(expected, 0.0))
-        J_best = jnp.where(accept, J_t, jnp.inf)
-        j = jnp.argmin(J_best)
-        take = accept[j]
-        J_new = jnp.where(take, J_t[j], J)
-        xs = jnp.where(take, xs_t[j], xs)
-        w = jnp.where(take, w_t[j], w)
-        K_prev = jnp.where(take, K, K_prev)
-        rel = (J - J_new) / jnp.maximum(jnp.abs(J), 1e-12)
-        # Converged: an accepted step gained less than tol, or the model predicts less
-        # than tol from a full step (a stationary point). Stalled: no step decreases the
-        # cost even with heavy regularisation (rounding at the optimum, or a bad model).
-        predicted = -(dV1 + dV2) / jnp.maximum(jnp.abs(J), 1e-12)
-        converged = (take & (rel < tol)) | (ok & (predicted < tol))
-        stuck = ~take & (reg >= _REG_MAX)
-        reg = jnp.where(take, jnp.maximum(reg / 3.0, 1e-8), reg * 10.0)
-        hist = jnp.where(jnp.arange(iters + 1) > i, J_new, hist)
-        status = jnp.where(converged, 1, jnp.where(stuck, 2, 0))
-        return i + 1, xs, w, K_prev, J_new, reg, hist, status
-
-    init = (0, xs, w0, K0, J, jnp.asarray(reg_init, xs.dtype), hist, jnp.array(0))
-    i, xs, w, K, J, reg, hist, status = jax.lax.while_loop(cond, body, init)
-    converged = status == 1
-    us = _squash(w, lo, hi)
+    p = _Problem(params, cost, lo, hi, x_ref, dt / substeps, substeps)
+    xs, J = _rollout(p, x0, w0)
+    n, d = w0.shape[-1], xs.shape[-1] - 1
+    start = _Iterate(
+        i=jnp.array(0),
+        xs=xs,
+        w=w0,
+        K=jnp.zeros((horizon, n, d), xs.dtype),
+        J=J,
+        reg=jnp.asarray(reg_init, xs.dtype),
+        hist=jnp.full((iters + 1,), J),
+        status=jnp.array(0),
+    )
+    end = jax.lax.while_loop(
+        lambda it: (it.i < iters) & (it.status == 0),
+        lambda it: _iteration(p, x0, it, tol),
+        start,
+    )
     # Gains in rotor-speed units: du/dw times the w-space gains.
     return ILQRResult(
-        xs=xs,
-        us=us,
-        K=_dsquash(w, lo, hi)[..., None] * K,
-        w=w,
-        cost=J,
-        cost_history=hist,
-        iterations=i,
-        converged=converged,
-        reg=reg,
+        xs=end.xs,
+        us=squash(end.w, lo, hi),
+        K=squash_derivative(end.w, lo, hi)[..., None] * end.K,
+        w=end.w,
+        cost=end.J,
+        cost_history=end.hist,
+        iterations=end.i,
+        converged=end.status == 1,
+        reg=end.reg,
     )

@@ -9,12 +9,10 @@ import jax.numpy as jnp
 
 from quadjax.controllers.ilqr import (
     QuadraticCost,
-    _limits,
-    _squash,
-    _unsquash,
     check_problem,
     make_solver,
 )
+from quadjax.controllers.rotor_limits import rotor_limits, squash, unsquash
 from quadjax.dynamics import hover_omega
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
@@ -58,10 +56,10 @@ def make_mpc(
     if isinstance(sim_substeps, bool) or not isinstance(sim_substeps, int) or sim_substeps < 1:
         raise ValueError(f"sim_substeps: expected an integer >= 1, got {sim_substeps!r}")
     plant = params if plant is None else plant
-    lo, hi = _limits(params, u_limits)
+    lo, hi = rotor_limits(params, u_limits)
     solve = make_solver(params, horizon, dt, cost, u_limits, iters, substeps)
     n = params.num_rotors
-    w0 = _unsquash(jnp.broadcast_to(hover_omega(params), (horizon, n)), lo, hi)
+    w0 = unsquash(jnp.broadcast_to(hover_omega(params), (horizon, n)), lo, hi)
     h = dt / sim_substeps
 
     def run(x0, x_ref):
@@ -69,7 +67,7 @@ def make_mpc(
             x, w = carry
             ref = jax.lax.dynamic_slice_in_dim(x_ref, k, horizon + 1)
             plan = solve(x, ref, w)
-            u = _squash(plan.w[0], lo, hi)
+            u = squash(plan.w[0], lo, hi)
             for _ in range(sim_substeps):
                 x = sim_step(x, u, plant, h)
             w_next = jnp.concatenate([plan.w[1:], plan.w[-1:]]) if warm_start else w0
