@@ -1,4 +1,3 @@
-import os
 import subprocess
 import sys
 
@@ -86,11 +85,7 @@ def _xla_compilation_cache(tmp_path_factory):
     training runs, the envs' steps) are compiled once. Subprocesses keep their own."""
     from jax.experimental.compilation_cache import compilation_cache
 
-    if os.environ.get("PYTEST_XDIST_WORKER"):  # workers of one run share one cache
-        folder = tmp_path_factory.getbasetemp().parent / "xla-cache"
-        folder.mkdir(exist_ok=True)
-    else:
-        folder = tmp_path_factory.mktemp("xla-cache")
+    folder = tmp_path_factory.mktemp("xla-cache")
     old = (
         jax.config.jax_compilation_cache_dir,
         jax.config.jax_persistent_cache_min_compile_time_secs,

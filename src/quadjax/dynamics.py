@@ -46,7 +46,6 @@ __all__ = [
 ]
 
 # Index layout of the state vector.
-POS = slice(0, 3)
 QUAT = slice(3, 7)
 VEL = slice(7, 10)
 RATE = slice(10, 13)

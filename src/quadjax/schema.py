@@ -24,6 +24,7 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Union
 
+import numpy as np
 from pydantic import (
     BeforeValidator,
     ConfigDict,
@@ -46,6 +47,7 @@ __all__ = [
     "Positive",
     "Probability",
     "as_tuple",
+    "check",
     "triple",
     "config_dataclass",
     "format_errors",
@@ -198,6 +200,19 @@ def validate(schema, data: Any, prefix: str = "", what: str = ""):
 @functools.cache
 def _adapter(schema) -> TypeAdapter:
     return TypeAdapter(schema)
+
+
+def check(name: str, value: Any, kind):
+    """Validate one argument against a schema type, e.g. ``check("horizon", h, Count)``.
+
+    NumPy scalars count as the Python numbers they hold. Returns the validated value.
+
+    Raises:
+        ConfigError: naming the argument.
+    """
+    if isinstance(value, np.generic):
+        value = value.item()
+    return validate(kind, value, name)
 
 
 def json_schemas() -> dict[str, dict]:

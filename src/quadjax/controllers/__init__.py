@@ -13,7 +13,6 @@ Jacobians of the model: :func:`quadjax.linearize` (autodiff, continuous or discr
 from quadjax.controllers.baseline import (
     GeometricGains,
     LQRGains,
-    default_gains,
     error_state,
     geometric_control,
     geometric_wrench,
@@ -37,7 +36,6 @@ __all__ = [
     "LQRGains",
     "MPCResult",
     "QuadraticCost",
-    "default_gains",
     "error_state",
     "geometric_control",
     "geometric_wrench",

@@ -22,7 +22,6 @@ from quadjax.rotations import quat_to_rotmat
 __all__ = [
     "GeometricGains",
     "LQRGains",
-    "default_gains",
     "error_state",
     "geometric_control",
     "geometric_wrench",
@@ -41,11 +40,6 @@ class GeometricGains(NamedTuple):
     att_damping: float = 0.8
     yaw_share: float = 0.3
     """Largest yaw moment as a share of k_drag / k_thrust * thrust (all rotors' budget)."""
-
-
-def default_gains() -> GeometricGains:
-    """Gains that fly every shipped preset well (about 2.5 rad/s position bandwidth)."""
-    return GeometricGains()
 
 
 def _vee(M):
@@ -75,7 +69,7 @@ def geometric_wrench(
     Returns:
         The commanded wrench; :func:`geometric_control` turns it into rotor speeds.
     """
-    g = default_gains() if gains is None else gains
+    g = GeometricGains() if gains is None else gains
     m = params.mass[..., None]
     J = params.inertia
     kp = m * g.pos_freq**2

@@ -50,6 +50,7 @@ from quadjax.controllers.tangent import difference, quat_exp, quat_log, retract
 from quadjax.dynamics import hover_omega, hover_state
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_conjugate, quat_mul
+from quadjax.schema import Count, NonNegativeInt, Positive, check
 from quadjax.sim import step as sim_step
 
 __all__ = [
@@ -251,12 +252,9 @@ def check_problem(x0, x_ref, params, horizon, dt, substeps):
     """Validate an iLQR problem's sizes; returns x_ref as (horizon + 1, nx)."""
     if params.batch_shape:
         raise ValueError("params: one vehicle; vmap the solver for a batch")
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-        raise ValueError(f"horizon: expected an integer >= 1 (knots), got {horizon!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ValueError(f"substeps: expected an integer >= 1, got {substeps!r}")
-    if isinstance(dt, bool) or not isinstance(dt, int | float) or not dt > 0:
-        raise ValueError(f"dt: expected a number > 0 (s), got {dt!r}")
+    check("horizon", horizon, Count)
+    check("substeps", substeps, Count)
+    check("dt", dt, Positive)
     nx = params.state_dim
     if jnp.shape(x0) != (nx,):
         raise ValueError(f"x0: expected shape ({nx},), got {jnp.shape(x0)}")
@@ -340,8 +338,7 @@ def make_solver(
     and ``w_init`` (``jax.vmap(solve)``) for batches of problems.
     """
     check_problem(hover_state(params), hover_state(params), params, horizon, dt, substeps)
-    if isinstance(iters, bool) or not isinstance(iters, int) or iters < 0:
-        raise ValueError(f"iters: expected an integer >= 0, got {iters!r}")
+    check("iters", iters, NonNegativeInt)
     cost = quadratic_cost(params) if cost is None else cost
     if not isinstance(cost, QuadraticCost):
         raise ValueError("cost: expected a QuadraticCost (see quadratic_cost)")

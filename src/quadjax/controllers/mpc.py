@@ -15,6 +15,7 @@ from quadjax.controllers.ilqr import (
 from quadjax.controllers.rotor_limits import rotor_limits, squash, unsquash
 from quadjax.dynamics import hover_omega
 from quadjax.params import QuadParams
+from quadjax.schema import Count, check
 from quadjax.sim import step as sim_step
 
 __all__ = ["MPCResult", "make_mpc", "mpc"]
@@ -51,10 +52,8 @@ def make_mpc(
 
     Arguments as :func:`mpc`; validated once here.
     """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps: expected an integer >= 1, got {steps!r}")
-    if isinstance(sim_substeps, bool) or not isinstance(sim_substeps, int) or sim_substeps < 1:
-        raise ValueError(f"sim_substeps: expected an integer >= 1, got {sim_substeps!r}")
+    check("steps", steps, Count)
+    check("sim_substeps", sim_substeps, Count)
     plant = params if plant is None else plant
     lo, hi = rotor_limits(params, u_limits)
     solve = make_solver(params, horizon, dt, cost, u_limits, iters, substeps)

@@ -20,12 +20,7 @@ import jax.numpy as jnp
 
 from quadjax.rotations import quat_conjugate, quat_mul
 
-__all__ = ["difference", "quat_exp", "quat_log", "retract", "tangent_dim"]
-
-
-def tangent_dim(state_dim: int) -> int:
-    """Tangent dimension of a state of size 13 (+ n rotor speeds): one less."""
-    return state_dim - 1
+__all__ = ["difference", "quat_exp", "quat_log", "retract"]
 
 
 def quat_exp(theta):

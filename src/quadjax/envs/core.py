@@ -20,6 +20,7 @@ from quadjax.envs.randomization import Randomization, load_randomization, sample
 from quadjax.envs.task import StepResult, Task
 from quadjax.params import QuadParams, load_params
 from quadjax.registry import TASK_MODULES, get_task
+from quadjax.schema import Count, check
 
 __all__ = [
     "TASKS",
@@ -271,9 +272,7 @@ def checked_actions(state, actions, shape: tuple, name: str = "actions"):
 
 def check_num_envs(num_envs) -> int:
     """Validate a batch size for the vector adapters."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
-    return num_envs
+    return check("num_envs", num_envs, Count)
 
 
 def batch_functions(env: QuadEnv, num_envs: int):

@@ -48,15 +48,13 @@ from quadjax.envs.core import (
     checked_actions,
 )
 from quadjax.envs.task import reference_path
+from quadjax.schema import NonNegativeInt, check
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
 
 
 def _seed_key(seed) -> jax.Array:
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed: expected an int or None, got {type(seed).__name__} {seed!r}")
-    if seed < 0:
-        raise ValueError(f"seed: must be >= 0, got {seed}")
+    seed = check("seed", seed, NonNegativeInt)
     return jax.random.PRNGKey(int(seed) % (2**32))
 
 

@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from quadjax.envs.core import BatchFunctions, QuadEnv, check_num_envs, checked_actions
 from quadjax.envs.gym_env import env_spaces
+from quadjax.schema import NonNegativeInt, check
 
 __all__ = ["QuadjaxVecEnv"]
 
@@ -38,8 +39,7 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def __init__(self, task: str = "hover", num_envs: int = 1, seed: int = 0, **kwargs: Any):
         check_num_envs(num_envs)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+        check("seed", seed, NonNegativeInt)
         self.quad_env = env = QuadEnv(task, **kwargs)
         obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
@@ -53,8 +53,7 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def seed(self, seed: int | None = None):
         """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-            raise ValueError(f"seed: expected an integer >= 0 or None, got {seed!r}")
+        check("seed", seed, NonNegativeInt | None)
         return super().seed(seed)
 
     def reset(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import numpy as np
 from quadjax.controllers import geometric_wrench
 from quadjax.dynamics import hover_omega, hover_state, wrench_to_omega
 from quadjax.params import QuadParams
+from quadjax.schema import Count, NonNegativeInt, Positive, check
 from quadjax.sim import step
 
 __all__ = ["multisine", "simulate_excited_flight", "add_measurement_noise", "NOISE"]
@@ -55,7 +56,7 @@ def simulate_excited_flight(
     duration: float = 10.0,
     rate: float = 200.0,
     amplitude: float = 0.3,
-    physics_substeps: int = 5,
+    substeps: int = 5,
     seed: int = 0,
 ):
     """Closed-loop hover with multi-sine wrench excitation, logged at ``rate`` Hz.
@@ -65,7 +66,7 @@ def simulate_excited_flight(
     yaw) and ``amplitude`` x (one rotor's hover thrust x arm) on roll
     and pitch, ``amplitude`` x (the rotors' total hover drag torque) on yaw. Rotor speeds
     are held between samples (zero-order hold) and physics runs at ``rate *
-    physics_substeps`` Hz (RK4).
+    substeps`` Hz (RK4).
 
     Returns:
         ``(t, xs, us)`` as NumPy arrays: times (T,), true states (T, 13), rotor speeds (T, n).
@@ -75,22 +76,14 @@ def simulate_excited_flight(
             number, fewer than 2 samples, a negative or non-finite amplitude, or a
             negative seed.
     """
-    for name, value in (("duration", duration), ("rate", rate)):
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        if not (ok and math.isfinite(value) and value > 0):
-            raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
-    if (
-        isinstance(physics_substeps, bool)
-        or not isinstance(physics_substeps, int)
-        or (physics_substeps < 1)
-    ):
-        raise ValueError(f"physics_substeps: expected an integer >= 1, got {physics_substeps!r}")
+    check("duration", duration, Positive)
+    check("rate", rate, Positive)
+    check("substeps", substeps, Count)
     amp = np.asarray(amplitude, dtype=object)
     flat = amp.reshape(-1).tolist()
     if amp.ndim > 1 or len(flat) not in (1, 4) or not all(_nonnegative(a) for a in flat):
         raise ValueError(f"amplitude: expected 1 or 4 finite numbers >= 0, got {amplitude!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    check("seed", seed, NonNegativeInt)
     n_samples = int(round(duration * rate))
     if n_samples < 2:
         raise ValueError(f"duration: {duration} s at {rate} Hz gives {n_samples} samples; need 2+")
@@ -106,14 +99,14 @@ def simulate_excited_flight(
             params.num_rotors * params.k_drag * w_h[0] ** 2,
         ]
     )
-    dt = 1.0 / (rate * physics_substeps)
+    dt = 1.0 / (rate * substeps)
     amp = jnp.broadcast_to(jnp.asarray(amplitude, dtype=exc.dtype), (4,))
 
     def body(x, e):
         wrench = geometric_wrench(x, params) + amp * scale * e
         u = wrench_to_omega(wrench, params)
         x_next = x
-        for _ in range(physics_substeps):
+        for _ in range(substeps):
             x_next = step(x_next, u, params, dt)
         return x_next, (x, u)
 

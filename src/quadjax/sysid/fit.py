@@ -27,15 +27,17 @@ import dataclasses
 import math
 import time
 import warnings
-from typing import Any, NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from pydantic import Field
 
 from quadjax.dynamics import dynamics
 from quadjax.params import QuadParams
+from quadjax.schema import Count, Positive, check
 from quadjax.sysid.data import Flight, check_flight
 
 __all__ = [
@@ -111,11 +113,16 @@ class FitReport:
 
 
 def savgol_kernels(half_window: int, order: int, dt: float):
-    """Savitzky-Golay smoothing and first-derivative kernels (2k+1 taps, centred)."""
-    k = np.arange(-half_window, half_window + 1, dtype=np.float64)
-    V = np.vander(k, order + 1, increasing=True)  # columns 1, k, k^2, ...
-    pinv = np.linalg.pinv(V)
-    return pinv[0], pinv[1] / dt
+    """Savitzky-Golay smoothing and first-derivative kernels (2k+1 taps, centred).
+
+    ``scipy.signal.savgol_coeffs`` in dot-product order: ``kernel @ window`` with the
+    window's samples from ``-k`` to ``k``.
+    """
+    from scipy.signal import savgol_coeffs
+
+    taps = 2 * half_window + 1
+    smooth = savgol_coeffs(taps, order, use="dot")
+    return smooth, savgol_coeffs(taps, order, deriv=1, delta=dt, use="dot")
 
 
 def _filter(cols, kernel):
@@ -192,23 +199,13 @@ def fit(
 
 def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn=True):
     """Validate :func:`fit`'s keyword options, naming the bad one."""
-
-    def is_int(v):
-        return isinstance(v, int | np.integer) and not isinstance(v, bool)
-
-    if half_window is not None and not (is_int(half_window) and half_window >= 1):
-        raise ValueError(f"half_window: expected an integer >= 1 or None, got {half_window!r}")
-    if not (is_int(poly_order) and 1 <= poly_order <= 6):
-        raise ValueError(f"poly_order: expected an integer in [1, 6], got {poly_order!r}")
+    check("half_window", half_window, Count | None)
+    check("poly_order", poly_order, Annotated[int, Field(ge=1, le=6)])
     if half_window is not None and 2 * half_window + 1 <= poly_order:
         raise ValueError(f"half_window: {half_window} is too short for poly_order {poly_order}")
-    if not (is_int(max_iter) and max_iter >= 1):
-        raise ValueError(f"max_iter: expected an integer >= 1, got {max_iter!r}")
-    ok = isinstance(tol, int | float) and not isinstance(tol, bool) and math.isfinite(tol)
-    if not (ok and tol > 0):
-        raise ValueError(f"tol: expected a finite number > 0, got {tol!r}")
-    if not isinstance(warn, bool):
-        raise ValueError(f"warn: expected True or False, got {warn!r}")
+    check("max_iter", max_iter, Count)
+    check("tol", tol, Positive)
+    check("warn", warn, bool)
 
 
 class _Problem(NamedTuple):
@@ -225,9 +222,8 @@ class _Problem(NamedTuple):
     n_used: int
 
 
-def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
-    """Validate inputs and build the (jit-able) residual and loss of the fit."""
-    flight = t if isinstance(t, Flight) else check_flight(t, xs, us)
+def _check_fit(flight: Flight, fit, params0: QuadParams):
+    """The names to fit and the model to fit them in: ``(fit, params0, rotor_states)``."""
     fit = tuple(fit)
     unknown = [f for f in fit if f not in FITTABLE]
     if unknown or not fit or len(set(fit)) != len(fit):
@@ -246,45 +242,51 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
     for name in fit:
         if not np.all(np.asarray(getattr(params0, name)) > 0):
             raise ValueError(f"{name}: the initial guess must be > 0 to be fitted")
+    return fit, params0, rotor_states
 
-    dt = flight.dt
-    k = half_window if half_window is not None else max(3, int(round(0.04 / dt)))
-    if 2 * k + 1 > len(flight.t) // 4:
-        raise ValueError(f"half_window: {k} samples is too long for {len(flight.t)} samples")
-    smooth, _ = savgol_kernels(k, poly_order, dt)
-    # The measurement noise reaches the residual through (smoothing * first difference).
-    noise_kernel = np.convolve(smooth, [1.0, -1.0]) / dt
-    dtype = params0.mass.dtype
-    # Work on the T-1 sampling intervals: rotor speeds are held over an interval, so the
-    # exact state change over it is matched by the model at the interval midpoint (a
-    # model evaluated at the samples would pair each state with the wrong half of the
-    # input's zero-order hold and bias weakly identified parameters).
+
+def _usable_intervals(flight: Flight, k: int, n_fit: int) -> np.ndarray:
+    """Sampling intervals whose whole filter window holds finite samples (a mask)."""
     bad = ~flight.valid
     bad_iv = bad[:-1] | bad[1:]
     window_bad = np.convolve(bad_iv.astype(float), np.ones(2 * k + 1), mode="same") > 0
     mask = ~window_bad
     mask[:k] = False
     mask[-k:] = False
-    if mask.sum() < 10 * len(fit):
+    if mask.sum() < 10 * n_fit:
         raise ValueError(f"xs: only {mask.sum()} usable samples after dropping non-finite rows")
+    return mask
+
+
+def _interval_data(flight: Flight, rows, dtype):
+    """Midpoint states, held inputs and measured (unfiltered) derivatives per interval.
+
+    Rotor speeds are held over an interval, so the exact state change over it is
+    matched by the model at the interval midpoint (a model evaluated at the samples
+    would pair each state with the wrong half of the input's zero-order hold and bias
+    weakly identified parameters).
+    """
     x_clean = np.where(flight.valid[:, None], flight.xs, 0.0)
     x_clean[~flight.valid, 3] = 1.0  # a harmless unit quaternion in dropped rows
     x_mid = 0.5 * (x_clean[:-1] + x_clean[1:])
     x_mid[:, 3:7] /= np.linalg.norm(x_mid[:, 3:7], axis=1, keepdims=True)
     u_clean = np.where(flight.valid[:, None], flight.us, 0.0)
-    X = jnp.asarray(x_mid, dtype)
-    U = jnp.asarray(u_clean[:-1], dtype)
-    rows = list(range(7, 13)) + (list(range(13, 13 + n)) if rotor_states else [])
-    diffs = np.diff(x_clean[:, rows], axis=0) / dt
-    measured = _filter(jnp.asarray(diffs, dtype), smooth)
+    diffs = np.diff(x_clean[:, rows], axis=0) / flight.dt
+    return jnp.asarray(x_mid, dtype), jnp.asarray(u_clean[:-1], dtype), jnp.asarray(diffs, dtype)
+
+
+def _row_weights(measured, mask, n: int, rotor_states: bool):
+    """1 / scale per residual row, 0 on unusable intervals: (T-1, rows).
+
+    One scale per group of rows (velocity, rates, rotor speeds): the largest spread of the
+    measured derivative in the group, so an axis the flight did not excite is not blown
+    up into a well-determined one. A floor per group (m/s^2, rad/s^2, rad/s^2) keeps a
+    group the flight did not move at all (e.g. rates in pure hover) from blowing
+    rounding noise up into "information".
+    """
     mask_j = jnp.asarray(mask)
-    # One scale per group of rows (velocity, rates, rotor speeds): the largest spread of
-    # the measured derivative in the group, so an axis the flight did not excite is not
-    # blown up into a well-determined one.
     spread = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0)
     groups = [slice(0, 3), slice(3, 6)] + ([slice(6, 6 + n)] if rotor_states else [])
-    # A floor per group (m/s^2, rad/s^2, rad/s^2) keeps a group the flight did not move at
-    # all (e.g. rates in pure hover) from blowing rounding noise up into "information".
     floors = (1e-3, 1e-2, 1.0)
     scale = jnp.concatenate(
         [
@@ -292,7 +294,25 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
             for g, floor in zip(groups, floors, strict=False)
         ]
     )
-    weight = mask_j[:, None] / scale[None, :]
+    return mask_j[:, None] / scale[None, :]
+
+
+def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
+    """Validate inputs and build the (jit-able) residual and loss of the fit."""
+    flight = t if isinstance(t, Flight) else check_flight(t, xs, us)
+    fit, params0, rotor_states = _check_fit(flight, fit, params0)
+    n, dt, dtype = params0.num_rotors, flight.dt, params0.mass.dtype
+    k = half_window if half_window is not None else max(3, int(round(0.04 / dt)))
+    if 2 * k + 1 > len(flight.t) // 4:
+        raise ValueError(f"half_window: {k} samples is too long for {len(flight.t)} samples")
+    smooth, _ = savgol_kernels(k, poly_order, dt)
+    # The measurement noise reaches the residual through (smoothing * first difference).
+    noise_kernel = np.convolve(smooth, [1.0, -1.0]) / dt
+    mask = _usable_intervals(flight, k, len(fit))
+    rows = list(range(7, 13)) + (list(range(13, 13 + n)) if rotor_states else [])
+    X, U, diffs = _interval_data(flight, rows, dtype)
+    measured = _filter(diffs, smooth)
+    weight = _row_weights(measured, mask, n, rotor_states)
     n_used = int(mask.sum())
 
     def residuals(theta):
@@ -322,6 +342,158 @@ def loss_function(
     return prob.loss, prob.theta0
 
 
+class _Optimum(NamedTuple):
+    """What the optimiser found."""
+
+    theta: dict
+    initial_loss: float
+    final_loss: float
+    history: list
+    param_history: list
+    iterations: int
+    converged: bool
+    message: str
+    wall_s: float
+
+
+def _finite(tree) -> bool:
+    return all(bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(tree))
+
+
+def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
+    """L-BFGS (optax) on the log-parameters; keeps the best iterate."""
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(prob.loss)
+
+    @jax.jit
+    def update(theta, state):
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=prob.loss)
+        return optax.apply_updates(theta, updates), state, value, optax.tree.norm(grad)
+
+    t0 = time.perf_counter()
+    state, theta = opt.init(prob.theta0), prob.theta0
+    initial_loss = float(prob.loss(theta))
+    best = (initial_loss, theta)
+    history, param_history = [initial_loss], [_as_py(theta, prob.fit)]
+    converged, message, iterations = False, "iteration limit reached", 0
+    while iterations < max_iter:
+        iterations += 1
+        new_theta, state, value, gnorm = update(theta, state)
+        value = float(value)
+        if not math.isfinite(value) or not _finite(new_theta):
+            message = "diverged: the loss or parameters became non-finite; best iterate kept"
+            break
+        theta = new_theta
+        param_history.append(_as_py(theta, prob.fit))
+        if value < best[0]:
+            best = (value, theta)
+        history.append(value)
+        if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
+            converged, message = True, "loss converged"
+            break
+        if float(gnorm) < 1e-12:
+            converged, message = True, "gradient vanished"
+            break
+    final_loss = float(prob.loss(best[1]))
+    if final_loss > initial_loss:
+        converged, message = False, "diverged: no iterate improved on the initial guess"
+    wall = time.perf_counter() - t0
+    return _Optimum(
+        best[1], initial_loss, final_loss, history, param_history, iterations, converged,
+        message, wall,
+    )  # fmt: skip
+
+
+def _covariance(prob: _Problem, theta):
+    """Information ``A = J'J`` and covariance of the flat log-parameters (sorted names).
+
+    Gauss-Newton sandwich: the residual noise is the measurement noise passed through the
+    derivative filter D (correlated over a window), so ``Cov = A^-1 B A^-1`` with
+    ``B = sum_rows sigma_row^2 (D' J)' (D' J)``.
+    """
+    flat0, unravel = jax.flatten_util.ravel_pytree(theta)
+    J = np.asarray(jax.jacfwd(lambda f: prob.residuals(unravel(f)))(flat0), np.float64)
+    r = np.asarray(prob.residuals(theta), dtype=np.float64)  # (T, rows)
+    w = np.asarray(prob.weight, dtype=np.float64)
+    m, kernel = prob.mask, prob.noise_kernel
+    sum_d2 = float(np.sum(kernel**2))
+    A = np.einsum("trp,trq->pq", J, J)
+    B = np.zeros_like(A)
+    for ch in range(len(prob.rows)):
+        # white measurement-noise variance of this row, in the row's own units
+        sigma2 = float(np.mean(r[m, ch] ** 2) / (np.mean(w[m, ch] ** 2) * sum_d2))
+        WJ = w[:, ch, None] * J[:, ch, :]  # D^T W^2 J~ = D^T W J
+        G = np.stack([np.convolve(WJ[:, j], kernel, mode="same") for j in range(J.shape[2])], 1)
+        B += sigma2 * G.T @ G
+    A_inv = np.linalg.pinv(A)
+    return A, A_inv @ B @ A_inv, unravel
+
+
+def _weak_directions(A, cov, labels):
+    """Directions the data do not pin down: ``(vectors, notes)``.
+
+    From the eigenvectors of the information A: information many orders of magnitude
+    below the best-determined direction (true even for noise-free data), or a large
+    standard deviation along the direction.
+    """
+    evals, evecs = np.linalg.eigh(A)
+    weak_dirs, notes = [], []
+    for lam, vec in zip(evals, evecs.T, strict=True):
+        std = math.sqrt(max(float(vec @ cov @ vec), 0.0))
+        weak = lam <= 1e-7 * evals.max()
+        if not (weak or std > 0.05):
+            continue
+        weak_dirs.append(vec)
+        parts = [(labels[i], vec[i]) for i in np.argsort(-np.abs(vec)) if abs(vec[i]) > 0.2]
+        combo = " * ".join(f"{name}^{c:+.2f}" for name, c in parts)
+        how = (
+            f"carries {lam / evals.max():.1e} of the best direction's information"
+            if weak
+            else f"is only known to {100 * min(std, 1e3):.3g} % (1-sigma)"
+        )
+        notes.append(
+            f"not identifiable from this data: the combination {combo} {how};"
+            " other combinations are well fixed"
+        )
+    return weak_dirs, notes
+
+
+def _identifiability(A, cov, labels, flat_best, flat_init):
+    """Per flat parameter "yes" / "combination" / "no", and the notes explaining them.
+
+    No information of its own (or an absurd value): "no", kept at the initial guess; on
+    a poorly determined direction: "combination"; else "yes".
+    """
+    info_ok = bool(np.all(np.isfinite(A))) and float(np.max(np.diag(A))) > 0
+    weak_dirs, notes = _weak_directions(A, cov, labels) if info_ok else ([], [])
+    diag = np.diag(A) if info_ok else np.zeros(len(labels))
+    status = []
+    for i, label in enumerate(labels):
+        moved = abs(flat_best[i] - flat_init[i])
+        absurd = not math.isfinite(flat_best[i]) or moved > math.log(ABSURD_RATIO)
+        if not info_ok or diag[i] <= 1e-10 * diag.max() or absurd:
+            status.append("no")
+            why = "moved absurdly far" if absurd and info_ok else "the data carry no information"
+            notes.append(f"not identifiable from this data: {label} ({why}); kept at the guess")
+        elif any(abs(v[i]) > 0.2 for v in weak_dirs):
+            status.append("combination")
+        else:
+            status.append("yes")
+    return status, notes, info_ok
+
+
+def _per_name(flat: list, order, theta) -> dict[str, Any]:
+    """Regroup a flat per-entry list by parameter name (a list for vector parameters)."""
+    out, offset = {}, 0
+    for name in order:
+        size = int(np.size(theta[name]))
+        vals = flat[offset : offset + size]
+        out[name] = vals if np.ndim(theta[name]) else vals[0]
+        offset += size
+    return out
+
+
 def _fit64(
     t,
     xs,
@@ -337,178 +509,47 @@ def _fit64(
 ) -> tuple[QuadParams, FitReport]:
     """:func:`fit` in float64 (called inside ``jax.enable_x64``)."""
     prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order)
-    flight, fit, params0, residuals, loss = (
-        prob.flight,
-        prob.fit,
-        prob.params0,
-        prob.residuals,
-        prob.loss,
-    )
-    theta0, mask, weight, rows, noise_kernel = (
-        prob.theta0,
-        prob.mask,
-        prob.weight,
-        prob.rows,
-        prob.noise_kernel,
-    )
-    opt = optax.lbfgs()
-    value_and_grad = optax.value_and_grad_from_state(loss)
-
-    @jax.jit
-    def update(theta, state):
-        value, grad = value_and_grad(theta, state=state)
-        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
-        return optax.apply_updates(theta, updates), state, value, optax.tree.norm(grad)
-
-    t0 = time.perf_counter()
-    state = opt.init(theta0)
-    theta = theta0
-    initial_loss = float(loss(theta0))
-    best = (initial_loss, theta0)
-    history = [initial_loss]
-    param_history = [_as_py(theta0, fit)]
-    converged, message, iterations = False, "iteration limit reached", 0
-    while iterations < max_iter:
-        iterations += 1
-        new_theta, state, value, gnorm = update(theta, state)
-        value = float(value)
-        if not math.isfinite(value) or not all(
-            bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(new_theta)
-        ):
-            message = "diverged: the loss or parameters became non-finite; best iterate kept"
-            break
-        theta = new_theta
-        param_history.append(_as_py(theta, fit))
-        if value < best[0]:
-            best = (value, theta)
-        history.append(value)
-        if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
-            converged, message = True, "loss converged"
-            break
-        if float(gnorm) < 1e-12:
-            converged, message = True, "gradient vanished"
-            break
-    theta = best[1]
-    final_loss = float(loss(theta))
-    if final_loss > initial_loss:
-        converged, message = False, "diverged: no iterate improved on the initial guess"
-    wall = time.perf_counter() - t0
-
-    # Uncertainty: Gauss-Newton sandwich. The residual noise is the measurement noise
-    # passed through the derivative filter D (correlated over a window), so
-    # Cov = A^-1 B A^-1 with A = J^T J and B = sum_rows sigma_row^2 (D^T J)^T (D^T J).
-    flat0, unravel = jax.flatten_util.ravel_pytree(theta)
-    J = np.asarray(
-        jax.jacfwd(lambda f: residuals(unravel(f)))(flat0), dtype=np.float64
-    )  # (T, rows, p)
-    r = np.asarray(residuals(theta), dtype=np.float64)  # (T, rows)
-    w = np.asarray(weight, dtype=np.float64)
-    sum_d2 = float(np.sum(noise_kernel**2))
-    A = np.einsum("trp,trq->pq", J, J)
-    B = np.zeros_like(A)
-    for ch in range(len(rows)):
-        m = mask
-        # white measurement-noise variance of this row, in the row's own units
-        sigma2 = float(np.mean(r[m, ch] ** 2) / (np.mean(w[m, ch] ** 2) * sum_d2))
-        WJ = w[:, ch, None] * J[:, ch, :]  # D^T W^2 J~ = D^T W J
-        G = np.stack(
-            [np.convolve(WJ[:, j], noise_kernel, mode="same") for j in range(J.shape[2])], 1
-        )
-        B += sigma2 * G.T @ G
-    A_inv = np.linalg.pinv(A)
-    cov = A_inv @ B @ A_inv
-    order = sorted(fit)  # ravel_pytree flattens a dict in sorted-key order
-    labels = _labels(order)
-    rel_std_flat = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    # Directions the data do not pin down, from the eigenvectors of the information A:
-    # information many orders of magnitude below the best-determined direction (true even
-    # for noise-free data), or a large standard deviation along the direction.
-    info_ok = bool(np.all(np.isfinite(A))) and float(np.max(np.diag(A))) > 0
-    a_evals, a_evecs = np.linalg.eigh(A if info_ok else np.zeros_like(A))
-    notes, weak_dirs = [], []
-    for lam, vec in zip(a_evals, a_evecs.T, strict=True):
-        std = math.sqrt(max(float(vec @ cov @ vec), 0.0)) if info_ok else math.inf
-        weak = lam <= 1e-7 * a_evals.max()
-        if info_ok and (weak or std > 0.05):
-            weak_dirs.append(vec)
-            parts = [(labels[i], vec[i]) for i in np.argsort(-np.abs(vec)) if abs(vec[i]) > 0.2]
-            combo = " * ".join(f"{name}^{c:+.2f}" for name, c in parts)
-            how = (
-                f"carries {lam / a_evals.max():.1e} of the best direction's information"
-                if weak
-                else f"is only known to {100 * min(std, 1e3):.3g} % (1-sigma)"
-            )
-            notes.append(
-                f"not identifiable from this data: the combination {combo} {how};"
-                " other combinations are well fixed"
-            )
-    # Per parameter: no information of its own (or an absurd value) -> "no", kept at the
-    # initial guess; on a poorly determined direction -> "combination"; else "yes".
-    flat_best = np.asarray(flat0, dtype=np.float64)
-    flat_init = np.asarray(jax.flatten_util.ravel_pytree(theta0)[0], dtype=np.float64)
-    diag = np.diag(A) if info_ok else np.zeros(len(labels))
-    status = []
-    for i, label in enumerate(labels):
-        absurd = not math.isfinite(flat_best[i]) or abs(flat_best[i] - flat_init[i]) > math.log(
-            ABSURD_RATIO
-        )
-        if not info_ok or diag[i] <= 1e-10 * diag.max() or absurd:
-            status.append("no")
-            why = "moved absurdly far" if absurd and info_ok else "the data carry no information"
-            notes.append(f"not identifiable from this data: {label} ({why}); kept at the guess")
-        elif any(abs(v[i]) > 0.2 for v in weak_dirs):
-            status.append("combination")
-        else:
-            status.append("yes")
-    flat_final = np.where(np.array(status) == "no", flat_init, flat_best)
-    theta = unravel(jnp.asarray(flat_final))
-    rel_std_flat = [
-        float(v) if st == "yes" else None for v, st in zip(rel_std_flat, status, strict=True)
-    ]
+    opt = _optimize(prob, max_iter, tol)
+    A, cov, unravel = _covariance(prob, opt.theta)
+    order = sorted(prob.fit)  # ravel_pytree flattens a dict in sorted-key order
+    flat_best = np.asarray(jax.flatten_util.ravel_pytree(opt.theta)[0], dtype=np.float64)
+    flat_init = np.asarray(jax.flatten_util.ravel_pytree(prob.theta0)[0], dtype=np.float64)
+    status, notes, info_ok = _identifiability(A, cov, _labels(order), flat_best, flat_init)
+    theta = unravel(jnp.asarray(np.where(np.array(status) == "no", flat_init, flat_best)))
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    std = [float(v) if st == "yes" else None for v, st in zip(std, status, strict=True)]
+    converged, message = opt.converged, opt.message
     if not info_ok:
         converged, message = False, "no parameter is identifiable from this data"
-    elif final_loss > ABSURD_LOSS:
+    elif opt.final_loss > ABSURD_LOSS:
         converged = False
         message = (
-            f"the model does not explain the data: final loss {final_loss:.3g} "
+            f"the model does not explain the data: final loss {opt.final_loss:.3g} "
             f"(> {ABSURD_LOSS}: residuals as large as the measured motion)"
         )
     if warn:
         for note in notes:
             warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
-    # Regroup per-name values.
-    rel_std: dict[str, Any] = {}
-    ident: dict[str, Any] = {}
-    offset = 0
-    for name in order:
-        size = int(np.size(theta[name]))
-        vals = rel_std_flat[offset : offset + size]
-        sts = status[offset : offset + size]
-        rel_std[name] = vals if np.ndim(theta[name]) else vals[0]
-        ident[name] = sts if np.ndim(theta[name]) else sts[0]
-        offset += size
-    fitted = _as_py(theta, fit)
-    initial = _as_py(theta0, fit)
-    change = {
-        name: (np.asarray(fitted[name]) / np.asarray(initial[name]) - 1).tolist() for name in fit
-    }
+    fitted, initial = _as_py(theta, prob.fit), _as_py(prob.theta0, prob.fit)
     report = FitReport(
         fitted=fitted,
         initial=initial,
-        relative_change=change,
-        relative_std=rel_std,
-        identifiable=ident,
-        initial_loss=initial_loss,
-        final_loss=final_loss,
-        iterations=iterations,
+        relative_change={
+            k: (np.asarray(fitted[k]) / np.asarray(initial[k]) - 1).tolist() for k in prob.fit
+        },
+        relative_std=_per_name(std, order, theta),
+        identifiable=_per_name(status, order, theta),
+        initial_loss=opt.initial_loss,
+        final_loss=opt.final_loss,
+        iterations=opt.iterations,
         converged=converged,
         message=message,
-        wall_time_s=wall,
+        wall_time_s=opt.wall_s,
         samples_used=prob.n_used,
-        samples_dropped=int(flight.dropped),
+        samples_dropped=int(prob.flight.dropped),
         warnings=notes,
-        loss_history=history,
-        param_history=param_history,
+        loss_history=opt.history,
+        param_history=opt.param_history,
     )
-    fitted_params = dataclasses.replace(_unpack(theta, params0), motor_dynamics=False)
+    fitted_params = dataclasses.replace(_unpack(theta, prob.params0), motor_dynamics=False)
     return fitted_params, report

@@ -30,6 +30,7 @@ import numpy as np
 
 from quadjax.dynamics import QUAT, VEL
 from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M
+from quadjax.schema import Count, check
 
 __all__ = [
     "HOVER_SUCCESS",
@@ -175,8 +176,7 @@ def check_episodes(episodes) -> int:
     Raises:
         ValueError: not an integer in [1, :data:`MAX_EPISODES`] (the message says why).
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
-        raise ValueError(f"episodes: expected an integer >= 1, got {episodes!r}")
+    episodes = check("episodes", episodes, Count)
     if episodes > MAX_EPISODES:
         raise ValueError(
             f"episodes: at most {MAX_EPISODES:,} (evaluation results are kept per episode; "

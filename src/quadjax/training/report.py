@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from quadjax.envs.task import drawable_path
+from quadjax.schema import NonNegativeInt, check
 from quadjax.training.evaluation import (
     HOVER_SUCCESS,
     TRACK_SUCCESS_RMSE_M,
@@ -119,8 +120,7 @@ def evaluate_run(
     cfg = policy.meta["config"]
     episodes = check_episodes(cfg["eval"]["episodes"] if episodes is None else episodes)
     seed = cfg["eval"]["seed"] if seed is None else seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    check("seed", seed, NonNegativeInt)
     if json_path is None:
         json_path = Path(policy.meta["path"]).parent.parent / "eval" / "report.json"
     json_path = Path(json_path)
