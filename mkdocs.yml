@@ -7,6 +7,7 @@ strict: true
 nav:
   - Home: index.md
   - Installing: installing.md
+  - Configuration: configuration.md
   - Model and conventions: model.md
   - Environments: environments.md
   - Training: training.md

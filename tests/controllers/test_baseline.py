@@ -32,9 +32,9 @@ def test_geometric_controller_is_differentiable(x64):
 
 
 def _discrete(params, dt=0.01):
-    from quadjax.controllers.baseline import _tangent_linearization
+    from quadjax.controllers.baseline import tangent_linearization
 
-    A, B, _ = _tangent_linearization(params)
+    A, B, _ = tangent_linearization(params)
     n = B.shape[1]
     M = jnp.zeros((12 + n, 12 + n), A.dtype).at[:12, :12].set(A).at[:12, 12:].set(B)
     Md = jax.scipy.linalg.expm(M * dt)

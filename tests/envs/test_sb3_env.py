@@ -31,12 +31,13 @@ def test_same_step_autoreset_with_terminal_observation():
         assert np.abs(term_obs[:3]).max() > 0.6  # ended out of bounds
         assert infos[i]["TimeLimit.truncated"] is False
         assert np.abs(obs[i, :3]).max() <= 0.2 + 1e-6  # new episode already
-        assert infos[i]["episode"]["l"] >= 1
     assert all(infos[i] == {} for i in np.flatnonzero(~dones))
 
 
 def test_time_limit_is_flagged_for_bootstrapping():
-    venv = QuadjaxVecEnv("hover", num_envs=3, p_at_target=1.0, episode_seconds=0.03)
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    venv = VecMonitor(QuadjaxVecEnv("hover", num_envs=3, p_at_target=1.0, episode_seconds=0.03))
     venv.reset()
     for _ in range(3):
         obs, rew, dones, infos = venv.step(np.zeros((3, 4), np.float32))

@@ -27,6 +27,7 @@ __all__ = [
     "geometric_wrench",
     "lqr_control",
     "lqr_hover",
+    "tangent_linearization",
     "solve_dare",
 ]
 
@@ -135,8 +136,12 @@ def error_state(x, pos_ref=(0.0, 0.0, 0.0)):
     return jnp.concatenate([dp, theta, x[..., VEL], x[..., RATE]], axis=-1)
 
 
-def _tangent_linearization(params: QuadParams):
-    """Continuous-time (A, B) of the 12-dimensional error state about hover."""
+def tangent_linearization(params: QuadParams):
+    """Continuous-time ``(A, B, u_hover)`` of the 12-dimensional tangent error state about hover.
+
+    The error state is (position, attitude as a rotation vector, velocity, body rates);
+    LQR designs its gains on it.
+    """
     from quadjax.dynamics import dynamics, hover_omega, hover_state
 
     x0 = hover_state(params.replace(motor_dynamics=False) if params.motor_dynamics else params)
@@ -199,7 +204,7 @@ def lqr_hover(params: QuadParams, Q=None, R=None, dt: float = 0.01) -> LQRGains:
     """
     if params.batch_shape:
         raise ValueError("params: lqr_hover takes one vehicle; vmap it for a batch")
-    A, B, u0 = _tangent_linearization(params)
+    A, B, u0 = tangent_linearization(params)
     n = B.shape[1]
     dtype = A.dtype
     if Q is None:

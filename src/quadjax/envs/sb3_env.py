@@ -11,14 +11,13 @@ and one back (observations, rewards, flags, terminal observations). Auto-reset h
 the same step, as SB3 expects: where an episode ended, ``obs`` is already the new episode's
 first observation, ``infos[i]["terminal_observation"]`` is the ended episode's last one,
 and ``infos[i]["TimeLimit.truncated"]`` says whether it ended on the time limit (so PPO
-bootstraps from the value of the terminal observation). ``infos[i]["episode"]`` carries
-``r`` (return), ``l`` (length) and ``t`` (wall time) for SB3's logger, as its Monitor does.
+bootstraps from the value of the terminal observation). Wrap it in SB3's ``VecMonitor``
+for the episode statistics (``infos[i]["episode"]``), as the trainer does.
 For the single-env checker use ``quadjax.envs.gym_env.QuadjaxGymEnv``.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import jax
@@ -47,9 +46,6 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
         self._key = jax.random.PRNGKey(seed)
         self._state = None
         self._actions = None
-        self._ep_return = np.zeros(num_envs)
-        self._ep_length = np.zeros(num_envs, dtype=np.int64)
-        self._t0 = time.time()
 
     def seed(self, seed: int | None = None):
         """Seed the batch; takes effect at the next :meth:`reset` (as in SB3)."""
@@ -62,8 +58,6 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
             self._key = jax.random.PRNGKey(int(self._seeds[0]) % (2**32))
             self._seeds = [None] * self.num_envs
         self._key, obs, self._state = self._reset_all(self._key)
-        self._ep_return[:] = 0.0
-        self._ep_length[:] = 0
         return np.array(obs, np.float32)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -80,21 +74,12 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
         )
         rew = np.array(rew, np.float32)
         dones = term | trunc
-        self._ep_return += rew
-        self._ep_length += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
             infos[i] = {
                 "terminal_observation": np.asarray(final_obs[i], np.float32),
                 "TimeLimit.truncated": bool(trunc[i] and not term[i]),
-                "episode": {
-                    "r": float(self._ep_return[i]),
-                    "l": int(self._ep_length[i]),
-                    "t": round(time.time() - self._t0, 6),
-                },
             }
-        self._ep_return[dones] = 0.0
-        self._ep_length[dones] = 0
         return np.array(obs, np.float32), rew, dones, infos
 
     def close(self) -> None:

@@ -29,8 +29,7 @@ def _refuse_overwrite(path: Path, force: bool) -> None:
         raise SystemExit(f"error: {path} exists; pass --force to replace it")
 
 
-def main(argv=None) -> int:
-    """Entry point of ``python -m quadjax.sysid``."""
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m quadjax.sysid", description=__doc__.split("\n")[0]
     )
@@ -52,49 +51,49 @@ def main(argv=None) -> int:
     s.add_argument("--noise", action="store_true", help="add the default measurement noise")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--force", action="store_true")
-    args = ap.parse_args(argv)
+    return ap
 
-    try:
-        if args.command == "simulate":
-            _refuse_overwrite(args.out, args.force)
-            params = load_params(args.params)
-            t, xs, us = simulate_excited_flight(
-                params, args.duration, args.rate, args.amplitude, seed=args.seed
-            )
-            if args.noise:
-                xs = add_measurement_noise(xs, seed=args.seed)
-            save_flight(args.out, t, xs, us)
-            print(f"wrote {len(t)} samples to {args.out}")
-            return 0
-        from quadjax.training.report import writable_folder
 
-        for path in (args.out, args.report):
-            if path is not None:
-                _refuse_overwrite(path, args.force)
-                writable_folder(Path(path).parent)  # before the fit, not after it
-        flight = load_flight(args.data)
-        params0 = load_params(args.params)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below instead
-            params, report = fit(
-                flight, None, None, params0, fit=tuple(args.fit), max_iter=args.max_iter
-            )
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    summary = {
-        "fitted": report.fitted,
-        "identifiable": report.identifiable,
-        "relative_std": report.relative_std,
-        "converged": report.converged,
-        "message": report.message,
-        "iterations": report.iterations,
-        "final_loss": report.final_loss,
-        "samples_used": report.samples_used,
-        "samples_dropped": report.samples_dropped,
-        "warnings": report.warnings,
-    }
-    print(json.dumps(summary, indent=2))
+def _simulate(args) -> int:
+    _refuse_overwrite(args.out, args.force)
+    params = load_params(args.params)
+    t, xs, us = simulate_excited_flight(
+        params, args.duration, args.rate, args.amplitude, seed=args.seed
+    )
+    if args.noise:
+        xs = add_measurement_noise(xs, seed=args.seed)
+    save_flight(args.out, t, xs, us)
+    print(f"wrote {len(t)} samples to {args.out}")
+    return 0
+
+
+def _run_fit(args):
+    """Check the outputs can be written (before the fit, not after it), then fit."""
+    from quadjax.training.report import writable_folder
+
+    for path in (args.out, args.report):
+        if path is not None:
+            _refuse_overwrite(path, args.force)
+            writable_folder(Path(path).parent)
+    flight = load_flight(args.data)
+    params0 = load_params(args.params)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below instead
+        return fit(flight, None, None, params0, fit=tuple(args.fit), max_iter=args.max_iter)
+
+
+_SUMMARY = (
+    "fitted", "identifiable", "relative_std", "converged", "message", "iterations",
+    "final_loss", "samples_used", "samples_dropped", "warnings",
+)  # fmt: skip
+"""The report entries printed after a fit."""
+
+
+def _write_fit(args, params, report) -> int:
+    """Print the summary; write the preset (and report) if the fit is usable."""
+    from quadjax.training.report import write_json
+
+    print(json.dumps({k: getattr(report, k) for k in _SUMMARY}, indent=2))
     if not report.usable:
         print(f"error: nothing written: {report.message}", file=sys.stderr)
         return 2
@@ -104,8 +103,6 @@ def main(argv=None) -> int:
         f"fitted by quadjax.sysid from {args.data} (initial guess {args.params};"
         f" fitted {', '.join(args.fit)}; final loss {report.final_loss:.3g})"
     )
-    from quadjax.training.report import write_json
-
     if args.report is not None:
         write_json(args.report, report.to_dict())
     save_params(params, args.out, source=source)
@@ -116,6 +113,19 @@ def main(argv=None) -> int:
     if kept:
         print(f"note: not identifiable from this data, kept at the initial guess: {kept}")
     return 0 if report.converged and not kept else 1
+
+
+def main(argv=None) -> int:
+    """Entry point of ``python -m quadjax.sysid``."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _simulate(args)
+        params, report = _run_fit(args)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return _write_fit(args, params, report)
 
 
 if __name__ == "__main__":

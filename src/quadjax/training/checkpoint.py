@@ -18,6 +18,11 @@ mid-write leaves no checkpoint rather than a broken one. Every file holds data o
 (msgpack, npz read with ``allow_pickle=False``, JSON): nothing in a run folder is
 executed or unpickled, and a checkpoint with pickled files from older versions
 (``*.pkl``, ``sb3_model.zip``) is refused.
+
+Why not orbax or Brax's checkpointing: both save a Brax run's pytree only (no SB3 state,
+no manifest), Brax's ``ppo.train`` checkpoints through orbax into folders named by step
+without the config and sizes a policy needs to load; one small format for both trainers
+with a sha256 manifest is what ``load_policy`` and resuming need. SB3's ``VecNormalize.save`` / ``PPO.save`` pickle.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ Definitions (all over the episode's own time, metrics stop at a termination):
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -100,47 +101,7 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         and ``ref_pos`` (keep, T+1, 3).
     """
     check_episodes(episodes)
-    T = env.episode_steps
-    dt = env.config.control_dt
-    skip = min(int(round(1.0 / dt)), T - 1)
-    task = env.task
-
-    def one(key):
-        k_reset, k_run = _episode_keys(key)
-        obs, s = env.reset(k_reset)
-
-        def body(carry, k):
-            obs, s, alive = carry
-            a = act(obs, s)
-            out = env.step(k, s, a)
-            obs2, s2, m = out.obs, out.state, out.metrics
-            flew = alive
-            alive = alive & ~out.terminated
-            speed = jnp.linalg.norm(s2.x[VEL])
-            effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2)
-            out = (m["pos_error"], speed, effort, flew, s2.x, env.reference(s2, s2.t)[0])
-            return (obs2, s2, alive), out
-
-        keys = jax.random.split(k_run, T)
-        carry0 = (obs, s, jnp.array(True))
-        (_, _, alive), (err, speed, effort, flew, xs, refs) = jax.lax.scan(body, carry0, keys)
-        crashed = ~alive
-        rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
-        success = task.success(alive, err, speed, rmse, env.config)
-        n_flown = jnp.sum(flew)
-        out = {
-            "crashed": crashed,
-            "success": success,
-            "final_pos_error": err[-1],
-            "rmse": rmse,
-            "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
-            "steps": n_flown,
-        }
-        x0 = s.x
-        traj = jnp.concatenate([x0[None], xs])
-        ref_pos = jnp.concatenate([env.reference(s, 0)[0][None], refs])
-        return out, traj, ref_pos
-
+    one = functools.partial(_episode, env, act)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
     chunk = min(episodes, CHUNK_EPISODES)
 
@@ -162,6 +123,44 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         result["traj"] = np.asarray(parts[0][1])
         result["ref_pos"] = np.asarray(parts[0][2])
     return result
+
+
+def _episode(env, act, key):
+    """One evaluation episode: ``(summary, trajectory (T+1, nx), reference (T+1, 3))``."""
+    T = env.episode_steps
+    skip = min(int(round(1.0 / env.config.control_dt)), T - 1)
+    k_reset, k_run = _episode_keys(key)
+    obs, s = env.reset(k_reset)
+
+    def body(carry, k):
+        obs, s, alive = carry
+        a = act(obs, s)
+        out = env.step(k, s, a)
+        s2 = out.state
+        flew = alive
+        alive = alive & ~out.terminated
+        speed = jnp.linalg.norm(s2.x[VEL])
+        effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2)
+        rec = (out.metrics["pos_error"], speed, effort, flew, s2.x, env.reference(s2, s2.t)[0])
+        return (out.obs, s2, alive), rec
+
+    keys = jax.random.split(k_run, T)
+    (_, _, alive), (err, speed, effort, flew, xs, refs) = jax.lax.scan(
+        body, (obs, s, jnp.array(True)), keys
+    )
+    rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
+    n_flown = jnp.sum(flew)
+    summary = {
+        "crashed": ~alive,
+        "success": env.task.success(alive, err, speed, rmse, env.config),
+        "final_pos_error": err[-1],
+        "rmse": rmse,
+        "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
+        "steps": n_flown,
+    }
+    traj = jnp.concatenate([s.x[None], xs])
+    ref_pos = jnp.concatenate([env.reference(s, 0)[0][None], refs])
+    return summary, traj, ref_pos
 
 
 CHUNK_EPISODES = 2048

@@ -125,18 +125,7 @@ def evaluate_run(
         json_path = Path(policy.meta["path"]).parent.parent / "eval" / "report.json"
     json_path = Path(json_path)
     stem = json_path.with_suffix("")
-    outputs = [json_path]
-    if plots:
-        outputs += [Path(f"{stem}_flights.png"), Path(f"{stem}_paths.png")]
-    if gif:
-        outputs.append(Path(f"{stem}.gif"))
-    folders = [str(p) for p in outputs if p.is_dir()]
-    if folders:
-        raise ValueError(f"report paths are folders, not files: {folders}")
-    existing = [str(p) for p in outputs if p.exists()]
-    if existing and not force:
-        raise FileExistsError(f"report files exist: {existing}; pass --force to replace them")
-    writable_folder(json_path.parent)
+    _check_outputs(json_path, plots, gif, force)
 
     overrides = {}
     if perturb:
@@ -173,6 +162,23 @@ def evaluate_run(
     write_json(json_path, report)
     report["json"] = str(json_path)
     return report
+
+
+def _check_outputs(json_path: Path, plots: bool, gif: bool, force: bool) -> None:
+    """Refuse folders and (without ``force``) existing files, before anything is flown."""
+    stem = json_path.with_suffix("")
+    outputs = [json_path]
+    if plots:
+        outputs += [Path(f"{stem}_flights.png"), Path(f"{stem}_paths.png")]
+    if gif:
+        outputs.append(Path(f"{stem}.gif"))
+    folders = [str(p) for p in outputs if p.is_dir()]
+    if folders:
+        raise ValueError(f"report paths are folders, not files: {folders}")
+    existing = [str(p) for p in outputs if p.exists()]
+    if existing and not force:
+        raise FileExistsError(f"report files exist: {existing}; pass --force to replace them")
+    writable_folder(json_path.parent)
 
 
 def plot_flights(learned: dict, classic: dict, env, stem) -> None:

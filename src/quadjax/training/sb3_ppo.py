@@ -130,7 +130,7 @@ def build_model(cfg, ckpt=None):
     quadjax vector env.
     """
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
 
@@ -144,10 +144,10 @@ def build_model(cfg, ckpt=None):
         motor_dynamics=cfg.env.motor_dynamics,
         **cfg.env.options,
     )
-    venv = raw
+    venv = VecMonitor(raw)  # episode returns and lengths for the progress log
     if _wrapped(cfg):  # running mean / variance of observations, as Brax's PPO does
         venv = VecNormalize(
-            raw,
+            venv,
             norm_obs=ppo.normalize_observations,
             norm_reward=ppo.normalize_rewards,
             clip_obs=10.0,
