@@ -22,7 +22,8 @@ executed or unpickled, and a checkpoint with pickled files from older versions
 Why not orbax or Brax's checkpointing: both save a Brax run's pytree only (no SB3 state,
 no manifest), Brax's ``ppo.train`` checkpoints through orbax into folders named by step
 without the config and sizes a policy needs to load; one small format for both trainers
-with a sha256 manifest is what ``load_policy`` and resuming need. SB3's ``VecNormalize.save`` / ``PPO.save`` pickle.
+with a sha256 manifest is what ``load_policy`` and resuming need. SB3's
+``VecNormalize.save`` and ``PPO.save`` pickle.
 """
 
 from __future__ import annotations
