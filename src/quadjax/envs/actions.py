@@ -31,8 +31,8 @@ def action_to_omega(action, params: QuadParams, thrust_range: float = 1.0, u_hov
     """
     a = sanitize_action(action, params.mass.dtype)
     u_hover = hover_omega(params) if u_hover is None else u_hover
-    w = u_hover * jnp.sqrt(1.0 + thrust_range * a)
-    return jnp.clip(w, params.omega_min[..., None], params.omega_max[..., None])
+    omega = u_hover * jnp.sqrt(1.0 + thrust_range * a)
+    return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 
 def omega_to_action(omega, params: QuadParams, thrust_range: float = 1.0, u_hover=None):

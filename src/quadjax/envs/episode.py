@@ -95,9 +95,9 @@ def estimate_hover_scale(state: EnvState, config) -> jax.Array:
     less than a third of the nominal hover thrust (rotors near idle) are skipped.
     """
     p = state.params
-    w = state.last_omega
-    f_z = specific_force(state.x, w, p)[2]
-    predicted = p.gravity * jnp.mean((w / state.u_hover) ** 2)
+    omega = state.last_omega
+    f_z = specific_force(state.x, omega, p)[2]
+    predicted = p.gravity * jnp.mean((omega / state.u_hover) ** 2)
     valid = (predicted > p.gravity / 3.0) & (f_z > 0.0)
     # A non-finite state fails `valid` (NaN > 0 is false): the estimate is kept as it was.
     target = jnp.clip(predicted / jnp.where(valid, f_z, 1.0), *_HOVER_SCALE_LIMITS)

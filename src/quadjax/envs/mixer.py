@@ -74,8 +74,8 @@ def thrust_torque_to_omega(action, params: QuadParams, thrust_range: float = 1.0
     safe = jnp.where(yaw == 0, 1.0, yaw)
     k = jnp.where(yaw == 0, jnp.inf, room / safe)
     d = base + jnp.clip(jnp.min(k), 0.0, 1.0) * yaw
-    w = u_hover * jnp.sqrt(jnp.maximum(1.0 + thrust_range * d, 0.0))
-    return jnp.clip(w, params.omega_min[..., None], params.omega_max[..., None])
+    omega = u_hover * jnp.sqrt(jnp.maximum(1.0 + thrust_range * d, 0.0))
+    return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 
 def omega_to_thrust_torque(omega, params: QuadParams, thrust_range: float = 1.0, u_hover=None):

@@ -40,33 +40,33 @@ def option_active(value) -> bool:
     return not isinstance(value, int | float) or value != 0
 
 
-def finish_step(new: EnvState, a, finite, terminated, pos_err, vel_error, obs, config):
+def finish_step(new: EnvState, a, finite, terminated, position_error, vel_error, obs, config):
     """Truncation, reward and NaN-safe outputs shared by the tasks.
 
-    ``pos_err`` is the world position error (3,), m; ``vel_error`` the speed or velocity
-    error norm, m/s.
+    ``position_error`` is the world position error vector (3,), m, ``distance`` its
+    norm; ``vel_error`` the speed or velocity error norm, m/s.
 
     Returns a :class:`~quadjax.envs.task.StepResult` (``final_obs`` is ``obs``); on a
     non-finite state the observation is zeros and the reward ``-crash_penalty``.
     """
     terminated = terminated | ~finite
     truncated = (~terminated) & (new.t >= config.episode_steps)
-    pos_error = jnp.linalg.norm(pos_err)
+    distance = jnp.linalg.norm(position_error)
     cost = (
-        config.w_pos * pos_error
+        config.w_pos * distance
         + config.w_vel * vel_error
         + config.w_rate * jnp.linalg.norm(new.x[10:13])
         + config.w_action * jnp.sum(a * a)
     )
     if option_active(config.w_pos_z):
-        cost = cost + config.w_pos_z * jnp.abs(pos_err[2])
+        cost = cost + config.w_pos_z * jnp.abs(position_error[2])
     if option_active(config.w_tilt):  # 1 - R_zz of a unit quaternion (w, x, y, z)
         cost = cost + config.w_tilt * 2.0 * (new.x[4] ** 2 + new.x[5] ** 2)
     bonus = config.alive_bonus
     if option_active(config.w_pos_fine):
-        bonus = bonus + config.w_pos_fine * jnp.exp(-pos_error / config.pos_fine_scale)
+        bonus = bonus + config.w_pos_fine * jnp.exp(-distance / config.pos_fine_scale)
     reward = jnp.where(terminated, -config.crash_penalty, bonus - cost)
     reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
     obs = jnp.where(finite, obs, 0.0)
-    metrics = {"pos_error": jnp.where(finite, pos_error, config.max_pos_error)}
+    metrics = {"pos_error": jnp.where(finite, distance, config.max_pos_error)}
     return StepResult(obs, new, reward, terminated, truncated, obs, metrics)
