@@ -1,3 +1,4 @@
+import copy
 import subprocess
 import sys
 
@@ -17,7 +18,7 @@ def x64():
         yield
 
 
-def make_params(frame="+", **kw):
+def _make_params(frame="+", **kw):
     base = dict(
         mass=0.5,
         inertia=(2e-3, 3e-3, 4e-3),
@@ -32,7 +33,7 @@ def make_params(frame="+", **kw):
     return qj.QuadParams.create(**base)
 
 
-def run_on_two_host_devices(code: str, marker: str) -> None:
+def _run_on_two_host_devices(code: str, marker: str) -> None:
     """Run ``code`` in a fresh Python with 2 forced host devices; it must print ``marker``."""
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
     res = subprocess.run(
@@ -41,7 +42,7 @@ def run_on_two_host_devices(code: str, marker: str) -> None:
     assert marker in res.stdout, res.stderr[-3000:]
 
 
-def random_states(key, params, n, max_tilt_deg=60.0):
+def _random_states(key, params, n, max_tilt_deg=60.0):
     """Scattered initial states around the origin: offsets, tilts, velocities, rates."""
     max_tilt = np.deg2rad(max_tilt_deg)
     k1, k2, k3, k4, k5 = jax.random.split(key, 5)
@@ -54,7 +55,7 @@ def random_states(key, params, n, max_tilt_deg=60.0):
     return jnp.concatenate([pos, quat, vel, rate], axis=-1)
 
 
-def fly(x0, params, seconds, control_dt=0.01, substeps=4):
+def _fly(x0, params, seconds, control_dt=0.01, substeps=4):
     """Closed-loop geometric-controller flight to the origin: states (T, n, 13)."""
     dt = control_dt / substeps
 
@@ -97,3 +98,64 @@ def _xla_compilation_cache(tmp_path_factory):
     jax.config.update("jax_compilation_cache_dir", old[0])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
     compilation_cache.reset_cache()
+
+
+_TINY_ENV = {"episode_seconds": 0.2, "w_pos_fine": 1.0}
+
+
+def _tiny_config(trainer="brax", task="hover", **ppo):
+    """A training config that trains in seconds, not minutes (a plain mapping)."""
+    if trainer == "brax":
+        p = dict(
+            num_timesteps=400,
+            num_envs=8,
+            batch_size=8,
+            num_minibatches=2,
+            unroll_length=5,
+            num_evals=3,
+            num_eval_envs=8,
+        )
+    else:
+        p = dict(num_timesteps=256, num_envs=8, n_steps=16, batch_size=64, n_epochs=1)
+    p.update(ppo)
+    return copy.deepcopy(
+        {
+            "trainer": trainer,
+            "task": task,
+            "seed": 0,
+            "env": {"params": "crazyflie_x", "options": dict(_TINY_ENV)},
+            "network": {"policy_hidden": [8], "value_hidden": [8]},
+            "ppo": p,
+            "eval": {"episodes": 8, "seed": 1},
+        }
+    )
+
+
+@pytest.fixture(scope="session")
+def make_params():
+    """``make_params(frame="+", **overrides)``: a small test vehicle (QuadParams)."""
+    return _make_params
+
+
+@pytest.fixture(scope="session")
+def random_states():
+    """``random_states(key, params, n)``: scattered initial states (n, 13)."""
+    return _random_states
+
+
+@pytest.fixture(scope="session")
+def fly():
+    """``fly(x0, params, seconds)``: closed-loop geometric-controller flight (T, n, 13)."""
+    return _fly
+
+
+@pytest.fixture(scope="session")
+def run_on_two_host_devices():
+    """``run(code, marker)``: run code in a fresh Python with 2 host devices."""
+    return _run_on_two_host_devices
+
+
+@pytest.fixture(scope="session")
+def tiny_config():
+    """``tiny_config(trainer="brax", task="hover", **ppo)``: a seconds-long training config."""
+    return _tiny_config

@@ -1,7 +1,6 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import make_params
 
 import quadjax as qj
 from quadjax.rotations import quat_from_euler, quat_to_rotmat
@@ -28,7 +27,7 @@ def test_hover_equilibrium_float32():
     assert np.max(np.abs(xdot[7:10])) < 1e-4 and np.max(np.abs(xdot[10:13])) < 1e-3
 
 
-def test_free_fall_any_attitude(x64):
+def test_free_fall_any_attitude(x64, make_params):
     p = make_params()
     for rpy in [(0, 0, 0), (0.5, -0.3, 1.0), (np.pi, 0, 0)]:
         q = quat_from_euler(*rpy)
@@ -38,7 +37,7 @@ def test_free_fall_any_attitude(x64):
         np.testing.assert_allclose(xdot[10:13], 0.0, atol=1e-12)
 
 
-def test_free_fall_trajectory_is_exact_parabola(x64):
+def test_free_fall_trajectory_is_exact_parabola(x64, make_params):
     p = make_params()
     traj = qj.rollout(rest_state(), jnp.zeros((100, 4)), p, 0.01)
     t = 1.0
@@ -52,7 +51,7 @@ def _single_rotor(p, i, speed=800.0):
     return xdot, p.k_thrust * speed**2
 
 
-def test_thrust_and_moment_signs_plus_frame(x64):
+def test_thrust_and_moment_signs_plus_frame(x64, make_params):
     p = make_params("+", rotor_inertia=0.0)
     d, (Ixx, Iyy, _) = p.arm_length, p.inertia
     for i in range(4):
@@ -64,7 +63,7 @@ def test_thrust_and_moment_signs_plus_frame(x64):
         np.testing.assert_allclose(xdot[11] * Iyy, d * (Fs[2] - Fs[0]), atol=1e-15)
 
 
-def test_thrust_and_moment_signs_x_frame(x64):
+def test_thrust_and_moment_signs_x_frame(x64, make_params):
     p = make_params("x", rotor_inertia=0.0)
     d, (Ixx, Iyy, _) = p.arm_length, p.inertia
     for i in range(4):
@@ -78,7 +77,7 @@ def test_thrust_and_moment_signs_x_frame(x64):
         )
 
 
-def test_rotor_on_positive_y_rolls_positive(x64):
+def test_rotor_on_positive_y_rolls_positive(x64, make_params):
     # Physical sanity independent of the formulas: lift on the +y arm rolls about +x.
     p = make_params("+", rotor_inertia=0.0)
     xdot, _ = _single_rotor(p, 1)
@@ -86,7 +85,7 @@ def test_rotor_on_positive_y_rolls_positive(x64):
 
 
 @pytest.mark.parametrize("spin", [1.0, -1.0])
-def test_yaw_reaction_opposes_rotor_spin(x64, spin):
+def test_yaw_reaction_opposes_rotor_spin(x64, spin, make_params):
     p = make_params({"angles_deg": [0, 120, 240], "spins": [spin, 1.0, -1.0]}, rotor_inertia=0.0)
     xdot, _ = _single_rotor(p, 0, 700.0)
     expected = -spin * p.k_drag * 700.0**2 / p.inertia[2]
@@ -94,7 +93,7 @@ def test_yaw_reaction_opposes_rotor_spin(x64, spin):
     assert np.sign(xdot[12]) == -spin
 
 
-def test_allocation_matrix_plus_matches_source_1_30(x64):
+def test_allocation_matrix_plus_matches_source_1_30(x64, make_params):
     p = make_params("+")
     kT, kd, d = p.k_thrust, p.k_drag, p.arm_length
     expected = np.array(
@@ -108,7 +107,7 @@ def test_allocation_matrix_plus_matches_source_1_30(x64):
     np.testing.assert_allclose(qj.allocation_matrix(p), expected, atol=1e-18)
 
 
-def test_wrench_to_omega_inverts_the_mixer(x64):
+def test_wrench_to_omega_inverts_the_mixer(x64, make_params):
     p = make_params("x")
     wrench = jnp.array([6.0, 0.05, -0.03, 0.01])
     w = qj.wrench_to_omega(wrench, p)
@@ -120,7 +119,7 @@ def test_wrench_to_omega_inverts_the_mixer(x64):
     np.testing.assert_allclose(w, p.omega_min)
 
 
-def test_commands_saturate_at_motor_limits(x64):
+def test_commands_saturate_at_motor_limits(x64, make_params):
     p = make_params()
     x = rest_state()
     np.testing.assert_allclose(
@@ -131,7 +130,7 @@ def test_commands_saturate_at_motor_limits(x64):
     )
 
 
-def test_coriolis_and_euler_terms(x64):
+def test_coriolis_and_euler_terms(x64, make_params):
     p = make_params(rotor_inertia=0.0)
     xdot = qj.dynamics(rest_state(v=(1.0, 0, 0), w=(0, 0, 2.0)), jnp.zeros(4), p)
     # dv = -w x v + g_body: w x v = (0, 2, 0)
@@ -142,7 +141,7 @@ def test_coriolis_and_euler_terms(x64):
     np.testing.assert_allclose(xdot[10:13], -jnp.cross(w, J * w) / J, atol=1e-12)
 
 
-def test_gyroscopic_term_matches_source_1_45(x64):
+def test_gyroscopic_term_matches_source_1_45(x64, make_params):
     p = make_params("+", k_thrust=1e-12, k_drag=0.0)  # negligible thrust torques
     om = jnp.array([900.0, 700.0, 800.0, 600.0])
     w = jnp.array([0.4, -0.7, 0.0])
@@ -159,13 +158,13 @@ def test_gyroscopic_term_matches_source_1_45(x64):
     )
 
 
-def test_linear_body_drag(x64):
+def test_linear_body_drag(x64, make_params):
     p = make_params(body_drag=(0.1, 0.2, 0.3))
     xdot = qj.dynamics(rest_state(v=(1.0, -1.0, 2.0)), qj.hover_omega(p), p)
     np.testing.assert_allclose(xdot[7:10], -np.array([0.1, -0.2, 0.6]) / p.mass, atol=1e-9)
 
 
-def test_kinematics_world_velocity(x64):
+def test_kinematics_world_velocity(x64, make_params):
     q = quat_from_euler(0.2, -0.1, 0.7)
     x = rest_state(q=q, v=(1.0, 2.0, 3.0))
     xdot = qj.dynamics(x, jnp.zeros(4), make_params())
@@ -173,7 +172,7 @@ def test_kinematics_world_velocity(x64):
     np.testing.assert_allclose(xdot[0:3], quat_to_rotmat(q) @ jnp.array([1.0, 2, 3]), atol=1e-12)
 
 
-def test_motor_dynamics_first_order_lag(x64):
+def test_motor_dynamics_first_order_lag(x64, make_params):
     p = make_params(motor_dynamics=True, motor_tau=0.05)
     x = jnp.concatenate([rest_state(), jnp.full(4, 300.0)])
     xdot = qj.dynamics(x, jnp.full(4, 800.0), p)
@@ -185,7 +184,7 @@ def test_motor_dynamics_first_order_lag(x64):
     np.testing.assert_allclose(traj[-1, 13:], 800 - 500 * np.exp(-t / 0.05), rtol=1e-8)
 
 
-def test_motor_spin_up_reaction_conserves_yaw_momentum(x64):
+def test_motor_spin_up_reaction_conserves_yaw_momentum(x64, make_params):
     """With no aerodynamic torque, spinning one rotor up turns the body the other way."""
     p = make_params("+", motor_dynamics=True, k_drag=0.0, k_thrust=1e-12, rotor_inertia=1e-4)
     x = jnp.concatenate([rest_state(), jnp.zeros(4)])
@@ -195,14 +194,14 @@ def test_motor_spin_up_reaction_conserves_yaw_momentum(x64):
     assert traj[-1, 12] < -1.0  # body yaw rate opposite to the +z spinning rotor
 
 
-def test_hover_state_with_motor_dynamics(x64):
+def test_hover_state_with_motor_dynamics(x64, make_params):
     p = make_params(motor_dynamics=True)
     x = qj.hover_state(p, position=(1.0, 2.0, 3.0))
     assert x.shape == (17,)
     np.testing.assert_allclose(qj.dynamics(x, qj.hover_omega(p), p), 0.0, atol=1e-9)
 
 
-def test_shape_errors_are_clear():
+def test_shape_errors_are_clear(make_params):
     p = make_params()
     with pytest.raises(ValueError, match=r"x: expected shape \(\.\.\., 13\)"):
         qj.dynamics(jnp.zeros(12), jnp.zeros(4), p)
@@ -216,7 +215,7 @@ def test_shape_errors_are_clear():
         qj.dynamics(jnp.zeros(13), jnp.zeros(4), {"mass": 1.0})
 
 
-def test_broadcasting_over_batches_of_states_and_params(x64):
+def test_broadcasting_over_batches_of_states_and_params(x64, make_params):
     ps = qj.stack_params([make_params(mass=m) for m in (0.4, 0.5, 0.6)])
     x = jnp.tile(rest_state(), (3, 1))
     u = jnp.full((3, 4), 500.0)
@@ -230,7 +229,7 @@ def test_broadcasting_over_batches_of_states_and_params(x64):
 
 
 @pytest.mark.parametrize("motor_dynamics", [False, True])
-def test_specific_force_is_the_non_gravitational_acceleration(x64, motor_dynamics):
+def test_specific_force_is_the_non_gravitational_acceleration(x64, motor_dynamics, make_params):
     """Accelerometer: dv/dt + w x v - R^T g, for a tumbling, dragged, off-hover state."""
     p = make_params(body_drag=(0.1, 0.2, 0.3), motor_dynamics=motor_dynamics)
     q = quat_from_euler(0.4, -0.7, 1.1)

@@ -5,13 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
-from conftest import make_params
 
 import quadjax as qj
 from quadjax.resources import read_config_text
 
 
-def test_create_float32_default_and_leaves():
+def test_create_float32_default_and_leaves(make_params):
     p = make_params()
     assert p.mass.dtype == jnp.float32
     assert p.num_rotors == 4 and p.state_dim == 13
@@ -19,11 +18,11 @@ def test_create_float32_default_and_leaves():
     assert len(leaves) == 13  # every numeric field is a leaf; motor_dynamics is static
 
 
-def test_create_float64_under_x64(x64):
+def test_create_float64_under_x64(x64, make_params):
     assert make_params().mass.dtype == jnp.float64
 
 
-def test_frames_plus_and_x_follow_the_source():
+def test_frames_plus_and_x_follow_the_source(make_params):
     p = make_params("+")
     np.testing.assert_allclose(np.rad2deg(p.rotor_angles), [0, 90, 180, 270], atol=1e-5)
     np.testing.assert_array_equal(p.rotor_spins, [1, -1, 1, -1])
@@ -31,7 +30,7 @@ def test_frames_plus_and_x_follow_the_source():
     np.testing.assert_allclose(np.rad2deg(p.rotor_angles), [-45, 45, 135, -135], atol=1e-5)
 
 
-def test_explicit_layout_hexacopter():
+def test_explicit_layout_hexacopter(make_params):
     p = make_params({"angles_deg": [0, 60, 120, 180, 240, 300], "spins": [1, -1] * 3})
     assert p.num_rotors == 6
     assert qj.allocation_matrix(p).shape == (4, 6)
@@ -61,17 +60,17 @@ def test_explicit_layout_hexacopter():
         ("frame", {"angles": [0, 90, 180]}),
     ],
 )
-def test_bad_parameters_name_the_field(field, value):
+def test_bad_parameters_name_the_field(field, value, make_params):
     with pytest.raises(ValueError, match=field.split("_")[0]):
         make_params(**{field: value})
 
 
-def test_omega_limits_checked():
+def test_omega_limits_checked(make_params):
     with pytest.raises(ValueError, match="omega_max"):
         make_params(omega_min=500.0, omega_max=400.0)
 
 
-def test_motor_dynamics_flag_changes_state_dim():
+def test_motor_dynamics_flag_changes_state_dim(make_params):
     p = make_params(motor_dynamics=True)
     assert p.state_dim == 17
     with pytest.raises(ValueError, match="motor_dynamics"):
@@ -163,7 +162,7 @@ def test_save_load_round_trip(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_stack_and_validate():
+def test_stack_and_validate(make_params):
     ps = qj.stack_params([make_params(mass=m) for m in (0.4, 0.5, 0.6)])
     assert ps.batch_shape == (3,)
     ps.validate()

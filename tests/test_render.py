@@ -1,14 +1,13 @@
 import jax
 import numpy as np
 import pytest
-from conftest import fly, random_states
 from PIL import Image
 
 import quadjax as qj
 from quadjax.render import render_frame, save_gif
 
 
-def test_render_frame_and_gif(tmp_path):
+def test_render_frame_and_gif(tmp_path, fly, random_states):
     p = qj.load_params("crazyflie_x")
     traj = np.asarray(
         jax.jit(fly, static_argnums=(2,))(random_states(jax.random.PRNGKey(0), p, 3), p, 1.0)

@@ -4,7 +4,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import make_params, run_on_two_host_devices
 from jax.test_util import check_grads
 
 import quadjax as qj
@@ -18,7 +17,7 @@ def tumbling_state():
     )
 
 
-def test_torque_free_rotation_conserves_energy_and_angular_momentum(x64):
+def test_torque_free_rotation_conserves_energy_and_angular_momentum(x64, make_params):
     """Rotor gyroscopic coupling on, no net thrust or drag torque: rigid body + spinning rotors.
 
     Conserved: rotational energy 1/2 w.J.w and world-frame angular momentum
@@ -37,8 +36,7 @@ def test_torque_free_rotation_conserves_energy_and_angular_momentum(x64):
     assert np.max(np.linalg.norm(L - L[0], axis=-1)) / np.linalg.norm(L[0]) < 1e-9
 
 
-def _final(method, dt, T=0.4, p=None):
-    p = p or make_params("x")
+def _final(method, dt, p, T=0.4):
     n = int(round(T / dt))
     x0 = tumbling_state()
     u = jnp.array([700.0, 720.0, 690.0, 710.0])
@@ -48,10 +46,11 @@ def _final(method, dt, T=0.4, p=None):
 @pytest.mark.parametrize(
     "method,order", [("rk4", 4.0), ("euler", 1.0), ("semi_implicit_euler", 1.0)]
 )
-def test_convergence_order(x64, method, order):
-    ref = _final("rk4", 1e-4)
+def test_convergence_order(x64, method, order, make_params):
+    p = make_params("x")
+    ref = _final("rk4", 1e-4, p)
     dts = [0.01, 0.005, 0.0025] if method == "rk4" else [0.002, 0.001, 0.0005]
-    errs = [float(jnp.linalg.norm(_final(method, dt) - ref)) for dt in dts]
+    errs = [float(jnp.linalg.norm(_final(method, dt, p) - ref)) for dt in dts]
     observed = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(observed - order) < 0.3), (errs, observed)
 
@@ -64,7 +63,7 @@ def test_quaternion_stays_normalised():
     assert traj.dtype == jnp.float32
 
 
-def test_step_matches_rollout_and_jit_matches_eager(x64):
+def test_step_matches_rollout_and_jit_matches_eager(x64, make_params):
     p = make_params("x")
     x = tumbling_state()
     us = jnp.tile(jnp.array([700.0, 720.0, 690.0, 710.0]), (20, 1))
@@ -88,7 +87,7 @@ def _batch(n, seed=0, dtype=jnp.float64):
     return jnp.asarray(x, dtype), jnp.asarray(u, dtype)
 
 
-def test_vmap_over_states_equals_python_loop(x64):
+def test_vmap_over_states_equals_python_loop(x64, make_params):
     p = make_params("x")
     x, u = _batch(5)
     batched = jax.vmap(qj.step, in_axes=(0, 0, None, None))(x, u, p, 0.01)
@@ -98,7 +97,7 @@ def test_vmap_over_states_equals_python_loop(x64):
     np.testing.assert_allclose(qj.step(x, u, p, 0.01), loop, atol=1e-13)
 
 
-def test_vmap_over_params_equals_python_loop(x64):
+def test_vmap_over_params_equals_python_loop(x64, make_params):
     masses, kts = [0.4, 0.5, 0.7], [8e-6, 1e-5, 1.3e-5]
     plist = [make_params("x", mass=m, k_thrust=k) for m, k in zip(masses, kts, strict=True)]
     ps = qj.stack_params(plist)
@@ -114,7 +113,7 @@ def test_vmap_over_params_equals_python_loop(x64):
         np.testing.assert_allclose(traj[:, i], ref, atol=1e-12)
 
 
-def test_rollout_any_batch_shape(x64):
+def test_rollout_any_batch_shape(x64, make_params):
     p = make_params("x")
     x, u = _batch(6)
     x = x.reshape(2, 3, 13)
@@ -128,7 +127,7 @@ def test_rollout_any_batch_shape(x64):
     assert traj.shape == (7, 2, 3, 13)
 
 
-def test_gradients_match_finite_differences(x64):
+def test_gradients_match_finite_differences(x64, make_params):
     p = make_params("x", body_drag=(0.01, 0.02, 0.03))
     x, u = tumbling_state(), jnp.array([700.0, 720.0, 690.0, 710.0])
 
@@ -153,7 +152,7 @@ def test_gradients_match_finite_differences(x64):
     check_grads(g, z, order=1, modes=("fwd", "rev"), atol=1e-5, rtol=1e-5)
 
 
-def test_jacobians_against_central_differences(x64):
+def test_jacobians_against_central_differences(x64, make_params):
     p = make_params("x")
     x, u = tumbling_state(), jnp.array([700.0, 720.0, 690.0, 710.0])
     for dt in (None, 0.01):
@@ -186,7 +185,7 @@ def test_linearised_hover_is_a_double_integrator_chain(x64):
     assert np.all(B[9] > 0)  # every rotor lifts
 
 
-def test_bad_step_arguments():
+def test_bad_step_arguments(make_params):
     p = make_params()
     x, u = jnp.zeros(13).at[3].set(1.0), jnp.zeros(4)
     with pytest.raises(ValueError, match="method: unknown integrator"):
@@ -208,7 +207,7 @@ def test_bad_step_arguments():
         qj.rollout(x, jnp.zeros((5, 3)), p, 0.01)
 
 
-def test_rollout_of_zero_steps():
+def test_rollout_of_zero_steps(make_params):
     p = make_params()
     x = jnp.broadcast_to(qj.hover_state(p), (3, 13))
     assert qj.rollout(x, jnp.zeros((0, 3, 4)), p, 0.01).shape == (0, 3, 13)
@@ -217,7 +216,7 @@ def test_rollout_of_zero_steps():
     )
 
 
-def test_mixed_precision_promotes_in_rollout_as_in_step(x64):
+def test_mixed_precision_promotes_in_rollout_as_in_step(x64, make_params):
     p64 = make_params()
     with jax.enable_x64(False):
         p32 = make_params()
@@ -237,7 +236,7 @@ def test_mixed_precision_promotes_in_rollout_as_in_step(x64):
     assert [qj.rollout(*c).dtype for c in cases] == [jnp.float64] * 3 + [jnp.float32]
 
 
-def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients():
+def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients(make_params):
     p = make_params()
     x, u = qj.hover_state(p), qj.hover_omega(p)
     xs = jnp.stack([x, x.at[10:13].set(1e25), x.at[0].set(0.1)])  # drone 1 diverges
@@ -267,12 +266,12 @@ def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients():
     assert np.all(np.isfinite(np.asarray(g))) and float(g[1]) == 0.0 and float(g[0]) != 0.0
 
 
-def test_float64_when_user_enables_x64(x64):
+def test_float64_when_user_enables_x64(x64, make_params):
     p = make_params()
     assert qj.step(qj.hover_state(p), qj.hover_omega(p), p, 0.01).dtype == jnp.float64
 
 
-def test_rollout_sharded_on_two_host_devices():
+def test_rollout_sharded_on_two_host_devices(run_on_two_host_devices):
     code = textwrap.dedent(
         """
         import os
@@ -299,7 +298,7 @@ def test_rollout_sharded_on_two_host_devices():
     run_on_two_host_devices(code, "SHARDED_OK")
 
 
-def test_rollout_sharded_rejects_uneven_batch():
+def test_rollout_sharded_rejects_uneven_batch(make_params):
     p = make_params()
     with pytest.raises(ValueError, match="does not split evenly"):
         qj.rollout_sharded(

@@ -2,14 +2,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import fly, random_states
 
 import quadjax as qj
 from quadjax.controllers import geometric_control
 
 
 @pytest.mark.parametrize("name", ["crazyflie_x", "quad450_x", "firefly_hex"])
-def test_geometric_controller_recovers_to_hover(name):
+def test_geometric_controller_recovers_to_hover(name, fly, random_states):
     p = qj.load_params(name)
     x0 = random_states(jax.random.PRNGKey(1), p, 16)
     traj = jax.jit(fly, static_argnums=(2,))(x0, p, 4.0)
@@ -72,7 +71,7 @@ def test_lqr_recovers_hover_from_perturbations():
     x0 = x0.at[3:7].set(quat_from_euler(0.3, -0.2, 0.5)).at[10:13].set(jnp.array([1.0, -1, 0.5]))
 
     def body(x, _):
-        u = lqr_control(x, g, p)
+        u = lqr_control(x, p, gains=g)
         for _ in range(4):
             x = qj.step(x, u, p, 0.0025)
         return x, x

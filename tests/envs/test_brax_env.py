@@ -11,7 +11,6 @@ from brax import envs  # noqa: E402
 from brax.envs.wrappers import training as brax_training  # noqa: E402
 from brax.training.agents.ppo import networks as ppo_networks  # noqa: E402
 from brax.training.agents.ppo import train as ppo  # noqa: E402
-from conftest import run_on_two_host_devices  # noqa: E402
 
 import quadjax.envs.brax_env  # noqa: E402, F401
 
@@ -98,7 +97,7 @@ def test_ppo_train_smoke():
     assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
 
 
-def test_env_step_on_two_host_devices():
+def test_env_step_on_two_host_devices(run_on_two_host_devices):
     code = textwrap.dedent(
         """
         import jax, jax.numpy as jnp, numpy as np

@@ -72,6 +72,7 @@ def test_crash_terminates_with_penalty():
     s = hover.reset(jax.random.PRNGKey(0), P, hover.HoverConfig(p_at_target=1.0))[1]
     s = s._replace(x=s.x.at[0].set(0.59))
     _, _, r, term, *_ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
+    assert not bool(term) and float(r) > -CFG.crash_penalty  # 0.59 m: still inside 0.6 m
     s2 = s._replace(x=s.x.at[7].set(3.0))
     _, _, r2, term2, *_ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
     assert bool(term2) and float(r2) == -CFG.crash_penalty
@@ -277,7 +278,7 @@ def test_lqr_hover_controller_settles_from_default_distribution():
     obs, s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(11), 64))
 
     def body(s, key):
-        w = jax.vmap(lambda x: lqr_control(x, gains, env.params))(s.x)
+        w = jax.vmap(lambda x: lqr_control(x, env.params, gains=gains))(s.x)
         a = hover.omega_to_action(w, env.params, 1.0, s.u_hover)
         _, s2, r, term, *_ = jax.vmap(env.step)(jax.random.split(key, 64), s, a)
         return s2, (term, s2.x)

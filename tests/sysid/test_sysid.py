@@ -74,7 +74,7 @@ def test_round_trip_data_fit_yaml_load(tmp_path, flight10):
     t, xs, us = flight10
     for suffix in (".npz", ".csv"):
         data = tmp_path / f"flight{suffix}"
-        sysid.save_flight(data, t, sysid.add_measurement_noise(xs), us)
+        sysid.save_flight(t, sysid.add_measurement_noise(xs), us, data)
         out = tmp_path / f"fitted{suffix}.yaml"
         report = tmp_path / f"report{suffix}.json"
         code = cli(
@@ -198,7 +198,7 @@ def test_motors_off_log_is_not_usable_and_the_cli_writes_nothing(tmp_path, capsy
         _, rep = sysid.fit(t, xs, us, GUESS)
     assert not rep.converged and not rep.usable and "identifiable" in rep.message
     path = tmp_path / "off.npz"
-    sysid.save_flight(path, t, xs, us)
+    sysid.save_flight(t, xs, us, path)
     out = tmp_path / "fit.yaml"
     assert cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out)]) == 2
     assert not out.exists() and "nothing written" in capsys.readouterr().err
@@ -225,7 +225,7 @@ def test_fit_options_and_guess_are_validated(tmp_path):
     assert cli(["simulate", str(tmp_path / "z.npz"), "--params", "crazyflie_x",
                 "--duration", "0"]) == 2  # fmt: skip
     path = tmp_path / "h.npz"
-    sysid.save_flight(path, t, xs, us)
+    sysid.save_flight(t, xs, us, path)
     out = tmp_path / "fit.yaml"
     code = cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out),
                 "--report", str(tmp_path / "nodir" / "sub" / "r.json")])  # fmt: skip

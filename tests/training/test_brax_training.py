@@ -5,8 +5,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import run_on_two_host_devices
-from helpers import tiny_config
 
 pytest.importorskip("brax")
 
@@ -18,7 +16,7 @@ from quadjax.training.report import evaluate_run  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def brax_run(tmp_path_factory):
+def brax_run(tmp_path_factory, tiny_config):
     run = tmp_path_factory.mktemp("brax") / "run"
     summary = train_brax(tiny_config("brax"), run, show_progress=False)
     return run, summary
@@ -58,7 +56,7 @@ def test_loaded_policy_matches_brax_inference(brax_run):
     assert float(jnp.abs(got).max()) <= 1.0
 
 
-def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path):
+def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path, tiny_config):
     import shutil
 
     run, summary = brax_run
@@ -75,7 +73,7 @@ def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path):
         train_brax(tiny_config("brax", task="track"), copy, resume=True)
 
 
-def test_stages_continue_the_run_with_their_own_settings(tmp_path):
+def test_stages_continue_the_run_with_their_own_settings(tmp_path, tiny_config):
     # ppo.episode_length shortens the training episodes (hover_dr_brax: 2 s of the env's 5).
     cfg = tiny_config("brax", episode_length=5)  # the env's episodes: 0.2 s = 20 steps
     stage = {"num_timesteps": 800, "learning_rate": 1e-5, "num_evals": 2, "episode_length": 20}
@@ -99,7 +97,7 @@ def test_stages_continue_the_run_with_their_own_settings(tmp_path):
     assert again["message"] == "budget already trained"
 
 
-def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_path):
+def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_path, tiny_config):
     cfg = tiny_config("brax")
     cfg["env"]["randomization"] = "corners"
     cfg["network"]["value_obs"] = "privileged"
@@ -165,7 +163,9 @@ def test_corrupt_or_missing_checkpoints_are_clear_errors(brax_run, tmp_path):
         load_policy(run, task="track")
 
 
-def test_brax_ppo_data_parallel_on_two_host_devices(tmp_path):
+def test_brax_ppo_data_parallel_on_two_host_devices(
+    tmp_path, run_on_two_host_devices, tiny_config
+):
     code = f"""
 import jax, json
 assert jax.local_device_count() == 2
@@ -193,7 +193,9 @@ def test_report_paths_are_checked_before_any_work(brax_run, tmp_path):
         evaluate_run(run, episodes=0, json_path=tmp_path / "x.json")
 
 
-def test_resume_keeps_the_config_and_a_tampered_checkpoint_is_named(brax_run, tmp_path):
+def test_resume_keeps_the_config_and_a_tampered_checkpoint_is_named(
+    brax_run, tmp_path, tiny_config
+):
     run, summary = brax_run
     copy = tmp_path / "copy"
     shutil.copytree(run, copy)

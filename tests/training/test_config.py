@@ -1,7 +1,6 @@
 from pathlib import Path
 
 import pytest
-from helpers import tiny_config
 
 from quadjax.training.config import apply_overrides, check_config, load_config
 
@@ -17,7 +16,7 @@ def test_all_four_shipped_configs_exist_and_validate():
         assert cfg.ppo.num_timesteps > 0
 
 
-def test_overrides_parse_yaml_values_and_nest():
+def test_overrides_parse_yaml_values_and_nest(tiny_config):
     cfg = apply_overrides(tiny_config(), ["ppo.learning_rate=3e-4", "env.options.pos_range=0.1"])
     assert cfg["ppo"]["learning_rate"] == 3e-4
     assert cfg["env"]["options"]["pos_range"] == 0.1
@@ -70,14 +69,14 @@ def test_overrides_parse_yaml_values_and_nest():
         ),
     ],
 )
-def test_bad_configs_name_the_problem(edit, match):
+def test_bad_configs_name_the_problem(edit, match, tiny_config):
     cfg = tiny_config()
     edit(cfg)
     with pytest.raises((ValueError, FileNotFoundError), match=match):
         check_config(cfg)
 
 
-def test_sb3_keys_are_checked_against_sb3():
+def test_sb3_keys_are_checked_against_sb3(tiny_config):
     cfg = tiny_config("sb3")
     check_config(cfg)
     cfg["ppo"]["unroll_length"] = 10  # a Brax key

@@ -5,7 +5,6 @@ import tempfile
 import jax
 import numpy as np
 import pytest
-from helpers import tiny_config
 
 pytest.importorskip("stable_baselines3")
 
@@ -16,7 +15,7 @@ from quadjax.training.sb3_ppo import build_model, train_sb3  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def sb3_run(tmp_path_factory):
+def sb3_run(tmp_path_factory, tiny_config):
     run = tmp_path_factory.mktemp("sb3") / "run"
     scratch = tmp_path_factory.mktemp("tempdir")
     with pytest.MonkeyPatch.context() as mp:  # where SB3's default logger writes
@@ -61,7 +60,7 @@ class _Hostile:
 MARKER = "/tmp/quadjax-hostile-pickle-ran"
 
 
-def test_pickles_in_a_run_folder_are_refused_never_run(sb3_run, tmp_path):
+def test_pickles_in_a_run_folder_are_refused_never_run(sb3_run, tmp_path, tiny_config):
     import os
 
     run, _, _ = sb3_run
@@ -84,7 +83,7 @@ def test_pickles_in_a_run_folder_are_refused_never_run(sb3_run, tmp_path):
         load_policy(copy)
 
 
-def test_sb3_resume_keeps_counting_and_the_config(sb3_run, tmp_path):
+def test_sb3_resume_keeps_counting_and_the_config(sb3_run, tmp_path, tiny_config):
     run, summary, _ = sb3_run
     copy = tmp_path / "copy"
     shutil.copytree(run, copy)
@@ -94,7 +93,7 @@ def test_sb3_resume_keeps_counting_and_the_config(sb3_run, tmp_path):
     assert (copy / "config.yaml").read_text() == saved  # a resume never rewrites it
 
 
-def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path):
+def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path, tiny_config):
     from quadjax.training.brax_ppo import train_brax
 
     run, _, _ = sb3_run
@@ -114,7 +113,7 @@ def test_evaluate_sb3_tracking_report(sb3_run, tmp_path):
         assert key in report and key in report["baseline"]
 
 
-def test_sb3_reward_normalisation_is_saved_and_resumed(tmp_path):
+def test_sb3_reward_normalisation_is_saved_and_resumed(tmp_path, tiny_config):
     # normalize_rewards scales PPO's rewards by the running return's std; the statistics
     # travel with the checkpoint (resume continues them), while the exported policy sees
     # raw observations when only rewards are normalised.

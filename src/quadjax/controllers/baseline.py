@@ -231,7 +231,7 @@ def lqr_hover(params: QuadParams, Q=None, R=None, dt: float = 0.01) -> LQRGains:
     return LQRGains(K=K, u_hover=u0, dt=dt)
 
 
-def lqr_control(x, gains: LQRGains, params: QuadParams, pos_ref=(0.0, 0.0, 0.0)):
+def lqr_control(x, params: QuadParams, pos_ref=(0.0, 0.0, 0.0), *, gains: LQRGains):
     """Rotor speeds of the LQR hover controller, clipped to the motor limits."""
     u = gains.u_hover - error_state(x, pos_ref) @ gains.K.T
     return jnp.clip(u, params.omega_min[..., None], params.omega_max[..., None])

@@ -62,7 +62,7 @@ def _simulate(args) -> int:
     )
     if args.noise:
         xs = add_measurement_noise(xs, seed=args.seed)
-    save_flight(args.out, t, xs, us)
+    save_flight(t, xs, us, args.out)
     print(f"wrote {len(t)} samples to {args.out}")
     return 0
 

@@ -177,8 +177,13 @@ def _load_csv(path: Path) -> Flight:
     return check_flight(t, xs, us)
 
 
-def save_flight(path: str | os.PathLike, t, xs, us) -> Path:
-    """Write a flight log as ``.npz`` or ``.csv`` (via a temporary file and a rename)."""
+def save_flight(t, xs, us, path: str | os.PathLike) -> Path:
+    """Write a flight log as ``.npz`` or ``.csv`` (via a temporary file and a rename).
+
+    The data first, the path last, as in :func:`quadjax.params.save_params`.
+    """
+    if isinstance(t, str | os.PathLike):
+        raise TypeError("save_flight(t, xs, us, path): the path is the last argument")
     path = Path(path)
     t, xs, us = (np.asarray(a, dtype=np.float64) for a in (t, xs, us))
     tmp = path.with_name(path.name + ".tmp")
