@@ -45,7 +45,7 @@ def test_demo_never_overwrites_a_run_folder(tmp_path):
 
 
 def test_demo_bad_override_is_a_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match="unknown keys"):
+    with pytest.raises(SystemExit, match="ppo.bogus: unknown key"):
         demo.main(["--out", str(tmp_path / "r"), "--set", "ppo.bogus=1"])
     assert not (tmp_path / "r").exists()
 

@@ -192,7 +192,7 @@ def validate(schema, data: Any, prefix: str = "", what: str = ""):
     try:
         if dataclasses.is_dataclass(schema) and isinstance(data, dict):
             return schema(**data)  # strict dataclasses take keywords, not a dict
-        return _adapter(schema).validate_python(data)
+        return _adapter(schema).validate_python(data, strict=True)
     except ValidationError as err:
         raise ConfigError(format_errors(err, prefix) + (f" {what}" if what else "")) from None
 

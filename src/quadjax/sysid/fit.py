@@ -384,10 +384,10 @@ def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
         if not math.isfinite(value) or not _finite(new_theta):
             message = "diverged: the loss or parameters became non-finite; best iterate kept"
             break
+        if value < best[0]:  # the loss of the iterate the step started from
+            best = (value, theta)
         theta = new_theta
         param_history.append(_as_py(theta, prob.fit))
-        if value < best[0]:
-            best = (value, theta)
         history.append(value)
         if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
             converged, message = True, "loss converged"
@@ -395,7 +395,10 @@ def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
         if float(gnorm) < 1e-12:
             converged, message = True, "gradient vanished"
             break
-    final_loss = float(prob.loss(best[1]))
+    last = float(prob.loss(theta))  # the last iterate, whose loss no step evaluated
+    if math.isfinite(last) and last < best[0]:
+        best = (last, theta)
+    final_loss = best[0]
     if final_loss > initial_loss:
         converged, message = False, "diverged: no iterate improved on the initial guess"
     wall = time.perf_counter() - t0

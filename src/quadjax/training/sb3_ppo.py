@@ -122,7 +122,7 @@ def load_state(model, venv, ckpt) -> None:
 
 
 def build_model(cfg, ckpt=None):
-    """The SB3 ``PPO`` model a (checked) config trains, on its ``QuadjaxVecEnv``.
+    """The SB3 ``PPO`` model a config trains, on its ``QuadjaxVecEnv``.
 
     With ``ckpt``, the checkpoint's weights, optimiser state and statistics are loaded
     (:func:`load_state`). Returns ``(model, venv, raw)``: ``venv`` is the
@@ -133,7 +133,9 @@ def build_model(cfg, ckpt=None):
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
+    from quadjax.training.config import check_config
 
+    cfg = check_config(cfg)  # a loaded config, or the plain one a checkpoint records
     ppo = cfg.ppo
     raw = QuadjaxVecEnv(
         cfg.task,
