@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.params import QuadParams
-from quadjax.rotations import quat_mul_components, quat_to_rotmat, rotmat_components
+from quadjax.rotations import quat_mul_components, quat_to_rotmat, rotmat_components, unstack
 
 __all__ = [
     "Coefficients",
@@ -240,13 +240,8 @@ def check_inputs(x, u, params: QuadParams) -> None:
         ) from err
 
 
-def unpack(x) -> tuple:
-    """Split the last axis of an array into a tuple of components."""
-    return tuple(x[..., i] for i in range(x.shape[-1]))
-
-
 def pack(xs: tuple):
-    """Inverse of :func:`unpack` (broadcasting components to a common shape)."""
+    """Inverse of :func:`~quadjax.rotations.unstack` (components broadcast to one shape)."""
     shape = jnp.broadcast_shapes(*(jnp.shape(c) for c in xs))
     return jnp.stack([jnp.broadcast_to(c, shape) for c in xs], axis=-1)
 
@@ -266,7 +261,7 @@ def dynamics(x, u, params: QuadParams):
     u = jnp.asarray(u)
     check_inputs(x, u, params)
     c = coefficients(params)
-    return pack(rhs_components(unpack(x), u, c, params.motor_dynamics))
+    return pack(rhs_components(unstack(x), u, c, params.motor_dynamics))
 
 
 # ------------------------------------------------------------------------------ helpers

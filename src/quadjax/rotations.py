@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 __all__ = [
     "quat_mul",
+    "unstack",
     "quat_conjugate",
     "quat_normalize",
     "quat_canonical",
@@ -59,13 +60,14 @@ def quat_mul_components(a, b):
     )
 
 
-def _unstack(x):
+def unstack(x) -> tuple:
+    """Split the last axis of an array into a tuple of components (x[..., 0], ...)."""
     return tuple(x[..., i] for i in range(x.shape[-1]))
 
 
 def quat_mul(a, b):
     """Hamilton product a ⊗ b, shapes (..., 4)."""
-    return jnp.stack(quat_mul_components(_unstack(a), _unstack(b)), axis=-1)
+    return jnp.stack(quat_mul_components(unstack(a), unstack(b)), axis=-1)
 
 
 def quat_conjugate(q):
@@ -85,7 +87,7 @@ def quat_canonical(q):
 
 def quat_to_rotmat(q):
     """Rotation matrix R(q) (body -> world), shape (..., 3, 3)."""
-    r = rotmat_components(*_unstack(q))
+    r = rotmat_components(*unstack(q))
     return jnp.stack(r, axis=-1).reshape(q.shape[:-1] + (3, 3))
 
 
@@ -137,7 +139,7 @@ def quat_from_euler(roll, pitch, yaw):
 
 def euler_from_quat(q):
     """(roll, pitch, yaw) in rad, shape (..., 3), for plotting (ZYX convention)."""
-    q0, q1, q2, q3 = _unstack(q)
+    q0, q1, q2, q3 = unstack(q)
     roll = jnp.arctan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
     pitch = jnp.arcsin(jnp.clip(2 * (q0 * q2 - q1 * q3), -1.0, 1.0))
     yaw = jnp.arctan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))

@@ -9,9 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.dynamics import check_inputs, coefficients, dynamics, pack, unpack
+from quadjax.dynamics import check_inputs, coefficients, dynamics, pack
 from quadjax.integrators import INTEGRATORS
 from quadjax.params import QuadParams
+from quadjax.rotations import unstack
 
 __all__ = ["step", "step_guarded", "rollout", "rollout_sharded", "linearize", "METHODS"]
 
@@ -66,7 +67,7 @@ def step(x, u, params: QuadParams, dt, method: str = "rk4"):
     u = jnp.asarray(u)
     check_inputs(x, u, params)
     c = coefficients(params)
-    xs = integrator(unpack(x), u, c, params.motor_dynamics, dt)
+    xs = integrator(unstack(x), u, c, params.motor_dynamics, dt)
     return pack(_renormalise(xs))
 
 
