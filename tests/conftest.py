@@ -1,4 +1,5 @@
 import copy
+import os
 import subprocess
 import sys
 
@@ -83,20 +84,31 @@ def _geometric(x, params):
 def _xla_compilation_cache(tmp_path_factory):
     """One persistent XLA compilation cache for the whole pytest run, in a temporary folder
     (never the repository): identical programs compiled by several tests (the tiny
-    training runs, the envs' steps) are compiled once. Subprocesses keep their own."""
+    training runs, the envs' steps) are compiled once, also across pytest-xdist workers.
+    Subprocesses keep their own."""
     from jax.experimental.compilation_cache import compilation_cache
 
-    folder = tmp_path_factory.mktemp("xla-cache")
-    old = (
-        jax.config.jax_compilation_cache_dir,
-        jax.config.jax_persistent_cache_min_compile_time_secs,
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # The workers of one run share one cache; a size limit turns on JAX's file lock,
+        # so one worker never reads an entry another is still writing.
+        folder = tmp_path_factory.getbasetemp().parent / "xla-cache"
+        folder.mkdir(exist_ok=True)
+        max_size = 4 * 2**30
+    else:
+        folder = tmp_path_factory.mktemp("xla-cache")
+        max_size = -1
+    names = (
+        "jax_compilation_cache_dir",
+        "jax_persistent_cache_min_compile_time_secs",
+        "jax_compilation_cache_max_size",
     )
+    old = [getattr(jax.config, name) for name in names]
     compilation_cache.reset_cache()
-    jax.config.update("jax_compilation_cache_dir", str(folder))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    for name, value in zip(names, (str(folder), 0.5, max_size), strict=True):
+        jax.config.update(name, value)
     yield folder
-    jax.config.update("jax_compilation_cache_dir", old[0])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+    for name, value in zip(names, old, strict=True):
+        jax.config.update(name, value)
     compilation_cache.reset_cache()
 
 
