@@ -20,11 +20,18 @@ venv: $(STAMP)
 demo: $(STAMP)
 	TF_CPP_MIN_LOG_LEVEL=3 $(PY) -m quadjax.demo
 
+# Tests: two pytest-xdist workers (one per core) sharing one XLA compilation cache
+# (tests/conftest.py), compiled at LLVM backend optimisation level 0: the tests' programs
+# are tiny and mostly compiled, not run (two compile-bound tests: 62 s -> 50 s). Measured
+# here: 1303 s serial; 802 s with 2 workers; 577 s with the shared cache and level 0.
+# The suite passes at either level (no fast-math either way). Your XLA_FLAGS are kept.
+TEST_XLA := XLA_FLAGS="$$XLA_FLAGS --xla_backend_optimization_level=0"
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(TEST_XLA) $(PY) -m pytest -q -n 2
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m "slow or not slow"
+	$(TEST_XLA) $(PY) -m pytest -q -n 2 -m "slow or not slow"
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks notebooks

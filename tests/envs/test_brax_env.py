@@ -67,7 +67,7 @@ def test_privileged_observation_adds_the_physics_for_the_critic():
     np.testing.assert_array_equal(w.obs["privileged_state"][:, :22], w.obs["state"])
     mass = w.pipeline_state.params.mass / env.quad_env.params.mass
     np.testing.assert_allclose(w.obs["privileged_state"][:, 22], mass - 1.0, atol=1e-6)
-    with pytest.raises(ValueError, match="privileged_obs: must be True or False"):
+    with pytest.raises(ValueError, match="privileged_obs: expected true or false"):
         envs.get_environment("quadjax_hover", privileged_obs="yes")
 
 

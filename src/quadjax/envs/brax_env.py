@@ -35,6 +35,7 @@ from brax.envs.base import Env, State
 from quadjax.envs.core import QuadEnv
 from quadjax.envs.randomization import drawn_factors
 from quadjax.registry import brax_name, task_names
+from quadjax.schema import check
 
 __all__ = ["QuadjaxBraxEnv", "HoverBraxEnv", "TrackBraxEnv"]
 
@@ -49,8 +50,7 @@ class QuadjaxBraxEnv(Env):
     """
 
     def __init__(self, task: str = "hover", privileged_obs: bool = False, **kwargs):
-        if not isinstance(privileged_obs, bool):
-            raise ValueError(f"privileged_obs: must be True or False, got {privileged_obs!r}")
+        check("privileged_obs", privileged_obs, bool)
         self.quad_env = QuadEnv(task, **kwargs)
         self.privileged_obs = privileged_obs
 

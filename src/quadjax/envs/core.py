@@ -63,8 +63,7 @@ def _resolve_params(params, motor_dynamics):
     if params.batch_shape:
         raise ValueError("params: give one nominal vehicle; randomisation makes the batch")
     if motor_dynamics is not None:
-        if not isinstance(motor_dynamics, bool):
-            raise ValueError(f"motor_dynamics: expected True or False, got {motor_dynamics!r}")
+        check("motor_dynamics", motor_dynamics, bool)
         params = dataclasses.replace(params, motor_dynamics=motor_dynamics)
     return params
 
