@@ -149,19 +149,26 @@ def evaluate_run(
             "track_success_rmse_m": TRACK_SUCCESS_RMSE_M,
         },
     }
+    report.update(_pictures(learned, classic, env, stem, plots, gif))
+    write_json(json_path, report)
+    report["json"] = str(json_path)
+    return report
+
+
+def _pictures(learned, classic, env, stem, plots: bool, gif: bool) -> dict:
+    """Draw the flight plots and the GIF asked for; their paths for the report."""
+    out = {}
     if plots:
         plot_flights(learned, classic, env, stem)
-        report["plots"] = [f"{stem}_flights.png", f"{stem}_paths.png"]
+        out["plots"] = [f"{stem}_flights.png", f"{stem}_paths.png"]
     if gif:
         from quadjax.render import save_gif
 
         traj = np.moveaxis(learned["traj"], 0, 1)  # (T, N, 13+)
         ref = drawable_path(learned["ref_pos"][0])
         save_gif(traj, env.params, f"{stem}.gif", ref=ref, dt=env.config.control_dt)
-        report["gif"] = f"{stem}.gif"
-    write_json(json_path, report)
-    report["json"] = str(json_path)
-    return report
+        out["gif"] = f"{stem}.gif"
+    return out
 
 
 def _check_outputs(json_path: Path, plots: bool, gif: bool, force: bool) -> None:
