@@ -28,10 +28,10 @@ demo: $(STAMP)
 TEST_XLA := XLA_FLAGS="$$XLA_FLAGS --xla_backend_optimization_level=0"
 
 test: $(STAMP)
-	$(TEST_XLA) $(PY) -m pytest -q -n 2
+	$(TEST_XLA) $(PY) -m pytest -q -n 2 --dist worksteal
 
 test-all: $(STAMP)
-	$(TEST_XLA) $(PY) -m pytest -q -n 2 -m "slow or not slow"
+	$(TEST_XLA) $(PY) -m pytest -q -n 2 --dist worksteal -m "slow or not slow"
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks notebooks

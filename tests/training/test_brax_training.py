@@ -163,6 +163,7 @@ def test_corrupt_or_missing_checkpoints_are_clear_errors(brax_run, tmp_path):
         load_policy(run, task="track")
 
 
+@pytest.mark.slow  # 40 s; the env on two devices stays fast: test_env_step_on_two_host_devices
 def test_brax_ppo_data_parallel_on_two_host_devices(
     tmp_path, run_on_two_host_devices, tiny_config
 ):
