@@ -136,6 +136,11 @@ _MESSAGES = {
 _RELATIVE_KEY = re.compile(r"^[A-Za-z_][\w.\[\]]*: ")
 
 
+def _compact(value):
+    """A bound as written in a rule: 0 rather than 0.0."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
 def format_errors(err: ValidationError, prefix: str = "") -> str:
     """One line per error: ``dotted.key: what is wrong, got VALUE``.
 
@@ -154,7 +159,8 @@ def format_errors(err: ValidationError, prefix: str = "") -> str:
                 lines.append(f"{where or 'config'}: {msg}")
             continue
         if kind in _MESSAGES:
-            text = _MESSAGES[kind].format(**e.get("ctx", {}))
+            ctx = {k: _compact(v) for k, v in e.get("ctx", {}).items()}
+            text = _MESSAGES[kind].format(**ctx)
         else:
             text = msg[0].lower() + msg[1:]
         if kind not in ("missing", "extra_forbidden", "unexpected_keyword_argument"):
