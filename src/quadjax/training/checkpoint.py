@@ -28,12 +28,15 @@ with a sha256 manifest is what ``load_policy`` and resuming need. SB3's
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
+
+from quadjax.schema import ConfigError, Count, NonNegativeInt, validate
 
 __all__ = [
     "FORMAT",
@@ -51,7 +54,6 @@ FORMAT = "quadjax-policy-1"
 MANIFEST = "manifest.json"
 PICKLED = ("vec_normalize.pkl", "sb3_model.zip")
 """Files older quadjax versions wrote with pickled content: refused, never read."""
-_META_KEYS = ("format", "trainer", "task", "step", "obs_size", "action_size", "network", "config")
 
 
 class CheckpointError(ValueError):
@@ -136,10 +138,10 @@ def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json is corrupt ({e})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: not a {FORMAT} checkpoint")
-    missing = [k for k in _META_KEYS if k not in meta]
-    if missing:
-        raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json lacks {missing}")
-    _check_meta_values(ckpt, meta)
+    try:
+        validate(_meta_schema(), meta)
+    except ConfigError as e:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json is corrupt: {e}") from None
     if trainer is not None and meta["trainer"] != trainer:
         raise CheckpointError(
             f"checkpoint {str(ckpt)!r} was written by the {meta['trainer']!r} trainer, "
@@ -168,35 +170,26 @@ def _manifest(ckpt: Path) -> dict[str, str]:
     return digests
 
 
-def _check_meta_values(ckpt, meta: dict) -> None:
-    """The fields a loader relies on hold values it can use (else a named error)."""
-    from quadjax.registry import TASK_MODULES
-    from quadjax.training.config import ACTIVATIONS, TRAINERS
+@functools.cache
+def _meta_schema():
+    """The ``meta.json`` fields a loader relies on (other entries are records, kept as is)."""
+    from pydantic import BaseModel, ConfigDict
 
-    where = f"checkpoint {str(ckpt)!r}: meta.json"
+    from quadjax.training.config import TRAINERS, NetworkSection, TaskName
 
-    def count(v):
-        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+    class CheckpointMeta(BaseModel):
+        model_config = ConfigDict(extra="allow", strict=True)
 
-    net = meta["network"]
-    problems = []
-    if meta["trainer"] not in TRAINERS:
-        problems.append(f"trainer {meta['trainer']!r} (expected one of {list(TRAINERS)})")
-    if meta["task"] not in TASK_MODULES:
-        problems.append(f"task {meta['task']!r} (expected one of {sorted(TASK_MODULES)})")
-    step_ok = count(meta["step"]) or (isinstance(meta["step"], int) and meta["step"] == 0)
-    if not (count(meta["obs_size"]) and count(meta["action_size"]) and step_ok):
-        problems.append("obs_size / action_size / step must be positive integers")
-    if not isinstance(net, dict) or net.get("activation") not in ACTIVATIONS:
-        got = net.get("activation") if isinstance(net, dict) else net
-        problems.append(f"network.activation {got!r} (expected one of {list(ACTIVATIONS)})")
-    elif not all(
-        isinstance(net.get(k), list) and net[k] and all(count(h) for h in net[k])
-        for k in ("policy_hidden", "value_hidden")
-    ):
-        problems.append("network.policy_hidden / value_hidden must be lists of positive integers")
-    if problems:
-        raise CheckpointError(f"{where} is corrupt: {'; '.join(problems)}")
+        format: Literal[FORMAT]
+        trainer: Literal[TRAINERS]
+        task: TaskName
+        step: NonNegativeInt
+        obs_size: Count
+        action_size: Count
+        network: NetworkSection
+        config: dict
+
+    return CheckpointMeta
 
 
 def read_file(ckpt: Path, name: str) -> bytes:
