@@ -252,10 +252,13 @@ def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients(make_params
         return jax.lax.scan(body, xs, None, length=5)[1].sum()
 
     keep = jnp.array([0, 2])
-    plain = jax.grad(loss)(p.k_thrust, qj.step, xs, us, keep)
+    grad = jax.jit(jax.grad(loss), static_argnums=1)
+    plain = grad(p.k_thrust, qj.step, xs, us, keep)
     assert not np.isfinite(float(plain))  # the problem: 0 * NaN from the diverged drone
-    guarded = jax.grad(loss)(p.k_thrust, qj.step_guarded, xs, us, keep)
-    healthy = jax.grad(loss)(p.k_thrust, qj.step, xs[keep], us[keep], jnp.array([0, 1]))
+    guarded = grad(p.k_thrust, qj.step_guarded, xs, us, keep)
+    # The reference: the same loss with drone 1 healthy (a copy of drone 0; it is not read,
+    # and drones share only k_thrust), so the compiled plain gradient serves again.
+    healthy = grad(p.k_thrust, qj.step, xs.at[1].set(xs[0]), us, keep)
     np.testing.assert_allclose(guarded, healthy, rtol=1e-5)
     frozen = qj.step_guarded(xs, us, p, 0.01)
     np.testing.assert_array_equal(frozen[1], xs[1])  # frozen, not NaN
