@@ -24,6 +24,7 @@ from pydantic import AfterValidator, BaseModel, model_validator
 
 from quadjax.schema import (
     STRICT,
+    ConfigError,
     Finite,
     NonNegative,
     Positive,
@@ -274,7 +275,17 @@ class QuadParams:
             ValueError: naming the offending field.
         """
         # The arguments as one mapping: VehicleSpec holds every rule.
-        spec = validate(VehicleSpec, {k: v for k, v in locals().items() if k != "cls"})
+        return cls.from_spec(
+            validate(VehicleSpec, {k: v for k, v in locals().items() if k != "cls"})
+        )
+
+    @classmethod
+    def from_spec(cls, spec: VehicleSpec) -> QuadParams:
+        """Parameters from a validated :class:`VehicleSpec` (or a preset file's).
+
+        Raises:
+            ConfigError: a value that does not survive storage in JAX's float dtype.
+        """
         angles, spins = frame_layout(spec.frame)
         w_max = spec.omega_max
         if w_max is None:
@@ -299,7 +310,7 @@ class QuadParams:
             return out.validate()
         except ValueError as err:
             dtype = jnp.result_type(float).name
-            raise ValueError(f"{err} (out of range for {dtype})") from None
+            raise ConfigError(f"{err} (out of range for {dtype})") from None
 
     @property
     def num_rotors(self) -> int:
@@ -390,7 +401,10 @@ def load_params(name_or_path: str | os.PathLike, **overrides: Any) -> QuadParams
     if unknown:
         raise ValueError(f"load_params: unknown override keys {sorted(unknown)}")
     preset = validate(PresetFile, {**data, **overrides}, what=f"(in {path})")
-    return QuadParams.create(**preset.model_dump(include=set(VehicleSpec.model_fields)))
+    try:
+        return QuadParams.from_spec(preset)
+    except ConfigError as err:
+        raise ConfigError(f"{err} (in {path})") from None
 
 
 def params_to_dict(params: QuadParams) -> dict[str, Any]:

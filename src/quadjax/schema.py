@@ -9,8 +9,8 @@ number > 0 everywhere. Models are strict (``True`` is not a number, ``"3"`` is n
 integer; an integer is a number) and forbid unknown keys.
 
 Errors are :class:`ConfigError` (a ``ValueError``) with one line per problem, each
-naming its key in dotted form: ``ppo.learning_rate: input should be greater than 0, got
--1``. :func:`json_schemas` exports the JSON Schema of every file kind for editors
+naming its key in dotted form: ``ppo.learning_rate: must be > 0, got -1``.
+:func:`json_schemas` exports the JSON Schema of every file kind for editors
 (``quadjax-schema --out DIR``; see the docs' Configuration page).
 """
 

@@ -404,10 +404,11 @@ def load_config(path: str | os.PathLike, overrides: list[str] = ()):
 
 
 def save_config(cfg, path: str | os.PathLike) -> None:
-    """Write a config as YAML, atomically."""
+    """Write a config as YAML, atomically (a plain mapping is checked first)."""
     import yaml
 
     path = Path(path)
+    data = (cfg if isinstance(cfg, BaseModel) else check_config(cfg)).raw()
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(check_config(cfg).raw(), sort_keys=False))
+    tmp.write_text(yaml.safe_dump(data, sort_keys=False))
     os.replace(tmp, path)

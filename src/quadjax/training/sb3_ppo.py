@@ -129,13 +129,15 @@ def build_model(cfg, ckpt=None):
     ``VecNormalize`` wrapper when the config normalises (else ``raw``), ``raw`` the
     quadjax vector env.
     """
+    from pydantic import BaseModel
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
     from quadjax.training.config import check_config
 
-    cfg = check_config(cfg)  # a loaded config, or the plain one a checkpoint records
+    if not isinstance(cfg, BaseModel):  # the plain config a checkpoint records
+        cfg = check_config(cfg)
     ppo = cfg.ppo
     raw = QuadjaxVecEnv(
         cfg.task,
