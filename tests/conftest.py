@@ -116,7 +116,10 @@ _TINY_ENV = {"episode_seconds": 0.2, "w_pos_fine": 1.0}
 
 
 def _tiny_config(trainer="brax", task="hover", **ppo):
-    """A training config that trains in seconds, not minutes (a plain mapping)."""
+    """A training config that trains in seconds, not minutes (a plain mapping).
+
+    Keyword arguments go to the trainer's section (``ppo``, or ``apg`` for APG).
+    """
     if trainer == "brax":
         p = dict(
             num_timesteps=400,
@@ -127,6 +130,8 @@ def _tiny_config(trainer="brax", task="hover", **ppo):
             num_evals=3,
             num_eval_envs=8,
         )
+    elif trainer == "apg":
+        p = dict(num_timesteps=256, num_envs=8, horizon=8, critic_minibatches=2, num_checkpoints=2)
     else:
         p = dict(num_timesteps=256, num_envs=8, n_steps=16, batch_size=64, n_epochs=1)
     p.update(ppo)
@@ -137,7 +142,7 @@ def _tiny_config(trainer="brax", task="hover", **ppo):
             "seed": 0,
             "env": {"params": "crazyflie_x", "options": dict(_TINY_ENV)},
             "network": {"policy_hidden": [8], "value_hidden": [8]},
-            "ppo": p,
+            "apg" if trainer == "apg" else "ppo": p,
             "eval": {"episodes": 8, "seed": 1},
         }
     )

@@ -4,6 +4,7 @@
 ``quadjax-demo``         train a hover policy with Brax PPO and evaluate it
 ``quadjax-train-brax``   train a config with Brax PPO (``--config hover_brax``)
 ``quadjax-train-sb3``    train a config with stable-baselines3 PPO
+``quadjax-train-apg``    train a config with analytic policy gradients (``hover_apg``)
 ``quadjax-evaluate``     evaluate a run against the geometric controller
 ``quadjax-sysid``        simulate flight logs, fit parameters (``python -m quadjax.sysid``)
 =======================  ==========================================================
@@ -21,6 +22,7 @@ import sys
 __all__ = [
     "evaluate_main",
     "exit_cleanly_on_sigterm",
+    "train_apg_main",
     "train_brax_main",
     "train_main",
     "train_sb3_main",
@@ -46,6 +48,13 @@ def _quiet_xla() -> None:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 
+_TRAINER_NAMES = {
+    "brax": "Brax PPO",
+    "sb3": "stable-baselines3 PPO",
+    "apg": "analytic policy gradients (short-horizon actor-critic)",
+}
+
+
 def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     """``quadjax-train-<trainer> --config C --out RUN_DIR [--resume] [--set K=V ...]``.
 
@@ -53,7 +62,7 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog=prog or f"quadjax-train-{trainer}",
-        description=f"Train a quadjax policy with {'Brax' if trainer == 'brax' else 'SB3'} PPO.",
+        description=f"Train a quadjax policy with {_TRAINER_NAMES[trainer]}.",
     )
     parser.add_argument(
         "--config", required=True, help="training config: a name (hover_brax, ...) or a YAML path"
@@ -68,18 +77,22 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
         metavar="KEY=VALUE",
         help="override a config entry, e.g. --set ppo.num_timesteps=2000000 (repeatable)",
     )
-    parser.add_argument("--steps", type=int, help="shortcut for --set ppo.num_timesteps=N")
+    section = "apg" if trainer == "apg" else "ppo"
+    parser.add_argument("--steps", type=int, help=f"shortcut for --set {section}.num_timesteps=N")
     parser.add_argument("--seed", type=int, help="shortcut for --set seed=N")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
     from quadjax.training.checkpoint import CheckpointError
+    from quadjax.training.compilation import use_fast_cpu_compile
     from quadjax.training.config import load_config
+    from quadjax.training.run import format_breakdown
 
     exit_cleanly_on_sigterm()
+    use_fast_cpu_compile()  # before JAX starts its backend
     overrides = list(args.overrides)
     if args.steps is not None:
-        overrides.append(f"ppo.num_timesteps={args.steps}")
+        overrides.append(f"{section}.num_timesteps={args.steps}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     try:
@@ -90,6 +103,8 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
             )
         if trainer == "brax":
             from quadjax.training.brax_ppo import train_brax as train
+        elif trainer == "apg":
+            from quadjax.training.apg import train_apg as train
         else:
             from quadjax.training.sb3_ppo import train_sb3 as train
         summary = train(cfg, args.out, resume=args.resume, show_progress=not args.quiet)
@@ -97,6 +112,8 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps(summary, indent=1))
+    if "time_s" in summary:
+        print(format_breakdown(summary["time_s"]))
     print(f"run folder: {args.out}  (evaluate: quadjax-evaluate {args.out})")
     return 0
 
@@ -111,6 +128,12 @@ def train_sb3_main(argv=None) -> int:
     """``quadjax-train-sb3``: :func:`train_main` for stable-baselines3 PPO."""
     _quiet_xla()
     return train_main("sb3", argv)
+
+
+def train_apg_main(argv=None) -> int:
+    """``quadjax-train-apg``: :func:`train_main` for analytic policy gradients."""
+    _quiet_xla()
+    return train_main("apg", argv)
 
 
 def evaluate_main(argv=None, prog: str | None = None) -> int:

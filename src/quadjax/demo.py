@@ -38,10 +38,13 @@ def main(argv=None) -> int:
     from quadjax.cli import exit_cleanly_on_sigterm
     from quadjax.registry import get_task
     from quadjax.training.brax_ppo import train_brax
+    from quadjax.training.compilation import use_fast_cpu_compile
     from quadjax.training.config import load_config
     from quadjax.training.report import evaluate_run
+    from quadjax.training.run import format_breakdown
 
     exit_cleanly_on_sigterm()
+    use_fast_cpu_compile()  # before JAX starts its backend
     run = Path(args.out or f"runs/demo-{time.strftime('%Y%m%d-%H%M%S')}")
     if run.exists():
         raise SystemExit(f"error: run folder {run} already exists; pass another --out")
@@ -56,8 +59,11 @@ def main(argv=None) -> int:
     print(f"training {cfg.task} with Brax PPO: {cfg.ppo.num_timesteps:,} env steps")
     summary = train_brax(cfg, run / "train", show_progress=not args.quiet)
     print(f"trained in {summary['wall_s']:.1f} s (compilation included)")
+    print(f"  {format_breakdown(summary['time_s'])}")
     print(f"evaluating the policy and the geometric controller on {episodes} episodes ...")
+    t_eval = time.time()
     report = evaluate_run(run / "train", episodes=episodes, json_path=run / "report.json")
+    print(f"evaluated in {time.time() - t_eval:.1f} s (plots and animation included)")
 
     err = get_task(cfg.task).error_metric
     print(f"\n{'':12}{'success':>9}{'crash':>8}{err:>20}")

@@ -18,7 +18,7 @@ from quadjax.training.report import evaluate_run  # noqa: E402
 @pytest.fixture(scope="module")
 def brax_run(tmp_path_factory, tiny_config):
     run = tmp_path_factory.mktemp("brax") / "run"
-    summary = train_brax(tiny_config("brax"), run, show_progress=False)
+    summary = train_brax(tiny_config("brax", run_evals=True), run, show_progress=False)
     return run, summary
 
 
@@ -30,8 +30,30 @@ def test_run_folder_has_checkpoint_config_logs(brax_run):
     assert len(ckpts) == 2  # one per evaluation after the start (num_evals = 3)
     assert all((c / "policy.msgpack").exists() and (c / "meta.json").exists() for c in ckpts)
     lines = (run / "progress.jsonl").read_text().splitlines()
+    # run_evals: Brax's evaluator at step 0 and after each epoch
     assert len(lines) == 3 and "eval/episode_reward" in json.loads(lines[-1])
     assert any((run / "tb").iterdir())  # TensorBoard event file
+
+
+def test_time_breakdown_adds_up(brax_run):
+    run, summary = brax_run
+    t = json.loads((run / "train_summary.json").read_text())["time_s"]
+    assert t == summary["time_s"]
+    parts = ["startup_s", "env_compile_s", "train_compile_s", "train_s", "eval_s"]
+    assert all(t[k] >= 0 for k in parts)
+    assert t["eval_s"] > 0 and t["env_compile_s"] > 0  # in-loop evaluation was on
+    assert sum(t[k] for k in parts) == pytest.approx(t["total_s"], abs=0.1)
+
+
+def test_default_has_no_in_loop_evaluation(tmp_path, tiny_config):
+    # Brax's evaluator is off unless asked: no step-0 record, training metrics per epoch.
+    run = tmp_path / "run"
+    summary = train_brax(tiny_config("brax"), run, show_progress=False)
+    lines = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
+    assert [r["step"] > 0 for r in lines] == [True, True]
+    assert all("training/sps" in r and "eval/episode_reward" not in r for r in lines)
+    assert summary["time_s"]["eval_s"] == 0
+    assert len(list((run / "checkpoints").iterdir())) == 2
 
 
 def test_loaded_policy_matches_brax_inference(brax_run):

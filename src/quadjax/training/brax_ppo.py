@@ -8,19 +8,26 @@ does not expose its optimiser state, so Adam restarts), and training goes on unt
 config's ``ppo.num_timesteps`` is reached. A config's ``stages`` continue the run the same
 way with changed PPO settings (e.g. a lower learning rate to settle the policy), each up to
 its own ``num_timesteps``; a resumed run picks up in the stage it stopped in.
+
+Fast by default on a CPU (docs/training.md, "Time to a hover policy"): no in-loop
+evaluation unless ``ppo.run_evals: true`` (Brax's evaluator then also runs at step 0),
+so Brax's evaluator is handed a stand-in env that compiles in milliseconds; the networks
+are initialised by one compiled function, not op by op; executables go to the persistent
+compilation cache (:mod:`quadjax.training.compilation`). ``train_summary.json`` has the
+run's time breakdown (``time_s``).
 """
 
 from __future__ import annotations
 
-import contextlib
+import dataclasses
 import functools
-import shutil
-import tempfile
 from typing import Any
 
+import jax
 import numpy as np
 
 from quadjax.training.checkpoint import read_file, write_checkpoint
+from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
 from quadjax.training.run import RunStart, resume_state, start_run
 
@@ -63,7 +70,7 @@ def train_brax(cfg, run_dir, resume: bool = False, show_progress: bool = True) -
         return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
     logger = run.logger(plan[-1][0], done, show_progress)
     try:
-        with _run_compile_cache():
+        with compile_cache():
             _train_stages(run, env, meta, plan, _ppo_kwargs(cfg, env), done, restore, logger)
     finally:
         logger.close()
@@ -85,6 +92,7 @@ def _ppo_kwargs(cfg, env) -> dict[str, Any]:
     kw.pop("num_timesteps")
     kw.setdefault("episode_length", env.episode_length)
     kw.setdefault("normalize_observations", True)
+    kw.setdefault("run_evals", False)  # quadjax evaluates after training (1000 episodes)
     if not kw["normalize_observations"]:  # (stages: refused by the schema)
         raise ValueError("ppo.normalize_observations: quadjax policies are saved normalised")
     # A strongly typed eps keeps the normaliser's pytree types fixed across evaluations.
@@ -102,11 +110,13 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
 
     def on_params(step, make_policy, params):
         if step == 0:  # the untrained (or just restored) start: nothing new to save
+            run.clock.training()  # Brax calls this right before its first epoch
             return
         files = {"policy.msgpack": brax_to_bytes(params)}
         write_checkpoint(run.run_dir, start + step, files, {**meta, "wall_s": run.elapsed()})
 
     def on_progress(step, metrics):
+        run.clock.add_eval(metrics.get("eval/epoch_eval_time", 0.0))
         logger.log(start + step, {**metrics, "wall_clock_s": run.elapsed()})
 
     factory = functools.partial(_factory, network=meta["network"], builder=brax_networks)
@@ -114,6 +124,10 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
         if done >= end:
             continue
         start = done
+        kw = {**ppo_kw, **changes}
+        if not kw["run_evals"]:  # Brax builds (and compiles) its evaluator regardless
+            kw["eval_env"] = _NoEvalEnv(env)
+        run.clock.setup()
         brax_ppo.train(
             environment=env,
             num_timesteps=end - done,
@@ -122,45 +136,59 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
             progress_fn=on_progress,
             policy_params_fn=on_params,
             restore_params=restore,
-            **{**ppo_kw, **changes},
+            **kw,
         )
         ckpt, last = resume_state(run.run_dir, run.cfg, "brax")
         restore = brax_from_bytes(last, read_file(ckpt, "policy.msgpack"), str(ckpt))
         done = last["step"]
 
 
-@contextlib.contextmanager
-def _run_compile_cache():
-    """A persistent XLA compilation cache scoped to one training run.
+class _NoEvalEnv:
+    """A stand-in for Brax's evaluator when in-loop evaluation is off: never flown.
 
-    Brax PPO compiles its training epoch a second time on the second call, with identical
-    HLO (only the placement of its inputs differs); at the default sizes that costs 8-10 s
-    of a one-minute run. A cache in a temporary folder turns it into a cache hit. Leaves a
-    cache the user configured alone, and restores the global setting afterwards.
+    ``ppo.train`` builds its ``Evaluator`` and compiles its reset even with
+    ``run_evals=False`` (2 s of a cold start here). This env has the real one's sizes
+    and a reset that costs nothing to compile.
     """
-    import jax
-    from jax.experimental.compilation_cache import compilation_cache
 
-    if jax.config.jax_compilation_cache_dir:
-        yield
-        return
-    folder = tempfile.mkdtemp(prefix="quadjax-xla-")
-    old_min = jax.config.jax_persistent_cache_min_compile_time_secs
-    compilation_cache.reset_cache()
-    jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_compilation_cache_dir", None)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", old_min)
-        compilation_cache.reset_cache()
-        shutil.rmtree(folder, ignore_errors=True)
+    def __init__(self, env):
+        self._env = env
+
+    def __getattr__(self, name):  # sizes and properties of the real env
+        return getattr(self._env, name)
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def reset(self, rng):
+        import jax.numpy as jnp
+        from brax.envs.base import State
+
+        zero = jnp.zeros(())
+        size = self._env.observation_size
+        if isinstance(size, dict):
+            obs = {k: jnp.zeros(shape) for k, shape in size.items()}
+        else:
+            obs = jnp.zeros((size,))
+        return State(pipeline_state=None, obs=obs, reward=zero, done=zero, metrics={})
+
+    def step(self, state, action):
+        return state
 
 
 def _factory(obs_size, action_size, preprocess_observations_fn, network, builder):
     # Brax calls network_factory(obs_shape, action_size, preprocess_observations_fn=...);
     # the obs shape arrives as a tuple (a dict of them for the privileged critic),
     # quadjax's builder always normalises.
+    # Initialisers are jitted: one compile instead of one per op (2.5 s of a cold start).
     size = obs_size[0] if isinstance(obs_size, tuple) else obs_size
-    return builder(size, action_size, network)
+    nets = builder(size, action_size, network)
+    return nets.replace(
+        policy_network=_jit_init(nets.policy_network),
+        value_network=_jit_init(nets.value_network),
+    )
+
+
+def _jit_init(net):
+    return dataclasses.replace(net, init=jax.jit(net.init))

@@ -69,7 +69,7 @@ __all__ = [
     "train_config_schema",
 ]
 
-TRAINERS = ("brax", "sb3")
+TRAINERS = ("brax", "sb3", "apg")
 Activation = Literal["tanh", "relu", "silu", "elu"]
 ACTIVATIONS = typing.get_args(Activation)
 ValueObs = Literal["observation", "privileged"]
@@ -182,6 +182,60 @@ class _SB3Checks(_TrainConfigBase):
         return self
 
 
+class APGSection(BaseModel):
+    """Settings of the analytic-policy-gradient trainer (:mod:`quadjax.training.apg`)."""
+
+    model_config = STRICT
+
+    num_timesteps: Count
+    """Training budget, env steps (rounded up to whole iterations per checkpoint)."""
+    num_envs: Count = 256
+    """Drones flown in parallel."""
+    horizon: Count = 32
+    """Window length, control steps: the gradient's reach back in time."""
+    learning_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 2e-3
+    """Actor (policy) learning rate (Adam)."""
+    critic_learning_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 2e-3
+    """Critic (value) learning rate (Adam)."""
+    lr_schedule: Literal["constant", "linear"] = "linear"
+    """Both learning rates constant, or decaying linearly to 0 over the run."""
+    discounting: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.99
+    """Discount factor per control step."""
+    gae_lambda: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 0.95
+    """TD(lambda) of the critic's targets."""
+    max_grad_norm: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
+    """Global gradient-norm clip of both networks' updates."""
+    critic_epochs: Count = 4
+    """Passes of the critic over each window."""
+    critic_minibatches: Count = 4
+    """Minibatches per pass (``num_envs * horizon`` must divide evenly)."""
+    target_critic_alpha: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.2
+    """Polyak factor of the target critic (0: the critic itself)."""
+    reward_scaling: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
+    """Factor on every reward before learning."""
+    num_checkpoints: Count = 5
+    """Checkpoints (and progress records) over the run."""
+
+    @model_validator(mode="after")
+    def _minibatches(self):
+        if (self.num_envs * self.horizon) % self.critic_minibatches:
+            raise ValueError(
+                f"apg.critic_minibatches: must divide num_envs * horizon "
+                f"({self.num_envs * self.horizon}), got {self.critic_minibatches}"
+            )
+        return self
+
+
+class _APGChecks(_TrainConfigBase):
+    @model_validator(mode="after")
+    def _critic(self):
+        if self.network.value_obs == "privileged":
+            raise ValueError(
+                "network.value_obs: 'privileged' (the asymmetric critic) is Brax-only"
+            )
+        return self
+
+
 # ---------------------------------------------------------------------------- PPO sections
 # Brax ppo.train arguments a YAML file may set: its scalar options. The rest (environment,
 # network_factory, callbacks, checkpoint paths) belong to quadjax's trainer.
@@ -267,45 +321,54 @@ def _sb3_fields() -> dict[str, tuple]:
 
 
 @functools.cache
-def _models() -> dict[str, type[BaseModel]]:
-    """The two trainers' config models, built on first use.
+def _model(trainer: str) -> type[BaseModel]:
+    """One trainer's config model, built on first use.
 
-    They read Brax's and SB3's own signatures, so the ``ppo`` schema follows the
-    installed versions.
+    It reads the trainer's own signature (Brax's ``ppo.train``, SB3's ``PPO``), so the
+    ``ppo`` schema follows the installed version; only the trainer asked for is imported
+    (a Brax config does not import torch).
     """
-    brax = _brax_fields()
-    brax_ppo = create_model("BraxPPO", __config__=STRICT, **brax)
-    stage = create_model(
-        "BraxStage",
-        __config__=STRICT,
-        **{k: (v[0], ...) if k == "num_timesteps" else v for k, v in brax.items()},
-    )
-    sb3_ppo = create_model("SB3PPO", __config__=STRICT, **_sb3_fields())
-    return {
-        "brax": create_model(
+    if trainer == "brax":
+        brax = _brax_fields()
+        brax_ppo = create_model("BraxPPO", __config__=STRICT, **brax)
+        stage = create_model(
+            "BraxStage",
+            __config__=STRICT,
+            **{k: (v[0], ...) if k == "num_timesteps" else v for k, v in brax.items()},
+        )
+        return create_model(
             "BraxTrainConfig",
             __base__=_BraxChecks,
             trainer=(Literal["brax"], ...),
             ppo=(brax_ppo, ...),
             stages=(list[stage], []),
-        ),
-        "sb3": create_model(
-            "SB3TrainConfig",
-            __base__=_SB3Checks,
-            trainer=(Literal["sb3"], ...),
-            ppo=(sb3_ppo, ...),
-        ),
-    }
+        )
+    if trainer == "apg":
+        return create_model(
+            "APGTrainConfig",
+            __base__=_APGChecks,
+            trainer=(Literal["apg"], ...),
+            apg=(APGSection, ...),
+        )
+    sb3_ppo = create_model("SB3PPO", __config__=STRICT, **_sb3_fields())
+    return create_model(
+        "SB3TrainConfig",
+        __base__=_SB3Checks,
+        trainer=(Literal["sb3"], ...),
+        ppo=(sb3_ppo, ...),
+    )
 
 
 def __getattr__(name: str):  # BraxTrainConfig / SB3TrainConfig / TrainConfig, built lazily
-    models = _models()
     if name == "BraxTrainConfig":
-        return models["brax"]
+        return _model("brax")
     if name == "SB3TrainConfig":
-        return models["sb3"]
+        return _model("sb3")
+    if name == "APGTrainConfig":
+        return _model("apg")
     if name == "TrainConfig":
-        return Annotated[Union[tuple(models.values())], Field(discriminator="trainer")]  # noqa: UP007
+        models = tuple(_model(t) for t in TRAINERS)
+        return Annotated[Union[models], Field(discriminator="trainer")]  # noqa: UP007
     raise AttributeError(name)
 
 
@@ -331,7 +394,7 @@ def check_config(cfg) -> BaseModel:
     trainer = cfg.get("trainer")
     if trainer not in TRAINERS:
         raise ConfigError(f"trainer: expected one of {list(TRAINERS)}, got {trainer!r}")
-    out = validate(_models()[trainer], cfg)
+    out = validate(_model(trainer), cfg)
     make_env(out)  # builds the env: the vehicle preset and randomisation are loaded here
     return out
 

@@ -49,7 +49,7 @@ class Policy:
 
     @property
     def trainer(self) -> str:
-        """The trainer that wrote the checkpoint: "brax" or "sb3"."""
+        """The trainer that wrote the checkpoint: "brax", "sb3" or "apg"."""
         return self.meta["trainer"]
 
     @property
@@ -238,7 +238,7 @@ def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str |
 
     Args:
         path: run folder or checkpoint folder.
-        trainer: if given, require this trainer ("brax" / "sb3").
+        trainer: if given, require this trainer ("brax" / "sb3" / "apg").
         task: if given, require this task ("hover" / "track").
 
     Raises:
@@ -248,7 +248,7 @@ def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str |
     meta = read_meta(ckpt, trainer, task)
     data = read_file(ckpt, "policy.msgpack")
     where = f"checkpoint {str(ckpt)!r}"
-    if meta["trainer"] == "brax":
+    if meta["trainer"] in ("brax", "apg"):  # APG saves Brax's network layout
         fn = _brax_policy(meta, data, where)
     elif meta["trainer"] == "sb3":
         fn = _sb3_policy(meta, data, where)

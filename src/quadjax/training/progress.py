@@ -44,9 +44,13 @@ class RunLogger:
         total_steps: training budget in env steps (the progress bar's end).
         initial_steps: steps already trained (a resumed run).
         show: draw the progress bar (steps, steps/s, eval return, ETA) on stderr.
+        clock: the run's :class:`~quadjax.training.run.RunClock` (its time breakdown goes
+            into ``train_summary.json``).
     """
 
-    def __init__(self, run_dir: Path, total_steps: int, initial_steps: int = 0, show=True):
+    def __init__(
+        self, run_dir: Path, total_steps: int, initial_steps: int = 0, show=True, clock=None
+    ):
         from tensorboard.summary import Writer
         from tqdm.auto import tqdm
 
@@ -67,6 +71,7 @@ class RunLogger:
         )
         self.step = initial_steps
         self.last = {}
+        self.clock = clock
 
     def log(self, step: int, metrics: dict) -> dict:
         """Record metrics at env step ``step``; returns the JSON record written."""
@@ -98,7 +103,12 @@ class RunLogger:
         return record
 
     def summary(self, trainer: str, task: str, t_start: float) -> dict:
-        """Write and return ``train_summary.json``: steps, wall time, newest checkpoint."""
+        """Write and return ``train_summary.json``: steps, wall time, newest checkpoint.
+
+        ``time_s`` is the time breakdown (:class:`~quadjax.training.run.RunClock`):
+        ``startup_s``, ``env_compile_s``, ``train_compile_s``, ``train_s``, ``eval_s`` and
+        ``total_s`` from the process start.
+        """
         from quadjax.training.checkpoint import latest_checkpoint, read_meta
 
         ckpt = latest_checkpoint(self.run_dir)
@@ -110,6 +120,8 @@ class RunLogger:
             "checkpoint": str(ckpt),
             "last_metrics": {k: v for k, v in self.last.items() if k != "step"},
         }
+        if self.clock is not None:
+            out["time_s"] = self.clock.breakdown()
         (self.run_dir / "train_summary.json").write_text(json.dumps(out, indent=1))
         return out
 
@@ -117,3 +129,5 @@ class RunLogger:
         """Finish the progress bar and the TensorBoard file."""
         self.bar.close()
         self.writer.close()
+        if self.clock is not None:
+            self.clock.stop()

@@ -11,7 +11,7 @@ from quadjax.training.checkpoint import latest_checkpoint, new_run_dir, read_met
 from quadjax.training.config import check_config, load_config, save_config
 from quadjax.training.progress import RunLogger
 
-__all__ = ["RunStart", "resume_state", "start_run"]
+__all__ = ["RunClock", "format_breakdown", "RunStart", "resume_state", "start_run"]
 
 
 def resume_state(run_dir: Path, cfg, trainer: str):
@@ -33,6 +33,68 @@ def resume_state(run_dir: Path, cfg, trainer: str):
     return ckpt, read_meta(ckpt, trainer=trainer, task=cfg.task)
 
 
+class RunClock:
+    """Where a run's wall-clock goes: start-up, env compile, train compile, training, eval.
+
+    The trainer marks two moments: :meth:`setup` when it starts building its training
+    program (everything before is start-up: the interpreter, imports, config, run folder,
+    measured from the process start), and :meth:`training` when the first update begins
+    (the time between is env set-up, mostly compilation: the env reset, the evaluator,
+    network initialisation). Compilation after that moment is the train compile; in-loop
+    evaluation time is reported by the trainer (:meth:`add_eval`); the rest is training.
+    """
+
+    def __init__(self):
+        from quadjax.training.compilation import CompileClock, process_start_time
+
+        self.t_process = process_start_time()
+        self.t_setup = self.t_train = None
+        self.eval_s = 0.0
+        self.compile = CompileClock().__enter__()
+
+    def setup(self) -> None:
+        """The trainer starts building its program (first call counts)."""
+        self.t_setup = self.t_setup or time.time()
+
+    def training(self) -> None:
+        """The first training update starts (first call counts)."""
+        self.setup()
+        self.t_train = self.t_train or time.time()
+
+    def add_eval(self, seconds: float) -> None:
+        """In-loop evaluation time, s."""
+        self.eval_s += float(seconds)
+
+    def stop(self) -> None:
+        """Stop listening to JAX's compile events (the recorded ones stay)."""
+        self.compile.__exit__(None, None, None)
+
+    def breakdown(self) -> dict[str, float]:
+        """Seconds per phase until now, and their total (``total_s``)."""
+        now = time.time()
+        t_setup = self.t_setup or now
+        t_train = self.t_train or now
+        train_compile = self.compile.seconds(t_train, now)
+        out = {
+            "startup_s": t_setup - self.t_process,
+            "env_compile_s": t_train - t_setup,
+            "train_compile_s": train_compile,
+            "train_s": max(0.0, now - t_train - train_compile - self.eval_s),
+            "eval_s": self.eval_s,
+            "total_s": now - self.t_process,
+        }
+        return {k: round(v, 2) for k, v in out.items()}
+
+
+def format_breakdown(b: dict[str, float]) -> str:
+    """One line: ``total 38.2 s = start-up 5.1 + env compile 4.0 + ...``."""
+    return (
+        f"total {b['total_s']:.1f} s = start-up {b['startup_s']:.1f} + env compile "
+        f"{b['env_compile_s']:.1f} + train compile {b['train_compile_s']:.1f} + training "
+        f"{b['train_s']:.1f} + evaluation {b['eval_s']:.1f}"
+    )
+
+
 @dataclasses.dataclass
 class RunStart:
     """A run folder ready to train into."""
@@ -47,6 +109,8 @@ class RunStart:
     """That checkpoint's ``meta.json``."""
     t_start: float
     """Wall-clock start, s (``time.time()``)."""
+    clock: RunClock = dataclasses.field(default_factory=RunClock)
+    """The run's time breakdown."""
 
     def meta_for(self, obs_size: int, action_size: int) -> dict[str, Any]:
         """The ``meta.json`` entries every checkpoint of this run carries."""
@@ -61,7 +125,7 @@ class RunStart:
 
     def logger(self, total: int, done: int, show_progress: bool) -> RunLogger:
         """Progress bar, ``progress.jsonl`` and TensorBoard log from step ``done``."""
-        return RunLogger(self.run_dir, total, done, show_progress)
+        return RunLogger(self.run_dir, total, done, show_progress, clock=self.clock)
 
     def elapsed(self) -> float:
         """Seconds since the run started."""

@@ -1,0 +1,335 @@
+"""Analytic policy gradients: a short-horizon actor-critic through the quadjax simulator.
+
+``train_apg(cfg, run_dir)`` trains a policy by backpropagating the return of short
+windows of flight through the differentiable environment, bootstrapped at the window's
+end by a learnt value function (SHAC, Xu et al. 2022, "Accelerated Policy Learning with
+Parallel Differentiable Simulation"). Brax's own ``apg.train`` (the same truncated
+windows, no value function) was tried first; it stalls on hover (docs/training.md).
+
+One iteration, for ``num_envs`` drones from where the last window left them:
+
+1. Actor: roll ``horizon`` control steps with the stochastic policy (reparameterised
+   tanh-Gaussian, so the noise has a gradient), and ascend the window's discounted
+   return ``sum_t gamma^k r_t + gamma^k' V_target(s_end)`` (``k`` counts steps since
+   the drone's episode began inside the window). Gradients flow through the dynamics,
+   the rewards and the observations; they are cut where an episode ends (a terminated
+   drone's later steps and the value at a crash are 0; a truncated one bootstraps with
+   the value of its last observation) and at the window's start.
+   Drones whose episode ended take a fresh start drawn at the start of the iteration
+   (one batched reset per window, not one per step). Non-finite gradient entries are
+   zeroed and the gradient norm clipped (``max_grad_norm``).
+2. Critic: regress the value on TD(lambda) targets of the window (computed with the
+   target critic), ``critic_epochs`` passes over ``critic_minibatches`` minibatches;
+   the target critic follows by Polyak averaging (``target_critic_alpha``).
+3. Observation statistics are updated from the window (the policy normalises its input).
+
+Checkpoints use Brax PPO's network layout (the config's ``network`` section, the same
+``policy.msgpack``), so :func:`~quadjax.training.load_policy`, ``quadjax-evaluate`` and
+the report treat an APG run as a Brax one; the flown action is the mean ``tanh(loc)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.envs.core import where_rows
+from quadjax.training.checkpoint import read_file, write_checkpoint
+from quadjax.training.compilation import compile_cache
+from quadjax.training.config import make_env
+from quadjax.training.run import start_run
+
+__all__ = ["train_apg"]
+
+
+class _State(NamedTuple):
+    """Everything one iteration reads and writes (a pytree)."""
+
+    norm: Any
+    policy: Any
+    value: Any
+    target_value: Any
+    actor_opt: Any
+    critic_opt: Any
+    obs: jax.Array
+    env: Any
+    key: jax.Array
+
+
+class _Window(NamedTuple):
+    """What the critic learns from: per step (time first) of one window."""
+
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    next_value: jax.Array
+    """Target-critic value after the step: 0 at a crash, V(final obs) at a time limit."""
+
+
+def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) -> dict[str, Any]:
+    """Train with analytic policy gradients; returns a summary (steps, wall time, metrics).
+
+    Args:
+        cfg: a training config with ``trainer: apg`` (a mapping or a loaded config).
+        run_dir: the run folder; must be new or empty unless ``resume``.
+        resume: continue the run's newest checkpoint (weights and observation statistics;
+            the optimisers restart).
+        show_progress: draw the progress bar.
+    """
+    from quadjax.training.policy import brax_from_bytes, brax_networks, brax_to_bytes
+
+    run = start_run(cfg, run_dir, resume, "apg")
+    cfg, a = run.cfg, run.cfg.apg
+    env = make_env(cfg)
+    meta = run.meta_for(env.observation_size, env.action_size)
+    nets = brax_networks(env.observation_size, env.action_size, meta["network"])
+    plan = _plan(a)
+    done = 0
+    restore = None
+    if run.ckpt is not None:
+        restore = brax_from_bytes(run.meta, read_file(run.ckpt, "policy.msgpack"), str(run.ckpt))
+        done = run.meta["step"]
+    if plan.total - done <= 0:
+        return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+    logger = run.logger(plan.total, done, show_progress)
+    try:
+        with compile_cache():
+            run.clock.setup()
+            fns = _Functions(env, nets, a, plan)
+            state = jax.jit(fns.init)(jax.random.PRNGKey(cfg.seed + done), restore)
+            chunk = jax.jit(fns.chunk, donate_argnums=0)
+            run.clock.training()
+            while done < plan.total:
+                state, metrics = chunk(state)
+                metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+                done += plan.steps_per_chunk
+                files = {"policy.msgpack": brax_to_bytes((state.norm, state.policy, state.value))}
+                if not all(np.isfinite(v) for v in metrics.values()):
+                    raise FloatingPointError(
+                        f"apg: training diverged at step {done} (non-finite {metrics})"
+                    )
+                write_checkpoint(run.run_dir, done, files, {**meta, "wall_s": run.elapsed()})
+                chunk_s = max(1e-9, run.elapsed() - logger.last.get("wall_s", 0))
+                sps = plan.steps_per_chunk / chunk_s
+                logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
+    finally:
+        logger.close()
+    return logger.summary("apg", cfg.task, run.t_start)
+
+
+class _Plan(NamedTuple):
+    iterations_per_chunk: int
+    chunks: int
+    steps_per_iteration: int
+
+    @property
+    def steps_per_chunk(self) -> int:
+        return self.iterations_per_chunk * self.steps_per_iteration
+
+    @property
+    def total(self) -> int:
+        return self.chunks * self.steps_per_chunk
+
+
+def _plan(a) -> _Plan:
+    """Iterations per checkpoint: the budget rounded up to whole, equal chunks."""
+    per_iteration = a.num_envs * a.horizon
+    iterations = math.ceil(a.num_timesteps / per_iteration)
+    per_chunk = math.ceil(iterations / a.num_checkpoints)
+    return _Plan(per_chunk, a.num_checkpoints, per_iteration)
+
+
+class _Functions:
+    """The pure functions of one run (env, networks and settings bound)."""
+
+    def __init__(self, env, nets, a, plan: _Plan):
+        import optax
+
+        self.env, self.nets, self.a, self.plan = env, nets, a, plan
+        self.dist = nets.parametric_action_distribution
+        total = plan.chunks * plan.iterations_per_chunk
+
+        def optimizer(lr):
+            rate = optax.linear_schedule(lr, 0.0, total) if a.lr_schedule == "linear" else lr
+            return optax.chain(
+                optax.zero_nans(),
+                optax.clip_by_global_norm(a.max_grad_norm),
+                optax.adam(rate, b1=0.7, b2=0.95),
+            )
+
+        self.actor_tx = optimizer(a.learning_rate)
+        self.critic_tx = optimizer(a.critic_learning_rate)
+
+    # -- set-up ------------------------------------------------------------------------
+    def init(self, key, restore=None) -> _State:
+        from brax.training.acme import running_statistics, specs
+
+        k_pol, k_val, k_env, key = jax.random.split(key, 4)
+        policy = self.nets.policy_network.init(k_pol)
+        value = self.nets.value_network.init(k_val)
+        norm = running_statistics.init_state(
+            specs.Array((self.env.observation_size,), jnp.float32)
+        )
+        if restore is not None:
+            norm, policy, value = restore
+        obs, env_state = self.reset_all(k_env)
+        return _State(
+            norm=norm,
+            policy=policy,
+            value=value,
+            target_value=jax.tree_util.tree_map(jnp.array, value),  # (not aliased: donated)
+            actor_opt=self.actor_tx.init(policy),
+            critic_opt=self.critic_tx.init(value),
+            obs=obs,
+            env=env_state,
+            key=key,
+        )
+
+    def reset_all(self, key):
+        return jax.vmap(self.env.reset)(jax.random.split(key, self.a.num_envs))
+
+    # -- one window ----------------------------------------------------------------------
+    def rollout(self, policy, st: _State, key, fresh):
+        """Fly one window; returns (loss, (window data, next obs, next env states)).
+
+        The loss is minus the window's mean discounted return per step, bootstrapped by
+        the target critic; values are computed after the flight in two batched calls.
+        """
+        a, gamma = self.a, self.a.discounting
+
+        def step(carry, k):
+            obs, env_state = carry
+            k_act, k_env = jax.random.split(k)
+            logits = self.nets.policy_network.apply(st.norm, policy, obs)
+            raw = self.dist.sample_no_postprocessing(logits, k_act)
+            out = jax.vmap(self.env.step)(
+                jax.random.split(k_env, a.num_envs), env_state, self.dist.postprocess(raw)
+            )
+            ended = out.terminated | out.truncated
+            nxt = where_rows(ended, fresh, (out.obs, out.state))
+            per_step = (
+                jax.lax.stop_gradient(obs),
+                out.reward * a.reward_scaling,
+                out.terminated,
+                ended,
+                out.final_obs,  # the next observation of the same episode
+            )
+            return nxt, per_step
+
+        (obs_end, env_end), (obs, reward, terminated, ended, final_obs) = jax.lax.scan(
+            step, (st.obs, st.env), jax.random.split(key, a.horizon)
+        )
+
+        def value_of(o):
+            return self.nets.value_network.apply(st.norm, st.target_value, o)
+
+        v_next = jnp.where(terminated, 0.0, value_of(final_obs))  # (horizon, num_envs)
+        # gamma^k, k = steps since the drone's episode began in this window (no gradient).
+        disc_end, disc = jax.lax.scan(
+            lambda d, e: (jnp.where(e, 1.0, d * gamma), d), jnp.ones(a.num_envs), ended
+        )
+        # A step that ends its episode adds its bootstrap (0 after a crash); the window's
+        # last step bootstraps every drone whose episode goes on.
+        ret = jnp.sum(disc * (reward + gamma * jnp.where(ended, v_next, 0.0)), axis=0)
+        ret = ret + jnp.where(ended[-1], 0.0, disc_end * value_of(obs_end))
+        loss = -jnp.mean(ret) / a.horizon
+        window = _Window(
+            obs=obs,
+            reward=jax.lax.stop_gradient(reward),
+            done=ended,
+            next_value=jax.lax.stop_gradient(v_next),
+        )
+        return loss, (window, jax.lax.stop_gradient(obs_end), jax.lax.stop_gradient(env_end))
+
+    # -- the critic ------------------------------------------------------------------------
+    def td_lambda(self, w: _Window):
+        """TD(lambda) value targets of a window, last step first (time-major)."""
+        gamma, lam = self.a.discounting, self.a.gae_lambda
+
+        def back(nxt, x):
+            r, done, v_next = x
+            target = r + gamma * jnp.where(done, v_next, (1 - lam) * v_next + lam * nxt)
+            return target, target
+
+        last = w.reward[-1] + gamma * w.next_value[-1]
+        _, targets = jax.lax.scan(
+            back, last, (w.reward[:-1], w.done[:-1], w.next_value[:-1]), reverse=True
+        )
+        return jnp.concatenate([targets, last[None]])
+
+    def critic_update(self, st: _State, w: _Window, key):
+        a = self.a
+        obs = w.obs.reshape(-1, w.obs.shape[-1])
+        targets = self.td_lambda(w).reshape(-1)
+        n = obs.shape[0]
+
+        def loss(value, idx):
+            v = self.nets.value_network.apply(st.norm, value, obs[idx])
+            return jnp.mean((v - targets[idx]) ** 2)
+
+        def epoch(carry, k):
+            value, opt = carry
+            batches = jax.random.permutation(k, n).reshape(a.critic_minibatches, -1)
+
+            def minibatch(carry, idx):
+                value, opt = carry
+                lv, g = jax.value_and_grad(loss)(value, idx)
+                updates, opt = self.critic_tx.update(g, opt, value)
+                return (_apply(value, updates), opt), lv
+
+            (value, opt), lv = jax.lax.scan(minibatch, (value, opt), batches)
+            return (value, opt), lv
+
+        (value, opt), lv = jax.lax.scan(
+            epoch, (st.value, st.critic_opt), jax.random.split(key, a.critic_epochs)
+        )
+        alpha = a.target_critic_alpha
+        target = jax.tree_util.tree_map(
+            lambda t, v: alpha * t + (1 - alpha) * v, st.target_value, value
+        )
+        return value, opt, target, lv[-1].mean(), jnp.mean(targets)
+
+    # -- one iteration, one chunk ----------------------------------------------------------
+    def iteration(self, st: _State, _):
+        from brax.training.acme import running_statistics
+
+        key, k_fresh, k_roll, k_critic = jax.random.split(st.key, 4)
+        fresh = self.reset_all(k_fresh)
+        (loss, (window, obs, env_state)), grad = jax.value_and_grad(self.rollout, has_aux=True)(
+            st.policy, st, k_roll, fresh
+        )
+        grad_norm = _global_norm(grad)
+        updates, actor_opt = self.actor_tx.update(grad, st.actor_opt, st.policy)
+        policy = _apply(st.policy, updates)
+        st = st._replace(policy=policy, actor_opt=actor_opt, obs=obs, env=env_state, key=key)
+        value, critic_opt, target, v_loss, v_mean = self.critic_update(st, window, k_critic)
+        norm = running_statistics.update(
+            st.norm, window.obs.reshape(-1, window.obs.shape[-1]), until_count=None
+        )
+        st = st._replace(value=value, critic_opt=critic_opt, target_value=target, norm=norm)
+        metrics = {
+            "training/actor_loss": loss,
+            "training/grad_norm": grad_norm,
+            "training/v_loss": v_loss,
+            "training/value_mean": v_mean,
+            "training/reward_mean": jnp.mean(window.reward),
+            "training/episode_end_rate": jnp.mean(window.done),
+        }
+        return st, metrics
+
+    def chunk(self, st: _State):
+        st, metrics = jax.lax.scan(self.iteration, st, None, length=self.plan.iterations_per_chunk)
+        return st, jax.tree_util.tree_map(jnp.mean, metrics)
+
+
+def _apply(params, updates):
+    return jax.tree_util.tree_map(lambda p, u: p + u, params, updates)
+
+
+def _global_norm(tree):
+    leaves = jax.tree_util.tree_leaves(tree)
+    return jnp.sqrt(sum(jnp.sum(jnp.where(jnp.isfinite(x), x, 0.0) ** 2) for x in leaves))

@@ -1,0 +1,178 @@
+import json
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("brax")
+
+from quadjax.training import apg, load_policy  # noqa: E402
+from quadjax.training.apg import train_apg  # noqa: E402
+from quadjax.training.config import check_config, make_env  # noqa: E402
+from quadjax.training.report import evaluate_run  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def apg_run(tmp_path_factory, tiny_config):
+    run = tmp_path_factory.mktemp("apg") / "run"
+    summary = train_apg(tiny_config("apg"), run, show_progress=False)
+    return run, summary
+
+
+def test_run_folder_checkpoints_and_log(apg_run):
+    run, summary = apg_run
+    assert summary["trainer"] == "apg" and summary["steps"] >= 256
+    ckpts = sorted((run / "checkpoints").iterdir())
+    assert len(ckpts) == 2  # num_checkpoints
+    lines = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in lines] == [int(c.name) for c in ckpts]
+    for key in ("training/actor_loss", "training/grad_norm", "training/v_loss", "training/sps"):
+        assert np.isfinite(lines[-1][key])
+    t = summary["time_s"]
+    assert t["train_compile_s"] > 0 and t["eval_s"] == 0
+    parts = ["startup_s", "env_compile_s", "train_compile_s", "train_s", "eval_s"]
+    assert sum(t[k] for k in parts) == pytest.approx(t["total_s"], abs=0.1)
+
+
+def test_policy_loads_flies_and_is_evaluated(apg_run, tmp_path):
+    run, _ = apg_run
+    policy = load_policy(run, trainer="apg", task="hover")
+    env = policy.make_env()
+    obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 6))
+    act = policy(obs)
+    assert act.shape == (6, 4) and float(jnp.abs(act).max()) <= 1.0
+    report = evaluate_run(run, episodes=4, json_path=tmp_path / "r.json", plots=False, gif=False)
+    assert 0.0 <= report["success_rate"] <= 1.0 and report["trainer"] == "apg"
+
+
+def test_resume_and_folder_rules(apg_run, tmp_path, tiny_config):
+    run, summary = apg_run
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_apg(tiny_config("apg"), run, show_progress=False)
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    # (the same iterations per checkpoint as the first run: the same program, compiled once)
+    longer = tiny_config("apg", num_timesteps=512, num_checkpoints=4)
+    more = train_apg(longer, copy, resume=True)
+    assert more["steps"] > summary["steps"]
+    again = train_apg(longer, copy, resume=True)
+    assert again["message"] == "budget already trained"
+    with pytest.raises(ValueError, match="trainer"):
+        train_apg(tiny_config("brax"), tmp_path / "other", show_progress=False)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"critic_minibatches": 3}, "apg.critic_minibatches: must divide"),
+        ({"horizon": 0}, "apg.horizon"),
+        ({"discounting": 1.5}, "apg.discounting"),
+        ({"lr_schedule": "cosine"}, "apg.lr_schedule"),
+        ({"unroll_length": 5}, "apg.unroll_length: unknown key"),
+    ],
+)
+def test_bad_settings_are_named(tiny_config, change, match):
+    with pytest.raises(ValueError, match=match):
+        check_config(tiny_config("apg", **change))
+
+
+def test_privileged_critic_is_refused(tiny_config):
+    cfg = tiny_config("apg")
+    cfg["network"]["value_obs"] = "privileged"
+    with pytest.raises(ValueError, match="Brax-only"):
+        check_config(cfg)
+
+
+def _functions(tiny_config, **apg_settings):
+    cfg = check_config(tiny_config("apg", **apg_settings))
+    env = make_env(cfg)
+    from quadjax.training.policy import brax_networks
+
+    nets = brax_networks(env.observation_size, env.action_size, cfg.network.model_dump())
+    return env, apg._Functions(env, nets, cfg.apg, apg._plan(cfg.apg))
+
+
+def _as64(tree):
+    def cast(x):
+        x = jnp.asarray(x)
+        return x.astype(jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    return jax.tree_util.tree_map(cast, tree)
+
+
+def test_window_gradient_matches_finite_differences(tiny_config, x64):
+    # d loss / d policy along a random direction, float64, no episode ends in the window.
+    env, fns = _functions(tiny_config, num_envs=2, horizon=4, critic_minibatches=2)
+    st = _as64(fns.init(jax.random.PRNGKey(3)))
+    fresh = _as64(fns.reset_all(jax.random.PRNGKey(4)))
+    key = jax.random.PRNGKey(5)
+
+    @jax.jit
+    def loss(policy):
+        return fns.rollout(policy, st, key, fresh)[0]
+
+    leaves, tree = jax.tree_util.tree_flatten(st.policy)
+    keys = jax.random.split(jax.random.PRNGKey(6), len(leaves))
+    pairs = zip(keys, leaves, strict=True)
+    d = tree.unflatten([jax.random.normal(k, x.shape, x.dtype) for k, x in pairs])
+    g = jax.jit(jax.grad(loss))(st.policy)
+    pairs = zip(jax.tree.leaves(g), jax.tree.leaves(d), strict=True)
+    analytic = sum(jnp.vdot(a, b) for a, b in pairs)
+    eps = 1e-6
+
+    def shifted(s):
+        return loss(jax.tree_util.tree_map(lambda p, v: p + s * v, st.policy, d))
+
+    _, (window, _, _) = fns.rollout(st.policy, st, key, fresh)
+    assert not bool(window.done.any())  # the comparison is for a smooth window
+    numeric = (shifted(eps) - shifted(-eps)) / (2 * eps)
+    assert abs(float(analytic)) > 1e-6
+    np.testing.assert_allclose(float(analytic), float(numeric), rtol=1e-5)
+
+
+def test_a_crash_cuts_the_gradient_and_healthy_drones_keep_it(tiny_config):
+    # Drone 0 starts beyond the termination distance: its window ends at once (reward
+    # -crash_penalty, no bootstrap), so its start state gets no gradient; the others do.
+    env, fns = _functions(tiny_config, num_envs=3, horizon=4, critic_minibatches=2)
+    st = fns.init(jax.random.PRNGKey(0))
+    x = st.env.x.at[0, 0].set(env.config.max_pos_error + 0.3)
+    fresh = fns.reset_all(jax.random.PRNGKey(1))
+
+    key = jax.random.PRNGKey(2)
+
+    def loss(x):
+        return fns.rollout(st.policy, st._replace(env=st.env._replace(x=x)), key, fresh)
+
+    (_, (window, _, _)), g = jax.jit(jax.value_and_grad(loss, has_aux=True))(x)
+    assert bool(window.done[0, 0]) and not bool(window.done[:, 1:].any())
+    assert np.all(np.isfinite(np.asarray(g)))
+    assert float(jnp.abs(g[0]).max()) == 0.0
+    assert float(jnp.abs(g[1:]).max()) > 0.0
+
+
+def test_td_lambda_targets_by_hand(tiny_config):
+    _, fns = _functions(tiny_config, num_envs=1, horizon=3, critic_minibatches=1)
+    gamma, lam = fns.a.discounting, fns.a.gae_lambda
+    r = jnp.array([[1.0], [2.0], [3.0]])
+    v = jnp.array([[10.0], [20.0], [30.0]])  # values after each step
+    done = jnp.array([[False], [True], [False]])
+    w = apg._Window(obs=jnp.zeros((3, 1, 2)), reward=r, done=done, next_value=v)
+    t = np.asarray(fns.td_lambda(w))[:, 0]
+    t2 = 3 + gamma * 30
+    t1 = 2 + gamma * 20  # the episode ended: no lambda-return across it
+    t0 = 1 + gamma * ((1 - lam) * 10 + lam * t1)
+    np.testing.assert_allclose(t, [t0, t1, t2], rtol=1e-6)
+
+
+def test_no_stop_gradient_in_the_physics():
+    # The env's gradients are the simulator's: nothing in the physics or the tasks cuts them.
+    from pathlib import Path
+
+    import quadjax
+
+    root = Path(quadjax.__file__).parent
+    files = [root / f for f in ("dynamics.py", "integrators.py", "sim.py", "rotations.py")]
+    files += sorted((root / "envs").glob("*.py"))
+    assert [f.name for f in files if "stop_gradient" in f.read_text()] == []
