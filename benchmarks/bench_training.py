@@ -23,6 +23,25 @@ def _fmt(v):
     return "-" if v is None else f"{v:.4f}"
 
 
+def checkpoint_rows(out, task, episodes, seed=12345):
+    """Every checkpoint of a run and the geometric baseline on the same episodes.
+
+    Returns ``(rows, baseline)``: per checkpoint ``step``, ``wall_s`` (since the run
+    started) and the :func:`~quadjax.training.evaluation.summarize` figures.
+    """
+    from quadjax.training import load_policy
+    from quadjax.training.evaluation import baseline_action, evaluate, summarize
+
+    rows, env = [], None
+    for ckpt in sorted((Path(out) / "checkpoints").iterdir()):
+        policy = load_policy(ckpt)
+        env = env or policy.make_env()
+        s = summarize(evaluate(env, lambda o, st, f=policy: f(o), episodes, seed), task)
+        rows.append({"step": policy.step, "wall_s": round(policy.meta["wall_s"], 1), **s})
+    base = summarize(evaluate(env, baseline_action(env), episodes, seed), task)
+    return rows, base
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("config")
@@ -33,9 +52,7 @@ def main():
     ap.add_argument("--run", help="evaluate this finished run instead of training")
     args = ap.parse_args()
 
-    from quadjax.training import load_policy
     from quadjax.training.config import load_config
-    from quadjax.training.evaluation import baseline_action, evaluate, summarize
 
     cfg = load_config(args.config, args.overrides)
     if args.run:
@@ -43,23 +60,13 @@ def main():
     else:
         out = Path(args.out or tempfile.mkdtemp(prefix="quadjax-bench-")) / "run"
         t0 = time.time()
-        if cfg.trainer == "brax":
-            from quadjax.training.brax_ppo import train_brax as train
-        else:
-            from quadjax.training.sb3_ppo import train_sb3 as train
-        summary = train(cfg, out, show_progress=False)
+        from quadjax.training import trainer
+
+        summary = trainer(cfg.trainer)(cfg, out, show_progress=False)
         print(f"trained {summary['steps']} steps in {time.time() - t0:.1f} s -> {out}")
 
     key = "final_pos_error_m" if cfg.task == "hover" else "rmse_m"
-    rows = []
-    ckpts = sorted((out / "checkpoints").iterdir())
-    env = None
-    for ckpt in ckpts:
-        policy = load_policy(ckpt)
-        env = env or policy.make_env()
-        s = summarize(evaluate(env, lambda o, st, f=policy: f(o), args.episodes, 12345), cfg.task)
-        rows.append({"step": policy.step, "wall_s": round(policy.meta["wall_s"], 1), **s})
-    base = summarize(evaluate(env, baseline_action(env), args.episodes, 12345), cfg.task)
+    rows, base = checkpoint_rows(out, cfg.task, args.episodes)
     print(f"{'steps':>10} {'wall_s':>7} {'success':>8} {'crash':>6} {key:>18}")
     for r in rows:
         v = r[key]

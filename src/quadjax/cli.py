@@ -101,12 +101,9 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
             raise ValueError(
                 f"{args.config}: trainer is {cfg.trainer!r}; use quadjax-train-{cfg.trainer}"
             )
-        if trainer == "brax":
-            from quadjax.training.brax_ppo import train_brax as train
-        elif trainer == "apg":
-            from quadjax.training.apg import train_apg as train
-        else:
-            from quadjax.training.sb3_ppo import train_sb3 as train
+        from quadjax.training import trainer as trainer_for
+
+        train = trainer_for(trainer)
         summary = train(cfg, args.out, resume=args.resume, show_progress=not args.quiet)
     except (ValueError, FileExistsError, FileNotFoundError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -95,3 +95,27 @@ def test_thrust_torque_env_sizes_errors_and_baseline_flight():
     np.testing.assert_allclose(command_to_omega(a, P, env.config), w, rtol=1e-5)
     out = evaluate(env, jax.jit(baseline_action(env)), episodes=48, seed=3)
     assert out["success"].mean() >= 0.9
+
+
+@pytest.mark.parametrize(
+    "mode, action",
+    [
+        ("thrust_torque", [0.0, 1.0, 1.0, 0.0]),  # roll + pitch: two rotors at zero thrust
+        ("thrust_torque", [-1.0, 0.0, 0.0, 0.0]),  # all rotors off
+        ("rotors", [-1.0, 0.3, 0.0, -1.0]),  # rotors at zero thrust
+    ],
+)
+def test_rotor_speed_gradient_is_finite_where_rotors_are_off(mode, action):
+    # sqrt(max(x, 0)) has an inf x 0 = NaN gradient at a stopped rotor; the mappings must
+    # not, or one saturated drone poisons a policy gradient through the simulator.
+    from quadjax.envs.actions import action_to_omega
+
+    fn = thrust_torque_to_omega if mode == "thrust_torque" else action_to_omega
+    a = jnp.array(action)
+    w = fn(a, P)
+    assert float(w.min()) == pytest.approx(float(P.omega_min.max()), abs=1e-3)  # some off
+    jac = jax.jacobian(lambda a: fn(a, P))(a)
+    assert np.all(np.isfinite(np.asarray(jac)))
+    on = np.asarray(w) > float(P.omega_min.max()) + 1e-3
+    # the rotors still turning depend on the action (all off: nothing does)
+    assert np.all(np.abs(np.asarray(jac))[on].sum(axis=1) > 0)

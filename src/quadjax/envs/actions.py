@@ -6,7 +6,12 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import hover_omega
-from quadjax.envs.mixer import omega_to_thrust_torque, sanitize_action, thrust_torque_to_omega
+from quadjax.envs.mixer import (
+    omega_to_thrust_torque,
+    sanitize_action,
+    thrust_ratio_sqrt,
+    thrust_torque_to_omega,
+)
 from quadjax.envs.task_config import ACTION_MODES
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
@@ -31,7 +36,7 @@ def action_to_omega(action, params: QuadParams, thrust_range: float = 1.0, u_hov
     """
     a = sanitize_action(action, params.mass.dtype)
     u_hover = hover_omega(params) if u_hover is None else u_hover
-    omega = u_hover * jnp.sqrt(1.0 + thrust_range * a)
+    omega = u_hover * thrust_ratio_sqrt(1.0 + thrust_range * a)  # (a = -1: a rotor off)
     return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 

@@ -10,6 +10,7 @@ from quadjax.params import QuadParams
 __all__ = [
     "omega_to_thrust_torque",
     "sanitize_action",
+    "thrust_ratio_sqrt",
     "thrust_torque_basis",
     "thrust_torque_to_omega",
 ]
@@ -19,6 +20,17 @@ def sanitize_action(action, dtype):
     """Non-finite entries -> 0 (hover), the rest clipped to [-1, 1]."""
     a = jnp.asarray(action, dtype)
     return jnp.clip(jnp.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
+
+
+def thrust_ratio_sqrt(ratio):
+    """``sqrt(max(ratio, 0))``: rotor speed over hover speed for a thrust ratio.
+
+    Its gradient is finite (0) where a rotor is off; the plain form's is inf x 0 = NaN
+    there, which would poison every gradient through the simulator (analytic policy
+    gradients).
+    """
+    on = ratio > 0
+    return jnp.where(on, jnp.sqrt(jnp.where(on, ratio, 1.0)), 0.0)
 
 
 def thrust_torque_basis(params: QuadParams):
@@ -74,7 +86,7 @@ def thrust_torque_to_omega(action, params: QuadParams, thrust_range: float = 1.0
     safe = jnp.where(yaw == 0, 1.0, yaw)
     k = jnp.where(yaw == 0, jnp.inf, room / safe)
     d = base + jnp.clip(jnp.min(k), 0.0, 1.0) * yaw
-    omega = u_hover * jnp.sqrt(jnp.maximum(1.0 + thrust_range * d, 0.0))
+    omega = u_hover * thrust_ratio_sqrt(1.0 + thrust_range * d)
     return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 

@@ -5,7 +5,8 @@
     policy = load_policy("runs/hover")       # obs -> action, a pure JAX function
     report = evaluate_run("runs/hover", episodes=1000, json_path="hover.json")
 
-Scripts: ``train/ppo_brax.py``, ``train/ppo_sb3.py``, ``train/evaluate.py``. Frameworks
+Scripts: ``train/ppo_brax.py``, ``train/ppo_sb3.py``, ``train/apg.py``,
+``train/evaluate.py``. Frameworks
 (Brax, stable-baselines3, torch, matplotlib) are imported only by the functions that
 need them.
 """
@@ -22,9 +23,27 @@ __all__ = [
     "latest_checkpoint",
     "load_config",
     "load_policy",
+    "train_apg",
     "train_brax",
     "train_sb3",
+    "trainer",
 ]
+
+_TRAINERS = {
+    "brax": ("quadjax.training.brax_ppo", "train_brax"),
+    "sb3": ("quadjax.training.sb3_ppo", "train_sb3"),
+    "apg": ("quadjax.training.apg", "train_apg"),
+}
+
+
+def trainer(name: str):
+    """The training function of a config's ``trainer``: ``trainer(cfg.trainer)(cfg, run)``."""
+    import importlib
+
+    if name not in _TRAINERS:
+        raise ValueError(f"trainer: expected one of {list(_TRAINERS)}, got {name!r}")
+    module, func = _TRAINERS[name]
+    return getattr(importlib.import_module(module), func)
 
 
 def __getattr__(name):
@@ -32,12 +51,6 @@ def __getattr__(name):
         from quadjax.training.report import evaluate_run
 
         return evaluate_run
-    if name == "train_brax":
-        from quadjax.training.brax_ppo import train_brax
-
-        return train_brax
-    if name == "train_sb3":
-        from quadjax.training.sb3_ppo import train_sb3
-
-        return train_sb3
+    if name in ("train_brax", "train_sb3", "train_apg"):
+        return trainer(name.removeprefix("train_"))
     raise AttributeError(f"module 'quadjax.training' has no attribute {name!r}")

@@ -139,8 +139,9 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
             **kw,
         )
         ckpt, last = resume_state(run.run_dir, run.cfg, "brax")
-        restore = brax_from_bytes(last, read_file(ckpt, "policy.msgpack"), str(ckpt))
         done = last["step"]
+        if done < plan[-1][0]:  # another stage follows: it starts from this checkpoint
+            restore = brax_from_bytes(last, read_file(ckpt, "policy.msgpack"), str(ckpt))
 
 
 class _NoEvalEnv:

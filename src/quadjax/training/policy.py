@@ -115,12 +115,19 @@ def _brax_template(meta: dict):
     size = _brax_obs_size(meta)
     nets = brax_networks(size, meta["action_size"], meta["network"])
     key_p, key_v = jax.random.split(jax.random.PRNGKey(0))
+    # Only the shapes matter (the weights are read from the file): no op-by-op init.
     if isinstance(size, dict):
         spec = {k: specs.Array(shape, jnp.float32) for k, shape in size.items()}
     else:
         spec = specs.Array((size,), jnp.float32)
-    norm = running_statistics.init_state(spec)
-    return nets, (norm, nets.policy_network.init(key_p), nets.value_network.init(key_v))
+    shapes = jax.eval_shape(
+        lambda: (
+            running_statistics.init_state(spec),
+            nets.policy_network.init(key_p),
+            nets.value_network.init(key_v),
+        )
+    )
+    return nets, jax.tree_util.tree_map(lambda a: np.zeros(a.shape, a.dtype), shapes)
 
 
 def brax_to_bytes(params) -> bytes:

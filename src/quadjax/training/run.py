@@ -40,8 +40,9 @@ class RunClock:
     program (everything before is start-up: the interpreter, imports, config, run folder,
     measured from the process start), and :meth:`training` when the first update begins
     (the time between is env set-up, mostly compilation: the env reset, the evaluator,
-    network initialisation). Compilation after that moment is the train compile; in-loop
-    evaluation time is reported by the trainer (:meth:`add_eval`); the rest is training.
+    network initialisation). Compilation after that moment is the train compile, except
+    during in-loop evaluations, which the trainer reports (:meth:`add_eval`) and which
+    count whole as evaluation; the rest is training.
     """
 
     def __init__(self):
@@ -50,6 +51,7 @@ class RunClock:
         self.t_process = process_start_time()
         self.t_setup = self.t_train = None
         self.eval_s = 0.0
+        self.evals: list[tuple[float, float]] = []
         self.compile = CompileClock().__enter__()
 
     def setup(self) -> None:
@@ -62,7 +64,9 @@ class RunClock:
         self.t_train = self.t_train or time.time()
 
     def add_eval(self, seconds: float) -> None:
-        """In-loop evaluation time, s."""
+        """In-loop evaluation that just ended, s (its own compilation included)."""
+        now = time.time()
+        self.evals.append((now - float(seconds), now))
         self.eval_s += float(seconds)
 
     def stop(self) -> None:
@@ -74,12 +78,20 @@ class RunClock:
         now = time.time()
         t_setup = self.t_setup or now
         t_train = self.t_train or now
-        train_compile = self.compile.seconds(t_train, now)
+
+        def overlap(t0, t1):  # evaluation seconds within [t0, t1]
+            return sum(max(0.0, min(b, t1) - max(a, t0)) for a, b in self.evals)
+
+        # The evaluator's own compilation counts as evaluation (Brax's step-0 evaluation
+        # comes before the first update).
+        train_compile = self.compile.seconds(t_train, now) - sum(
+            self.compile.seconds(max(a, t_train), b) for a, b in self.evals
+        )
         out = {
             "startup_s": t_setup - self.t_process,
-            "env_compile_s": t_train - t_setup,
+            "env_compile_s": t_train - t_setup - overlap(t_setup, t_train),
             "train_compile_s": train_compile,
-            "train_s": max(0.0, now - t_train - train_compile - self.eval_s),
+            "train_s": max(0.0, now - t_train - train_compile - overlap(t_train, now)),
             "eval_s": self.eval_s,
             "total_s": now - self.t_process,
         }

@@ -1,0 +1,103 @@
+"""Success (hover) or RMSE (track) against wall-clock for every trainer: one figure per task.
+
+    python benchmarks/bench_learning_curves.py hover [--configs hover_brax hover_sb3 hover_apg]
+        [--seed 0] [--episodes 500] [--runs DIR] [--png docs/img/learning_hover.png]
+
+Trains each config in a fresh process, one after the other (cold start: the persistent
+compilation cache is off), through the pinned command lines (``train/ppo_brax.py``,
+``train/ppo_sb3.py``, ``train/apg.py``), then flies every checkpoint and the geometric
+controller on the same evaluation episodes. The time axis is seconds since the training
+process started (start-up and compilation included). A run already in ``--runs`` (it has
+a ``train_summary.json``) is evaluated, not retrained. Prints one row per checkpoint,
+writes the PNG and ``curves.json`` beside the runs.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
+LABELS = {"brax": "Brax PPO", "sb3": "SB3 PPO", "apg": "APG (short-horizon actor-critic)"}
+
+
+def train(name: str, trainer: str, out: Path, seed: int) -> float:
+    """Train one config in a fresh process (cold cache); returns its wall-clock, s."""
+    env = {**os.environ, "QUADJAX_COMPILE_CACHE": "off"}
+    cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", name]
+    cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
+    t = time.time()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.time() - t
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("task", choices=["hover", "track"])
+    ap.add_argument("--configs", nargs="+")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--runs", help="folder of the runs (default: a new temporary one)")
+    ap.add_argument("--png")
+    args = ap.parse_args()
+
+    from bench_training import checkpoint_rows
+
+    from quadjax.training.config import load_config
+
+    configs = args.configs or [f"{args.task}_{t}" for t in ("brax", "sb3", "apg")]
+    runs = Path(args.runs or f"/tmp/quadjax-curves-{time.strftime('%Y%m%d-%H%M%S')}")
+    runs.mkdir(parents=True, exist_ok=True)
+    key = "success_rate" if args.task == "hover" else "rmse_m"
+    curves, baseline = {}, None
+    for name in configs:
+        cfg = load_config(name)
+        out = runs / f"{name}-seed{args.seed}"
+        if not (out / "train_summary.json").exists():
+            wall = train(name, cfg.trainer, out, args.seed)
+            print(f"{name}: trained in {wall:.1f} s (process wall-clock)", flush=True)
+        startup = json.loads((out / "train_summary.json").read_text())["time_s"]["startup_s"]
+        rows, baseline = checkpoint_rows(out, args.task, args.episodes)
+        for r in rows:
+            r["wall_s"] = round(r["wall_s"] + startup, 1)  # since the process started
+            print(f"  {name:14} {r['step']:>10} steps {r['wall_s']:>7.1f} s  {key} {r[key]}")
+        curves[name] = {"trainer": cfg.trainer, "rows": rows}
+    print(f"  geometric controller: {key} {baseline[key]}")
+    (runs / "curves.json").write_text(json.dumps({"curves": curves, "baseline": baseline}))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for name, c in curves.items():
+        xs = [0.0] + [r["wall_s"] for r in c["rows"]]
+        ys = [0.0 if key == "success_rate" else None] + [r[key] for r in c["rows"]]
+        pts = [(x, y) for x, y in zip(xs, ys, strict=True) if y is not None]
+        ax.plot(*zip(*pts, strict=True), "o-", label=f"{LABELS[c['trainer']]} ({name})")
+    ax.axhline(baseline[key], color="k", ls="--", lw=1, label="geometric controller")
+    if key == "success_rate":
+        ax.axhline(0.95, color="gray", ls=":", lw=1, label="95 % target")
+        ax.set(ylabel="success rate", ylim=(0, 1.02))
+    else:
+        ax.set(ylabel="RMSE, m", yscale="log")
+    ax.set(xlabel="wall-clock since the process started, s (2-core CPU)", xscale="log")
+    ax.set_title(f"{args.task}: seed {args.seed}, {args.episodes} evaluation episodes")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png = Path(args.png or ROOT / "docs" / "img" / f"learning_{args.task}.png")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    print(f"wrote {png} and {runs / 'curves.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

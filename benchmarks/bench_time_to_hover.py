@@ -1,0 +1,121 @@
+"""Time to a hover policy: cold and warm starts of the shipped configs, several seeds.
+
+    python benchmarks/bench_time_to_hover.py [--seeds 0 1 2] [--configs hover_brax hover_apg]
+        [--episodes 1000] [--no-warm] [--out DIR] [--set KEY=VALUE ...]
+
+For each config and seed: one cold start (a fresh process and an empty compilation
+cache) through the pinned command line, ``python train/ppo_brax.py --config C --out RUN``
+(``train/apg.py`` for APG configs), then the same again with the cache that run filled
+(warm start). Prints the process wall-clock, the run's time breakdown
+(``train_summary.json``: start-up, env compile, train compile, training, evaluation),
+the final policy's success over ``--episodes`` evaluation episodes (the existing
+criterion, the geometric controller's on the same episodes beside it), the ratio of the
+configs' cold-start times to the first config's, and a NumPy reference timing of the
+same run (machines of this kind differ by ~1.5x).
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
+
+
+def run_training(config, trainer, out: Path, seed: int, cache: Path, overrides=()) -> float:
+    """One training process with the given cache folder; returns its wall-clock, s."""
+    env = {**os.environ, "QUADJAX_COMPILE_CACHE": str(cache)}
+    cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", config]
+    cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
+    cmd += [f"--set={o}" for o in overrides]
+    t = time.time()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.time() - t
+
+
+def final_success(out: Path, task: str, episodes: int):
+    """(policy summary, geometric summary) of a run's newest checkpoint."""
+    from quadjax.training import load_policy
+    from quadjax.training.evaluation import baseline_action, evaluate, summarize
+
+    policy = load_policy(out)
+    env = policy.make_env()
+    mine = summarize(evaluate(env, lambda o, st: policy(o), episodes, 12345), task)
+    base = summarize(evaluate(env, baseline_action(env), episodes, 12345), task)
+    return mine, base
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--configs", nargs="+", default=["hover_brax", "hover_apg"])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--no-warm", action="store_true", help="skip the warm-start runs")
+    ap.add_argument("--out", help="folder for the runs (default: a temporary one)")
+    ap.add_argument(
+        "--set", dest="overrides", action="append", default=[], help="a config override"
+    )
+    args = ap.parse_args()
+
+    from bench_apg_gradients import numpy_reference
+
+    from quadjax.training.config import load_config
+
+    root = Path(args.out or tempfile.mkdtemp(prefix="quadjax-hover-time-"))
+    results = []
+    ref0 = numpy_reference()
+    print(f"NumPy reference at the start: {ref0:.2f} s", flush=True)
+    for config in args.configs:
+        cfg = load_config(config, args.overrides)
+        for seed in args.seeds:
+            cache = root / f"cache-{config}-{seed}"  # empty: a cold start
+            row = {"config": config, "seed": seed}
+            out = root / f"{config}-seed{seed}-cold"
+            row["cold_s"] = run_training(config, cfg.trainer, out, seed, cache, args.overrides)
+            row["time_s"] = json.loads((out / "train_summary.json").read_text())["time_s"]
+            mine, base = final_success(out, cfg.task, args.episodes)
+            row.update(success=mine["success_rate"], crash=mine["crash_rate"])
+            row["geometric_success"] = base["success_rate"]
+            if not args.no_warm:
+                warm = root / f"{config}-seed{seed}-warm"
+                row["warm_s"] = run_training(
+                    config, cfg.trainer, warm, seed, cache, args.overrides
+                )
+                row["warm_time_s"] = json.loads((warm / "train_summary.json").read_text())[
+                    "time_s"
+                ]
+            results.append(row)
+            t = row["time_s"]
+            print(
+                f"{config:12} seed {seed}: cold {row['cold_s']:6.1f} s "
+                f"(start-up {t['startup_s']:.1f}, env compile {t['env_compile_s']:.1f}, "
+                f"train compile {t['train_compile_s']:.1f}, training {t['train_s']:.1f}, "
+                f"evaluation {t['eval_s']:.1f})"
+                + (f", warm {row['warm_s']:6.1f} s" if "warm_s" in row else "")
+                + f"; success {row['success']:.3f} (crash {row['crash']:.3f}; geometric "
+                f"{row['geometric_success']:.3f})",
+                flush=True,
+            )
+    print(f"NumPy reference at the end: {numpy_reference():.2f} s")
+    first = [r["cold_s"] for r in results if r["config"] == args.configs[0]]
+    for config in args.configs:
+        rows = [r for r in results if r["config"] == config]
+        cold = sum(r["cold_s"] for r in rows) / len(rows)
+        ok = sum(r["success"] >= 0.95 for r in rows)
+        print(
+            f"{config:12} mean cold start {cold:6.1f} s, {ok}/{len(rows)} seeds >= 95 %, "
+            f"time ratio to {args.configs[0]}: {cold / (sum(first) / len(first)):.2f}"
+        )
+    (root / "time_to_hover.json").write_text(json.dumps(results, indent=1))
+    print(f"runs and time_to_hover.json in {root}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
