@@ -1,12 +1,14 @@
 """Success (hover) or RMSE (track) against wall-clock for every trainer: one figure per task.
 
     python benchmarks/bench_learning_curves.py hover [--configs hover_brax hover_sb3 hover_apg]
-        [--seed 0] [--episodes 500] [--runs DIR] [--png docs/img/learning_hover.png]
+        [--seed 0] [--episodes 500] [--points 5] [--runs DIR] [--png PATH]
 
 Trains each config in a fresh process, one after the other (cold start: the persistent
 compilation cache is off), through the pinned command lines (``train/ppo_brax.py``,
 ``train/ppo_sb3.py``, ``train/apg.py``), then flies every checkpoint and the geometric
-controller on the same evaluation episodes. The time axis is seconds since the training
+controller on the same evaluation episodes (``--points`` checkpoints per run: the
+shipped hover_brax writes one, at its end; each extra Brax checkpoint costs about 2 s).
+The time axis is seconds since the training
 process started (start-up and compilation included). A run already in ``--runs`` (it has
 a ``train_summary.json``) is evaluated, not retrained. Prints one row per checkpoint,
 writes the PNG and ``curves.json`` beside the runs.
@@ -26,11 +28,20 @@ SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
 LABELS = {"brax": "Brax PPO", "sb3": "SB3 PPO", "apg": "APG (short-horizon actor-critic)"}
 
 
-def train(name: str, trainer: str, out: Path, seed: int) -> float:
+POINTS = {
+    "brax": "ppo.num_evals={}",
+    "sb3": "ppo.num_checkpoints={}",
+    "apg": "apg.num_checkpoints={}",
+}
+
+
+def train(name: str, trainer: str, out: Path, seed: int, points: int) -> float:
     """Train one config in a fresh process (cold cache); returns its wall-clock, s."""
     env = {**os.environ, "QUADJAX_COMPILE_CACHE": "off"}
     cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", name]
     cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
+    if points:  # Brax counts its step-0 evaluation among num_evals
+        cmd += ["--set", POINTS[trainer].format(points + (trainer == "brax"))]
     t = time.time()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
     return time.time() - t
@@ -44,6 +55,9 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--runs", help="folder of the runs (default: a new temporary one)")
     ap.add_argument("--png")
+    ap.add_argument(
+        "--points", type=int, default=5, help="checkpoints per run (0: the config's own)"
+    )
     args = ap.parse_args()
 
     from bench_training import checkpoint_rows
@@ -59,7 +73,7 @@ def main() -> int:
         cfg = load_config(name)
         out = runs / f"{name}-seed{args.seed}"
         if not (out / "train_summary.json").exists():
-            wall = train(name, cfg.trainer, out, args.seed)
+            wall = train(name, cfg.trainer, out, args.seed, args.points)
             print(f"{name}: trained in {wall:.1f} s (process wall-clock)", flush=True)
         startup = json.loads((out / "train_summary.json").read_text())["time_s"]["startup_s"]
         rows, baseline = checkpoint_rows(out, args.task, args.episodes)

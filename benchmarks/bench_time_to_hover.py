@@ -1,17 +1,18 @@
 """Time to a hover policy: cold and warm starts of the shipped configs, several seeds.
 
     python benchmarks/bench_time_to_hover.py [--seeds 0 1 2] [--configs hover_brax hover_apg]
-        [--episodes 1000] [--no-warm] [--out DIR] [--set KEY=VALUE ...]
+        [--episodes 1000] [--warm [CONFIG ...]] [--out DIR] [--set KEY=VALUE ...]
 
 For each config and seed: one cold start (a fresh process and an empty compilation
 cache) through the pinned command line, ``python train/ppo_brax.py --config C --out RUN``
-(``train/apg.py`` for APG configs), then the same again with the cache that run filled
-(warm start). Prints the process wall-clock, the run's time breakdown
-(``train_summary.json``: start-up, env compile, train compile, training, evaluation),
-the final policy's success over ``--episodes`` evaluation episodes (the existing
-criterion, the geometric controller's on the same episodes beside it), the ratio of the
-configs' cold-start times to the first config's, and a NumPy reference timing of the
-same run (machines of this kind differ by ~1.5x).
+(``train/apg.py`` for APG configs), then, for the ``--warm`` configs (default: the
+first), the same again with the cache that run filled (warm start). Prints the process
+wall-clock, the run's time breakdown (``train_summary.json``: start-up, env compile,
+train compile, training, evaluation), the final policy's success over ``--episodes``
+evaluation episodes (the existing criterion; the geometric controller's on the same
+episodes beside it), the ratio of the configs' mean cold-start times to the first
+config's, and a NumPy reference timing at the start and the end of the run (machines of
+this kind differ by ~1.5x).
 """
 
 import argparse
@@ -56,7 +57,9 @@ def main() -> int:
     ap.add_argument("--configs", nargs="+", default=["hover_brax", "hover_apg"])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--episodes", type=int, default=1000)
-    ap.add_argument("--no-warm", action="store_true", help="skip the warm-start runs")
+    ap.add_argument(
+        "--warm", nargs="*", help="configs to warm-start too (default: the first config)"
+    )
     ap.add_argument("--out", help="folder for the runs (default: a temporary one)")
     ap.add_argument(
         "--set", dest="overrides", action="append", default=[], help="a config override"
@@ -82,7 +85,7 @@ def main() -> int:
             mine, base = final_success(out, cfg.task, args.episodes)
             row.update(success=mine["success_rate"], crash=mine["crash_rate"])
             row["geometric_success"] = base["success_rate"]
-            if not args.no_warm:
+            if config in (args.configs[:1] if args.warm is None else args.warm):
                 warm = root / f"{config}-seed{seed}-warm"
                 row["warm_s"] = run_training(
                     config, cfg.trainer, warm, seed, cache, args.overrides

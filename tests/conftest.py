@@ -85,7 +85,8 @@ def _xla_compilation_cache(tmp_path_factory):
     """One persistent XLA compilation cache for the whole pytest run, in a temporary folder
     (never the repository): identical programs compiled by several tests (the tiny
     training runs, the envs' steps) are compiled once, also across pytest-xdist workers.
-    Subprocesses keep their own."""
+    Subprocesses (the console-script tests) get their own folder through
+    ``QUADJAX_COMPILE_CACHE``, never the user's cache in the home folder."""
     from jax.experimental.compilation_cache import compilation_cache
 
     if os.environ.get("PYTEST_XDIST_WORKER"):
@@ -103,6 +104,8 @@ def _xla_compilation_cache(tmp_path_factory):
         "jax_compilation_cache_max_size",
     )
     old = [getattr(jax.config, name) for name in names]
+    old_env = os.environ.get("QUADJAX_COMPILE_CACHE")
+    os.environ["QUADJAX_COMPILE_CACHE"] = str(folder.parent / "subprocess-xla-cache")
     compilation_cache.reset_cache()
     for name, value in zip(names, (str(folder), 0.5, max_size), strict=True):
         jax.config.update(name, value)
@@ -110,6 +113,10 @@ def _xla_compilation_cache(tmp_path_factory):
     for name, value in zip(names, old, strict=True):
         jax.config.update(name, value)
     compilation_cache.reset_cache()
+    if old_env is None:
+        os.environ.pop("QUADJAX_COMPILE_CACHE", None)
+    else:
+        os.environ["QUADJAX_COMPILE_CACHE"] = old_env
 
 
 _TINY_ENV = {"episode_seconds": 0.2, "w_pos_fine": 1.0}

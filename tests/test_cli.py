@@ -11,7 +11,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_sigterm_removes_the_temporary_compilation_cache(tmp_path):
+    # With the persistent cache off, a run keeps a private one in the temporary folder.
     env = {**os.environ, "TMPDIR": str(tmp_path), "TF_CPP_MIN_LOG_LEVEL": "3"}
+    env["QUADJAX_COMPILE_CACHE"] = "off"
     tiny = ["ppo.num_timesteps=20000000", "ppo.num_envs=8", "ppo.batch_size=8",
             "ppo.num_minibatches=2", "ppo.unroll_length=5", "ppo.num_evals=2",
             "ppo.num_eval_envs=8", "network.policy_hidden=[8]",

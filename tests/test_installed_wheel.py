@@ -87,11 +87,11 @@ def test_wheel_carries_the_configs_and_console_scripts(installed):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
         entry_points = z.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
-    for kind, count in (("params", 4), ("randomization", 2), ("train", 5)):
+    for kind, count in (("params", 4), ("randomization", 2), ("train", 7)):
         found = [n for n in names if n.startswith(f"quadjax/configs/{kind}/")]
         assert len(found) >= count, (kind, found)
     for script in ("quadjax-demo", "quadjax-train-brax", "quadjax-train-sb3", "quadjax-evaluate",
-                   "quadjax-sysid"):  # fmt: skip
+                   "quadjax-sysid", "quadjax-train-apg"):  # fmt: skip
         assert script in entry_points
 
 

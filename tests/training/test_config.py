@@ -132,3 +132,25 @@ def test_sb3_numbers_are_checked_too():
         with pytest.raises(ValueError, match=match):
             load_config("hover_sb3", [override])
     assert load_config("hover_sb3", ["ppo.learning_rate=3e-4"]).ppo.learning_rate == 3e-4
+
+
+def test_trainer_lookup_by_name():
+    from quadjax.training import train_apg, train_brax, trainer
+
+    assert trainer("brax") is train_brax and trainer("apg") is train_apg
+    with pytest.raises(ValueError, match="trainer: expected one of"):
+        trainer("ppo")
+
+
+def test_a_brax_config_does_not_import_torch():
+    # The ppo schema is built for the config's trainer only (SB3 would import torch: 1.5 s).
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from quadjax.training.config import load_config; "
+        "load_config('hover_brax'); load_config('hover_apg'); "
+        "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["False", "False"], out.stderr[-2000:]

@@ -9,13 +9,14 @@ env:
   randomization: null
   options:
     w_pos_fine: 1.0
+    action_mode: thrust_torque  # the gradient learns it faster than per-rotor actions
 network:
   policy_hidden: [32, 32]
   value_hidden: [64, 64]
   activation: tanh
   init_noise_std: 0.5
 apg:
-  num_timesteps: 2000000
+  num_timesteps: 4000000
   num_envs: 256
   horizon: 32
   learning_rate: 0.002

@@ -10,6 +10,7 @@ env:
   options:
     trajectory: figure8
     w_pos_fine: 1.0
+    action_mode: thrust_torque
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]
