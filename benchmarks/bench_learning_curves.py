@@ -1,7 +1,7 @@
 """Success (hover) or RMSE (track) against wall-clock for every trainer: one figure per task.
 
     python benchmarks/bench_learning_curves.py hover [--configs hover_brax hover_sb3 hover_apg]
-        [--seed 0] [--episodes 500] [--points 5] [--runs DIR] [--png PATH]
+        [--seed 0] [--episodes 500] [--points 5] [--runs DIR] [--png PATH] [--set K=V]
 
 Trains each config in a fresh process, one after the other (cold start: the persistent
 compilation cache is off), through the pinned command lines (``train/ppo_brax.py``,
@@ -35,16 +35,22 @@ POINTS = {
 }
 
 
-def train(name: str, trainer: str, out: Path, seed: int, points: int) -> float:
+def train(name: str, trainer: str, out: Path, seed: int, points: int, overrides=()) -> float:
     """Train one config in a fresh process (cold cache); returns its wall-clock, s."""
     env = {**os.environ, "QUADJAX_COMPILE_CACHE": "off"}
     cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", name]
     cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
+    cmd += [f"--set={o}" for o in overrides]
     if points:  # Brax counts its step-0 evaluation among num_evals
         cmd += ["--set", POINTS[trainer].format(points + (trainer == "brax"))]
     t = time.time()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
     return time.time() - t
+
+
+def x_max(curves) -> float:
+    """The latest checkpoint time of all curves, s."""
+    return max(r["wall_s"] for c in curves.values() for r in c["rows"])
 
 
 def main() -> int:
@@ -55,6 +61,9 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--runs", help="folder of the runs (default: a new temporary one)")
     ap.add_argument("--png")
+    ap.add_argument(
+        "--set", dest="overrides", action="append", default=[], help="override (every config)"
+    )
     ap.add_argument(
         "--points", type=int, default=5, help="checkpoints per run (0: the config's own)"
     )
@@ -70,12 +79,14 @@ def main() -> int:
     key = "success_rate" if args.task == "hover" else "rmse_m"
     curves, baseline = {}, None
     for name in configs:
-        cfg = load_config(name)
+        cfg = load_config(name, args.overrides)
         out = runs / f"{name}-seed{args.seed}"
         if not (out / "train_summary.json").exists():
-            wall = train(name, cfg.trainer, out, args.seed, args.points)
+            wall = train(name, cfg.trainer, out, args.seed, args.points, args.overrides)
             print(f"{name}: trained in {wall:.1f} s (process wall-clock)", flush=True)
-        startup = json.loads((out / "train_summary.json").read_text())["time_s"]["startup_s"]
+        summary = json.loads((out / "train_summary.json").read_text())
+        # From the process start to the run's start (the checkpoints' clock): imports.
+        startup = summary["time_s"]["total_s"] - summary["wall_s"]
         rows, baseline = checkpoint_rows(out, args.task, args.episodes)
         for r in rows:
             r["wall_s"] = round(r["wall_s"] + startup, 1)  # since the process started
@@ -88,12 +99,11 @@ def main() -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     for name, c in curves.items():
-        xs = [0.0] + [r["wall_s"] for r in c["rows"]]
-        ys = [0.0 if key == "success_rate" else None] + [r[key] for r in c["rows"]]
-        pts = [(x, y) for x, y in zip(xs, ys, strict=True) if y is not None]
+        pts = [(r["wall_s"], r[key]) for r in c["rows"] if r[key] is not None]
         ax.plot(*zip(*pts, strict=True), "o-", label=f"{LABELS[c['trainer']]} ({name})")
     ax.axhline(baseline[key], color="k", ls="--", lw=1, label="geometric controller")
     if key == "success_rate":
@@ -102,6 +112,9 @@ def main() -> int:
     else:
         ax.set(ylabel="RMSE, m", yscale="log")
     ax.set(xlabel="wall-clock since the process started, s (2-core CPU)", xscale="log")
+    ticks = [t for t in (10, 20, 50, 100, 200, 500, 1000, 2000, 5000) if t <= 2 * x_max(curves)]
+    ax.set_xticks(ticks, [str(t) for t in ticks])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_title(f"{args.task}: seed {args.seed}, {args.episodes} evaluation episodes")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

@@ -7,13 +7,15 @@ from quadjax.training.config import apply_overrides, check_config, load_config
 CONFIGS = sorted((Path(__file__).parents[2] / "configs" / "train").glob("*.yaml"))
 
 
-def test_all_four_shipped_configs_exist_and_validate():
+def test_every_shipped_config_exists_and_validates():
     names = {p.name for p in CONFIGS}
-    assert {"hover_brax.yaml", "track_brax.yaml", "hover_sb3.yaml", "track_sb3.yaml"} <= names
+    for task in ("hover", "track"):
+        assert {f"{task}_{t}.yaml" for t in ("brax", "sb3", "apg")} <= names
     for path in CONFIGS:
         cfg = load_config(path)
         assert cfg.trainer in path.name and cfg.task in path.name
-        assert cfg.ppo.num_timesteps > 0
+        section = cfg.apg if cfg.trainer == "apg" else cfg.ppo
+        assert section.num_timesteps > 0
 
 
 def test_overrides_parse_yaml_values_and_nest(tiny_config):
@@ -150,7 +152,8 @@ def test_a_brax_config_does_not_import_torch():
     code = (
         "import sys; from quadjax.training.config import load_config; "
         "load_config('hover_brax'); load_config('hover_apg'); "
-        "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+        "print('IMPORTED', 'torch' in sys.modules, 'stable_baselines3' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.stdout.split() == ["False", "False"], out.stderr[-2000:]
+    line = [x for x in out.stdout.splitlines() if x.startswith("IMPORTED")]
+    assert line == ["IMPORTED False False"], out.stdout[-1000:] + out.stderr[-2000:]

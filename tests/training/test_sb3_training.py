@@ -31,6 +31,14 @@ def test_sb3_training_leaves_no_logger_folders_behind(sb3_run):
     assert not list(sb3_run[2].glob("SB3-*"))
 
 
+def test_sb3_time_breakdown(sb3_run):
+    t = sb3_run[1]["time_s"]
+    # env_compile_s > 0: the trainer marked both moments (building the model, learning)
+    assert t["env_compile_s"] > 0 and t["train_s"] > 0 and t["eval_s"] == 0
+    parts = ["startup_s", "env_compile_s", "train_compile_s", "train_s", "eval_s"]
+    assert sum(t[k] for k in parts) == pytest.approx(t["total_s"], abs=0.1)
+
+
 def test_sb3_run_and_exported_policy_matches_sb3(sb3_run):
     run, summary, _ = sb3_run
     assert summary["steps"] >= 256

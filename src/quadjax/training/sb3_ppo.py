@@ -196,6 +196,7 @@ def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
 
     run = start_run(cfg, run_dir, resume, "sb3")
     cfg = run.cfg
+    run.clock.setup()
     model, venv, raw = build_model(cfg, run.ckpt)
     total, done = cfg.ppo.num_timesteps, int(model.num_timesteps)
     if total - done <= 0:
@@ -209,6 +210,7 @@ def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     try:
         every = max(1, math.ceil(total / cfg.ppo.num_checkpoints))
         callback = _callback(logger, saver, done, every, run)
+        run.clock.training()  # (the env's step compiles in the first rollout)
         model.learn(total - done, callback=callback, reset_num_timesteps=False)
     finally:
         logger.close()
