@@ -8,9 +8,11 @@ from quadjax.training.config import load_config
 
 def test_shipped_configs_are_package_data():
     assert list_configs("train") == [
+        "hover_apg",
         "hover_brax",
         "hover_dr_brax",
         "hover_sb3",
+        "track_apg",
         "track_brax",
         "track_sb3",
     ]

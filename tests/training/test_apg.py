@@ -36,17 +36,23 @@ def test_run_folder_checkpoints_and_log(apg_run):
     assert sum(t[k] for k in parts) == pytest.approx(t["total_s"], abs=0.1)
 
 
-def test_policy_loads_flies_and_is_evaluated(apg_run, tmp_path):
+def test_policy_loads_and_flies(apg_run):
     run, _ = apg_run
     policy = load_policy(run, trainer="apg", task="hover")
     env = policy.make_env()
     obs, _ = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 6))
     act = policy(obs)
     assert act.shape == (6, 4) and float(jnp.abs(act).max()) <= 1.0
+
+
+@pytest.mark.slow  # evaluate_run is the trainers' shared report (tested fast with Brax)
+def test_the_report_takes_an_apg_run(apg_run, tmp_path):
+    run, _ = apg_run
     report = evaluate_run(run, episodes=4, json_path=tmp_path / "r.json", plots=False, gif=False)
     assert 0.0 <= report["success_rate"] <= 1.0 and report["trainer"] == "apg"
 
 
+@pytest.mark.slow  # the resume logic is start_run's, tested fast with the Brax trainer
 def test_resume_and_folder_rules(apg_run, tmp_path, tiny_config):
     run, summary = apg_run
     with pytest.raises(FileExistsError, match="--resume"):
@@ -113,11 +119,15 @@ def test_window_gradient_matches_finite_differences(tiny_config, x64):
     def loss(policy):
         return fns.rollout(policy, st, key, fresh)[0]
 
+    def loss_and_window(policy):
+        loss, (window, _, _) = fns.rollout(policy, st, key, fresh)
+        return loss, window
+
     leaves, tree = jax.tree_util.tree_flatten(st.policy)
     keys = jax.random.split(jax.random.PRNGKey(6), len(leaves))
     pairs = zip(keys, leaves, strict=True)
     d = tree.unflatten([jax.random.normal(k, x.shape, x.dtype) for k, x in pairs])
-    g = jax.jit(jax.grad(loss))(st.policy)
+    (_, window), g = jax.jit(jax.value_and_grad(loss_and_window, has_aux=True))(st.policy)
     pairs = zip(jax.tree.leaves(g), jax.tree.leaves(d), strict=True)
     analytic = sum(jnp.vdot(a, b) for a, b in pairs)
     eps = 1e-6
@@ -125,13 +135,13 @@ def test_window_gradient_matches_finite_differences(tiny_config, x64):
     def shifted(s):
         return loss(jax.tree_util.tree_map(lambda p, v: p + s * v, st.policy, d))
 
-    _, (window, _, _) = fns.rollout(st.policy, st, key, fresh)
     assert not bool(window.done.any())  # the comparison is for a smooth window
     numeric = (shifted(eps) - shifted(-eps)) / (2 * eps)
     assert abs(float(analytic)) > 1e-6
     np.testing.assert_allclose(float(analytic), float(numeric), rtol=1e-5)
 
 
+@pytest.mark.slow  # (20 s; the finite-difference test above is the fast gradient check)
 def test_a_crash_cuts_the_gradient_and_healthy_drones_keep_it(tiny_config):
     # Drone 0 starts beyond the termination distance: its window ends at once (reward
     # -crash_penalty, no bootstrap), so its start state gets no gradient; the others do.

@@ -18,7 +18,7 @@ from quadjax.training.report import evaluate_run  # noqa: E402
 @pytest.fixture(scope="module")
 def brax_run(tmp_path_factory, tiny_config):
     run = tmp_path_factory.mktemp("brax") / "run"
-    summary = train_brax(tiny_config("brax", run_evals=True), run, show_progress=False)
+    summary = train_brax(tiny_config("brax"), run, show_progress=False)
     return run, summary
 
 
@@ -29,9 +29,11 @@ def test_run_folder_has_checkpoint_config_logs(brax_run):
     ckpts = sorted((run / "checkpoints").iterdir())
     assert len(ckpts) == 2  # one per evaluation after the start (num_evals = 3)
     assert all((c / "policy.msgpack").exists() and (c / "meta.json").exists() for c in ckpts)
-    lines = (run / "progress.jsonl").read_text().splitlines()
-    # run_evals: Brax's evaluator at step 0 and after each epoch
-    assert len(lines) == 3 and "eval/episode_reward" in json.loads(lines[-1])
+    # No in-loop evaluation by default (ppo.run_evals): no step-0 record, training metrics
+    # per epoch (the stages test below runs Brax's evaluator).
+    lines = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
+    assert [r["step"] > 0 for r in lines] == [True, True]
+    assert all("training/sps" in r and "eval/episode_reward" not in r for r in lines)
     assert any((run / "tb").iterdir())  # TensorBoard event file
 
 
@@ -41,19 +43,8 @@ def test_time_breakdown_adds_up(brax_run):
     assert t == summary["time_s"]
     parts = ["startup_s", "env_compile_s", "train_compile_s", "train_s", "eval_s"]
     assert all(t[k] >= 0 for k in parts)
-    assert t["eval_s"] > 0 and t["env_compile_s"] > 0  # in-loop evaluation was on
+    assert t["eval_s"] == 0 and t["env_compile_s"] > 0  # no in-loop evaluation
     assert sum(t[k] for k in parts) == pytest.approx(t["total_s"], abs=0.1)
-
-
-def test_default_has_no_in_loop_evaluation(tmp_path, tiny_config):
-    # Brax's evaluator is off unless asked: no step-0 record, training metrics per epoch.
-    run = tmp_path / "run"
-    summary = train_brax(tiny_config("brax"), run, show_progress=False)
-    lines = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
-    assert [r["step"] > 0 for r in lines] == [True, True]
-    assert all("training/sps" in r and "eval/episode_reward" not in r for r in lines)
-    assert summary["time_s"]["eval_s"] == 0
-    assert len(list((run / "checkpoints").iterdir())) == 2
 
 
 def test_loaded_policy_matches_brax_inference(brax_run):
@@ -97,7 +88,8 @@ def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path, tin
 
 def test_stages_continue_the_run_with_their_own_settings(tmp_path, tiny_config):
     # ppo.episode_length shortens the training episodes (hover_dr_brax: 2 s of the env's 5).
-    cfg = tiny_config("brax", episode_length=5)  # the env's episodes: 0.2 s = 20 steps
+    # (run_evals: Brax's evaluator reports the episode lengths checked below)
+    cfg = tiny_config("brax", episode_length=5, run_evals=True)  # env: 0.2 s = 20 steps
     stage = {"num_timesteps": 800, "learning_rate": 1e-5, "num_evals": 2, "episode_length": 20}
     cfg["stages"] = [stage]
     run = tmp_path / "run"

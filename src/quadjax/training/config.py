@@ -172,7 +172,9 @@ class _BraxChecks(_TrainConfigBase):
         return [s.model_dump(exclude_unset=True) for s in stages]
 
 
-class _SB3Checks(_TrainConfigBase):
+class _OwnCriticChecks(_TrainConfigBase):
+    """SB3 and APG: the critic reads the policy's observation (no privileged critic)."""
+
     @model_validator(mode="after")
     def _critic(self):
         if self.network.value_obs == "privileged":
@@ -222,16 +224,6 @@ class APGSection(BaseModel):
             raise ValueError(
                 f"apg.critic_minibatches: must divide num_envs * horizon "
                 f"({self.num_envs * self.horizon}), got {self.critic_minibatches}"
-            )
-        return self
-
-
-class _APGChecks(_TrainConfigBase):
-    @model_validator(mode="after")
-    def _critic(self):
-        if self.network.value_obs == "privileged":
-            raise ValueError(
-                "network.value_obs: 'privileged' (the asymmetric critic) is Brax-only"
             )
         return self
 
@@ -346,14 +338,14 @@ def _model(trainer: str) -> type[BaseModel]:
     if trainer == "apg":
         return create_model(
             "APGTrainConfig",
-            __base__=_APGChecks,
+            __base__=_OwnCriticChecks,
             trainer=(Literal["apg"], ...),
             apg=(APGSection, ...),
         )
     sb3_ppo = create_model("SB3PPO", __config__=STRICT, **_sb3_fields())
     return create_model(
         "SB3TrainConfig",
-        __base__=_SB3Checks,
+        __base__=_OwnCriticChecks,
         trainer=(Literal["sb3"], ...),
         ppo=(sb3_ppo, ...),
     )

@@ -9,6 +9,7 @@ env:
   options:
     trajectory: figure8
     w_pos_fine: 1.0
+    action_mode: thrust_torque  # with the gradient clip: a steady curve, no collapse
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]
@@ -22,6 +23,7 @@ ppo:
   num_minibatches: 8
   num_updates_per_batch: 4
   learning_rate: 0.001
+  max_grad_norm: 1.0          # per-rotor actions, no clip: 3.0, 8.1 and 14.7 cm on seed 0
   entropy_cost: 0.001
   discounting: 0.99
   normalize_observations: true
