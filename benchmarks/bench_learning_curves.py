@@ -16,15 +16,12 @@ writes the PNG and ``curves.json`` beside the runs.
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
 LABELS = {"brax": "Brax PPO", "sb3": "SB3 PPO", "apg": "APG (short-horizon actor-critic)"}
 
 
@@ -36,16 +33,13 @@ POINTS = {
 
 
 def train(name: str, trainer: str, out: Path, seed: int, points: int, overrides=()) -> float:
-    """Train one config in a fresh process (cold cache); returns its wall-clock, s."""
-    env = {**os.environ, "QUADJAX_COMPILE_CACHE": "off"}
-    cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", name]
-    cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
-    cmd += [f"--set={o}" for o in overrides]
+    """Train one config in a fresh process (cold: no cache); returns its wall-clock, s."""
+    from bench_training import run_training
+
+    overrides = list(overrides)
     if points:  # Brax counts its step-0 evaluation among num_evals
-        cmd += ["--set", POINTS[trainer].format(points + (trainer == "brax"))]
-    t = time.time()
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
-    return time.time() - t
+        overrides.append(POINTS[trainer].format(points + (trainer == "brax")))
+    return run_training(name, trainer, out, seed, "off", overrides)
 
 
 def x_max(curves) -> float:

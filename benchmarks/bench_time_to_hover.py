@@ -17,39 +17,11 @@ this kind differ by ~1.5x).
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
-
-
-def run_training(config, trainer, out: Path, seed: int, cache: Path, overrides=()) -> float:
-    """One training process with the given cache folder; returns its wall-clock, s."""
-    env = {**os.environ, "QUADJAX_COMPILE_CACHE": str(cache)}
-    cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", config]
-    cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
-    cmd += [f"--set={o}" for o in overrides]
-    t = time.time()
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
-    return time.time() - t
-
-
-def final_success(out: Path, task: str, episodes: int):
-    """(policy summary, geometric summary) of a run's newest checkpoint."""
-    from quadjax.training import load_policy
-    from quadjax.training.evaluation import baseline_action, evaluate, summarize
-
-    policy = load_policy(out)
-    env = policy.make_env()
-    mine = summarize(evaluate(env, lambda o, st: policy(o), episodes, 12345), task)
-    base = summarize(evaluate(env, baseline_action(env), episodes, 12345), task)
-    return mine, base
 
 
 def main() -> int:
@@ -67,6 +39,7 @@ def main() -> int:
     args = ap.parse_args()
 
     from bench_apg_gradients import numpy_reference
+    from bench_training import checkpoint_rows, run_training
 
     from quadjax.training.config import load_config
 
@@ -82,7 +55,7 @@ def main() -> int:
             out = root / f"{config}-seed{seed}-cold"
             row["cold_s"] = run_training(config, cfg.trainer, out, seed, cache, args.overrides)
             row["time_s"] = json.loads((out / "train_summary.json").read_text())["time_s"]
-            mine, base = final_success(out, cfg.task, args.episodes)
+            (mine,), base = checkpoint_rows(out, cfg.task, args.episodes, newest_only=True)
             row.update(success=mine["success_rate"], crash=mine["crash_rate"])
             row["geometric_success"] = base["success_rate"]
             if config in (args.configs[:1] if args.warm is None else args.warm):

@@ -11,6 +11,8 @@ rate, crash rate and final position error (hover) or RMSE (track).
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -23,8 +25,27 @@ def _fmt(v):
     return "-" if v is None else f"{v:.4f}"
 
 
-def checkpoint_rows(out, task, episodes, seed=12345):
-    """Every checkpoint of a run and the geometric baseline on the same episodes.
+SCRIPTS = {"brax": "ppo_brax.py", "sb3": "ppo_sb3.py", "apg": "apg.py"}
+"""The pinned training command line of each trainer (``train/<script>``)."""
+
+
+def run_training(config, trainer, out, seed: int, cache, overrides=()) -> float:
+    """Train a config in a fresh process through its pinned command line.
+
+    ``cache`` is the ``QUADJAX_COMPILE_CACHE`` value (a folder, or ``"off"``). Returns
+    the process wall-clock, s.
+    """
+    env = {**os.environ, "QUADJAX_COMPILE_CACHE": str(cache)}
+    cmd = [sys.executable, str(ROOT / "train" / SCRIPTS[trainer]), "--config", config]
+    cmd += ["--out", str(out), "--seed", str(seed), "--quiet"]
+    cmd += [f"--set={o}" for o in overrides]
+    t = time.time()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.time() - t
+
+
+def checkpoint_rows(out, task, episodes, seed=12345, newest_only=False):
+    """Every checkpoint of a run (or its newest) and the geometric baseline, same episodes.
 
     Returns ``(rows, baseline)``: per checkpoint ``step``, ``wall_s`` (since the run
     started) and the :func:`~quadjax.training.evaluation.summarize` figures.
@@ -33,7 +54,8 @@ def checkpoint_rows(out, task, episodes, seed=12345):
     from quadjax.training.evaluation import baseline_action, evaluate, summarize
 
     rows, env = [], None
-    for ckpt in sorted((Path(out) / "checkpoints").iterdir()):
+    ckpts = sorted((Path(out) / "checkpoints").iterdir())
+    for ckpt in ckpts[-1:] if newest_only else ckpts:
         policy = load_policy(ckpt)
         env = env or policy.make_env()
         s = summarize(evaluate(env, lambda o, st, f=policy: f(o), episodes, seed), task)

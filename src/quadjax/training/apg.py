@@ -31,11 +31,13 @@ the report treat an APG run as a Brax one; the flown action is the mean ``tanh(l
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from quadjax.envs.core import where_rows
 from quadjax.training.checkpoint import read_file, write_checkpoint
@@ -104,8 +106,10 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
             chunk = jax.jit(fns.chunk, donate_argnums=0)
             run.clock.training()
             while done < plan.total:
+                t_chunk = time.time()
                 state, metrics = chunk(state)
                 metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+                sps = plan.steps_per_chunk / max(1e-9, time.time() - t_chunk)
                 done += plan.steps_per_chunk
                 files = {"policy.msgpack": brax_to_bytes((state.norm, state.policy, state.value))}
                 if not all(np.isfinite(v) for v in metrics.values()):
@@ -113,8 +117,6 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
                         f"apg: training diverged at step {done} (non-finite {metrics})"
                     )
                 write_checkpoint(run.run_dir, done, files, {**meta, "wall_s": run.elapsed()})
-                chunk_s = max(1e-9, run.elapsed() - logger.last.get("wall_s", 0))
-                sps = plan.steps_per_chunk / chunk_s
                 logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
     finally:
         logger.close()
@@ -147,8 +149,6 @@ class _Functions:
     """The pure functions of one run (env, networks and settings bound)."""
 
     def __init__(self, env, nets, a, plan: _Plan):
-        import optax
-
         self.env, self.nets, self.a, self.plan = env, nets, a, plan
         self.dist = nets.parametric_action_distribution
         total = plan.chunks * plan.iterations_per_chunk
@@ -279,7 +279,7 @@ class _Functions:
                 value, opt = carry
                 lv, g = jax.value_and_grad(loss)(value, idx)
                 updates, opt = self.critic_tx.update(g, opt, value)
-                return (_apply(value, updates), opt), lv
+                return (optax.apply_updates(value, updates), opt), lv
 
             (value, opt), lv = jax.lax.scan(minibatch, (value, opt), batches)
             return (value, opt), lv
@@ -304,7 +304,7 @@ class _Functions:
         )
         grad_norm = _global_norm(grad)
         updates, actor_opt = self.actor_tx.update(grad, st.actor_opt, st.policy)
-        policy = _apply(st.policy, updates)
+        policy = optax.apply_updates(st.policy, updates)
         st = st._replace(policy=policy, actor_opt=actor_opt, obs=obs, env=env_state, key=key)
         value, critic_opt, target, v_loss, v_mean = self.critic_update(st, window, k_critic)
         norm = running_statistics.update(
@@ -324,10 +324,6 @@ class _Functions:
     def chunk(self, st: _State):
         st, metrics = jax.lax.scan(self.iteration, st, None, length=self.plan.iterations_per_chunk)
         return st, jax.tree_util.tree_map(jnp.mean, metrics)
-
-
-def _apply(params, updates):
-    return jax.tree_util.tree_map(lambda p, u: p + u, params, updates)
 
 
 def _global_norm(tree):

@@ -72,6 +72,8 @@ class RunLogger:
         self.step = initial_steps
         self.last = {}
         self.clock = clock
+        if clock is not None:  # compile events from here on; close() stops listening
+            clock.start()
 
     def log(self, step: int, metrics: dict) -> dict:
         """Record metrics at env step ``step``; returns the JSON record written."""

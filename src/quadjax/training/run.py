@@ -50,9 +50,9 @@ class RunClock:
 
         self.t_process = process_start_time()
         self.t_setup = self.t_train = None
-        self.eval_s = 0.0
         self.evals: list[tuple[float, float]] = []
-        self.compile = CompileClock().__enter__()
+        """(start, end) of each in-loop evaluation."""
+        self.compile = CompileClock()
 
     def setup(self) -> None:
         """The trainer starts building its program (first call counts)."""
@@ -67,7 +67,10 @@ class RunClock:
         """In-loop evaluation that just ended, s (its own compilation included)."""
         now = time.time()
         self.evals.append((now - float(seconds), now))
-        self.eval_s += float(seconds)
+
+    def start(self) -> None:
+        """Listen to JAX's compile events (the run's logger does, from its creation)."""
+        self.compile.__enter__()
 
     def stop(self) -> None:
         """Stop listening to JAX's compile events (the recorded ones stay)."""
@@ -92,7 +95,7 @@ class RunClock:
             "env_compile_s": t_train - t_setup - overlap(t_setup, t_train),
             "train_compile_s": train_compile,
             "train_s": max(0.0, now - t_train - train_compile - overlap(t_train, now)),
-            "eval_s": self.eval_s,
+            "eval_s": sum(b - a for a, b in self.evals),
             "total_s": now - self.t_process,
         }
         return {k: round(v, 2) for k, v in out.items()}
