@@ -19,7 +19,13 @@ USE = textwrap.dedent(
     import quadjax as qj
     assert "site-packages" in qj.__file__ and "/src/" not in qj.__file__, qj.__file__
     names = qj.list_presets()
-    assert names == ["crazyflie_plus", "crazyflie_x", "firefly_hex", "quad450_x"], names
+    assert names == [
+        "crazyflie_plus",
+        "crazyflie_x",
+        "crazyflie_x_aero",
+        "firefly_hex",
+        "quad450_x",
+    ], names
     for name in names:
         qj.load_params(name)
     env = gym.make("quadjax/Hover-v0")

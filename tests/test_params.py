@@ -15,7 +15,10 @@ def test_create_float32_default_and_leaves(make_params):
     assert p.mass.dtype == jnp.float32
     assert p.num_rotors == 4 and p.state_dim == 13
     leaves = jax.tree_util.tree_leaves(p)
-    assert len(leaves) == 13  # every numeric field is a leaf; motor_dynamics is static
+    # every numeric field is a leaf; the model switches (motor_dynamics, aero,
+    # full_inertia, ground_effect) are static
+    assert len(leaves) == 20
+    assert p.model_terms == (False, False, False, False)
 
 
 def test_create_float64_under_x64(x64, make_params):

@@ -17,6 +17,15 @@ r_i = d (cos a_i, sin a_i, 0), and C = diag(body_drag). Rotor speeds are clipped
 error 5) is included when motor dynamics is on and vanishes otherwise (w_i constant over
 a step).
 
+Beyond the seed (``shared/model-spec.md``, "Extension"), each behind a static switch of
+the parameters or a keyword, so that when off the equations above run unchanged, bit for
+bit and at the same cost: wind (world frame, m/s; it enters through the body airspeed
+v_a = v - R^T w_wind, on which the linear body drag then acts), the aerodynamic terms
+of RotorPy 3.0 (``aero``: parasitic drag, rotor drag, blade flapping, translational lift,
+from each hub's airspeed v_i = v_a + w x r_i), products of inertia (``full_inertia``),
+ground effect (``ground_effect``, :func:`ground_effect_ratio`) and an external wrench (a
+world-frame force at the centre of mass, a body-frame torque).
+
 The physics is written once, on tuples of same-shaped arrays (structure of arrays), so the
 same code serves a single drone, NumPy-style broadcasting over a batch, ``jax.vmap``, and
 the batch-last layout of :func:`quadjax.rollout`.
@@ -34,6 +43,10 @@ from quadjax.rotations import quat_mul_components, quat_to_rotmat, rotmat_compon
 
 __all__ = [
     "Coefficients",
+    "Forcing",
+    "GROUND_EFFECT_MIN_HEIGHT",
+    "Model",
+    "ground_effect_ratio",
     "coefficients",
     "dynamics",
     "allocation_matrix",
@@ -49,6 +62,36 @@ __all__ = [
 QUAT = slice(3, 7)
 VEL = slice(7, 10)
 RATE = slice(10, 13)
+
+
+GROUND_EFFECT_MIN_HEIGHT = 0.5
+"""Clip of the rotor height in :func:`ground_effect_ratio`, in rotor radii: below it the
+ratio stays at its value there, 4/3 (the Cheeseman-Bennett form diverges at 1/4 radius
+and was fitted for heights above about half a radius)."""
+
+
+class Model(NamedTuple):
+    """Which terms the equations of motion carry: the static switches of the parameters."""
+
+    motor_dynamics: bool = False
+    aero: bool = False
+    full_inertia: bool = False
+    ground_effect: bool = False
+
+
+class Forcing(NamedTuple):
+    """Inputs from the surroundings, held over a step: each a 3-tuple of components or None.
+
+    ``wind``: air velocity in the world frame, m/s. ``ext_force``: force at the centre of
+    mass in the world frame, N. ``ext_torque``: torque in the body frame, N m.
+    """
+
+    wind: tuple | None = None
+    ext_force: tuple | None = None
+    ext_torque: tuple | None = None
+
+
+NO_FORCING = Forcing()
 
 
 class Coefficients(NamedTuple):
@@ -72,6 +115,36 @@ class Coefficients(NamedTuple):
     inv_motor_tau: jax.Array
     omega_min: jax.Array
     omega_max: jax.Array
+    rotor_x: tuple | None = None  # per rotor: hub position d cos a_i, m (aero, ground)
+    rotor_y: tuple | None = None  # per rotor: hub position d sin a_i, m
+    products: tuple | None = None  # (Ixy, Ixz, Iyz) (full inertia)
+    inv_inertia_full: tuple | None = None  # J^-1 entries (00, 01, 02, 11, 12, 22)
+    parasitic: tuple | None = None  # (c_Dx, c_Dy, c_Dz), N/(m/s)^2 (aero)
+    k_d: jax.Array | None = None  # rotor drag, in-plane, kg/rad
+    k_z: jax.Array | None = None  # rotor drag, axial (induced inflow), kg/rad
+    k_flap: jax.Array | None = None
+    k_lift: jax.Array | None = None
+    rotor_radius: jax.Array | None = None  # m (ground effect)
+    ground_height: jax.Array | None = None  # m
+
+
+def model_of(params: QuadParams) -> Model:
+    """The static switches of a parameter set."""
+    return Model(*params.model_terms)
+
+
+def _symmetric_inverse(J: tuple, P: tuple) -> tuple:
+    """Entries (00, 01, 02, 11, 12, 22) of the inverse of a symmetric 3x3 matrix."""
+    Ixx, Iyy, Izz = J
+    Ixy, Ixz, Iyz = P
+    c00 = Iyy * Izz - Iyz * Iyz
+    c01 = Ixz * Iyz - Ixy * Izz
+    c02 = Ixy * Iyz - Ixz * Iyy
+    c11 = Ixx * Izz - Ixz * Ixz
+    c12 = Ixy * Ixz - Ixx * Iyz
+    c22 = Ixx * Iyy - Ixy * Ixy
+    inv_det = 1.0 / (Ixx * c00 + Ixy * c01 + Ixz * c02)
+    return tuple(cij * inv_det for cij in (c00, c01, c02, c11, c12, c22))
 
 
 def coefficients(params: QuadParams) -> Coefficients:
@@ -82,6 +155,23 @@ def coefficients(params: QuadParams) -> Coefficients:
     sin_a = jnp.sin(params.rotor_angles)
     inv_m = 1.0 / params.mass
     J = tuple(params.inertia[..., k] for k in range(3))
+    extra = {}
+    if params.aero or params.ground_effect:
+        extra["rotor_x"] = tuple(d * cos_a[..., i] for i in range(n))
+        extra["rotor_y"] = tuple(d * sin_a[..., i] for i in range(n))
+    if params.full_inertia:
+        P = tuple(params.products_of_inertia[..., k] for k in range(3))
+        extra["products"] = P
+        extra["inv_inertia_full"] = _symmetric_inverse(J, P)
+    if params.aero:
+        extra["parasitic"] = tuple(params.parasitic_drag[..., k] for k in range(3))
+        extra["k_d"] = params.rotor_drag[..., 0]
+        extra["k_z"] = params.rotor_drag[..., 1]
+        extra["k_flap"] = params.k_flap
+        extra["k_lift"] = params.k_lift
+    if params.ground_effect:
+        extra["rotor_radius"] = params.rotor_radius
+        extra["ground_height"] = params.ground_height
     return Coefficients(
         inv_mass=inv_m,
         gravity=params.gravity,
@@ -96,6 +186,7 @@ def coefficients(params: QuadParams) -> Coefficients:
         inv_motor_tau=1.0 / params.motor_tau,
         omega_min=params.omega_min,
         omega_max=params.omega_max,
+        **extra,
     )
 
 
@@ -153,53 +244,173 @@ def rotor_wrench(speeds, c: Coefficients):
     return tuple(out)
 
 
-def kinetics(q, v, w, rotor, command, c: Coefficients, motor_dynamics: bool):
+def ground_effect_ratio(height, rotor_radius):
+    """Thrust in ground effect over thrust out of it (Cheeseman & Bennett 1955).
+
+    ``1 / (1 - (R_p / (4 z))^2)`` for a rotor of radius ``R_p`` at height ``z`` above the
+    ground plane, with ``z`` clipped below at :data:`GROUND_EFFECT_MIN_HEIGHT` radii (the
+    ratio there: 4/3). Tends to 1 far from the ground (1.0006 at 10 radii).
+    """
+    z = jnp.maximum(height, GROUND_EFFECT_MIN_HEIGHT * rotor_radius)
+    s = rotor_radius / (4.0 * z)
+    return 1.0 / (1.0 - s * s)
+
+
+def to_body(r, vec):
+    """R^T vec for a world-frame 3-tuple, with ``r`` the 9 components of R (row-major)."""
+    x, y, z = vec
+    return (
+        r[0] * x + r[3] * y + r[6] * z,
+        r[1] * x + r[4] * y + r[7] * z,
+        r[2] * x + r[5] * y + r[8] * z,
+    )
+
+
+def _safe_norm(x, y, z):
+    """|(x, y, z)| with a zero (not NaN) gradient at the origin."""
+    sq = x * x + y * y + z * z
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def airspeed(r, v, forcing: Forcing):
+    """Body-frame airspeed v_a = v - R^T w_wind (``v`` itself without wind)."""
+    if forcing.wind is None:
+        return v
+    return tuple(a - b for a, b in zip(v, to_body(r, forcing.wind), strict=True))
+
+
+def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Forcing):
+    """Body force and torque beyond the seed's rotor thrust and drag torque.
+
+    Aerodynamics (RotorPy 3.0's ``compute_body_wrench``, aero on), ground effect and the
+    external wrench, as 3-tuples in the body frame (N, N m); ``None`` when all are off.
+
+    Args:
+        p: position components (world, m); r: the 9 components of R(q); va: body
+            airspeed; w: body rates; speeds: rotor speeds (..., n), rad/s.
+    """
+    rotors = model.aero or model.ground_effect
+    if not (rotors or forcing.ext_force is not None or forcing.ext_torque is not None):
+        return None
+    zero = jnp.zeros_like(va[0])
+    f = [zero, zero, zero]
+    m = [zero, zero, zero]
+    if rotors:
+        wx, wy, wz = w
+        for i in range(speeds.shape[-1]):
+            rx, ry, wi = c.rotor_x[i], c.rotor_y[i], speeds[..., i]
+            fx_i = fy_i = fz_i = zero
+            if model.aero:  # hub airspeed v_i = v_a + w x r_i, r_i = (rx, ry, 0)
+                vix, viy, viz = va[0] - wz * ry, va[1] + wz * rx, va[2] + wx * ry - wy * rx
+                lift = c.k_lift * (vix * vix + viy * viy)
+                fx_i, fy_i = -wi * c.k_d * vix, -wi * c.k_d * viy  # H-force
+                fz_i = lift - wi * c.k_z * viz
+                m[0] = m[0] - c.k_flap * wi * viy  # flapping: -k_flap w_i (v_i x e_z)
+                m[1] = m[1] + c.k_flap * wi * vix
+            if model.ground_effect:  # the hub's height over the plane: p_z + (R r_i)_z
+                z = p[2] + r[6] * rx + r[7] * ry - c.ground_height
+                ratio = ground_effect_ratio(z, c.rotor_radius)
+                thrust = c.k_thrust * wi * wi + (lift if model.aero else 0.0)
+                fz_i = fz_i + (ratio - 1.0) * thrust
+            f = [f[0] + fx_i, f[1] + fy_i, f[2] + fz_i]
+            # r_i x F_i with r_i = (rx, ry, 0)
+            m = [m[0] + ry * fz_i, m[1] - rx * fz_i, m[2] + rx * fy_i - ry * fx_i]
+    if model.aero:
+        speed = _safe_norm(*va)
+        f = [fk - speed * cd * vk for fk, cd, vk in zip(f, c.parasitic, va, strict=True)]
+    if forcing.ext_force is not None:
+        f = [a + b for a, b in zip(f, to_body(r, forcing.ext_force), strict=True)]
+    if forcing.ext_torque is not None:
+        m = [a + b for a, b in zip(m, forcing.ext_torque, strict=True)]
+    return tuple(f), tuple(m)
+
+
+def rotor_speeds(rotor, command, c: Coefficients, motor_dynamics: bool):
+    """Rotor speeds (..., n) acting now and their accelerations (a tuple, or empty).
+
+    Commands are clipped to the motor limits; with motor dynamics the speeds are the
+    state's and follow the commands with the first-order lag.
+    """
+    lo = jnp.asarray(c.omega_min)[..., None]
+    hi = jnp.asarray(c.omega_max)[..., None]
+    cmd = jnp.clip(command, lo, hi)
+    if motor_dynamics:
+        domega = tuple((cmd[..., i] - wi) * c.inv_motor_tau for i, wi in enumerate(rotor))
+        return jnp.stack(rotor, axis=-1), domega
+    return cmd, ()
+
+
+def _angular_acceleration(w, tau, h_rot, c: Coefficients, full_inertia: bool):
+    """J dw = tau - w x (J w) - (w x e_z) h_rot, solved for dw (w x e_z = (wy, -wx, 0))."""
+    wx, wy, wz = w
+    tau_x, tau_y, tau_z = tau
+    Ixx, Iyy, Izz = c.inertia
+    if not full_inertia:
+        iIxx, iIyy, iIzz = c.inv_inertia
+        return (
+            (tau_x - (Izz - Iyy) * wy * wz - wy * h_rot) * iIxx,
+            (tau_y - (Ixx - Izz) * wz * wx + wx * h_rot) * iIyy,
+            (tau_z - (Iyy - Ixx) * wx * wy) * iIzz,
+        )
+    Ixy, Ixz, Iyz = c.products
+    jx = Ixx * wx + Ixy * wy + Ixz * wz
+    jy = Ixy * wx + Iyy * wy + Iyz * wz
+    jz = Ixz * wx + Iyz * wy + Izz * wz
+    r0 = tau_x - (wy * jz - wz * jy) - wy * h_rot
+    r1 = tau_y - (wz * jx - wx * jz) + wx * h_rot
+    r2 = tau_z - (wx * jy - wy * jx)
+    a00, a01, a02, a11, a12, a22 = c.inv_inertia_full
+    return (
+        a00 * r0 + a01 * r1 + a02 * r2,
+        a01 * r0 + a11 * r1 + a12 * r2,
+        a02 * r0 + a12 * r1 + a22 * r2,
+    )
+
+
+def kinetics(p, q, v, w, rotor, command, c: Coefficients, model: Model, forcing=NO_FORCING):
     """Body-frame accelerations (1.37, 1.39) and rotor accelerations.
 
     Args:
+        p: position components (tuple of arrays), m (used by the ground effect only).
         q: quaternion components (tuple of arrays).
         v: body velocity components (tuple of arrays), m/s.
         w: body rate components (tuple of arrays), rad/s.
         rotor: tuple of rotor speeds in the state (motor dynamics) or ``None``.
         command: rotor speed inputs (..., n), rad/s, clipped to the motor limits here.
         c: coefficients from :func:`coefficients`.
-        motor_dynamics: whether ``rotor`` is state.
+        model: the static switches (:class:`Model`).
+        forcing: wind and external wrench (:class:`Forcing`), held over the step.
 
     Returns:
         (dv, dw, domega): 3-tuple, 3-tuple, and a tuple of rotor accelerations (empty
         without motor dynamics).
     """
-    lo = jnp.asarray(c.omega_min)[..., None]
-    hi = jnp.asarray(c.omega_max)[..., None]
-    cmd = jnp.clip(command, lo, hi)
-    if motor_dynamics:
-        speeds = jnp.stack(rotor, axis=-1)
-        domega = tuple((cmd[..., i] - wi) * c.inv_motor_tau for i, wi in enumerate(rotor))
-    else:
-        speeds, domega = cmd, ()
+    speeds, domega = rotor_speeds(rotor, command, c, model.motor_dynamics)
     thrust_acc, tau_x, tau_y, tau_z, h_rot = rotor_wrench(speeds, c)
-    if motor_dynamics:
+    if model.motor_dynamics:
         tau_z = tau_z - sum(k * a for k, a in zip(c.spin_inertia, domega, strict=True))
 
+    r = rotmat_components(*q)
+    va = airspeed(r, v, forcing)
     vx, vy, vz = v
     wx, wy, wz = w
     # Gravity in the body frame: R^T (0, 0, -g) = -g * (third row of R).
-    r20, r21, r22 = rotmat_components(*q)[6:9]
+    r20, r21, r22 = r[6:9]
     g = c.gravity
     cx, cy, cz = c.drag_over_mass
     dv = (
-        -(wy * vz - wz * vy) - g * r20 - cx * vx,
-        -(wz * vx - wx * vz) - g * r21 - cy * vy,
-        -(wx * vy - wy * vx) - g * r22 - cz * vz + thrust_acc,
+        -(wy * vz - wz * vy) - g * r20 - cx * va[0],
+        -(wz * vx - wx * vz) - g * r21 - cy * va[1],
+        -(wx * vy - wy * vx) - g * r22 - cz * va[2] + thrust_acc,
     )
-    Ixx, Iyy, Izz = c.inertia
-    iIxx, iIyy, iIzz = c.inv_inertia
-    # J dw = tau - w x (J w) - (w x e_z) h_rot, with w x e_z = (wy, -wx, 0).
-    dw = (
-        (tau_x - (Izz - Iyy) * wy * wz - wy * h_rot) * iIxx,
-        (tau_y - (Ixx - Izz) * wz * wx + wx * h_rot) * iIyy,
-        (tau_z - (Iyy - Ixx) * wx * wy) * iIzz,
-    )
+    tau = (tau_x, tau_y, tau_z)
+    extra = extra_wrench(p, r, va, w, speeds, c, model, forcing)
+    if extra is not None:
+        f, m = extra
+        dv = tuple(a + fk * c.inv_mass for a, fk in zip(dv, f, strict=True))
+        tau = tuple(a + mk for a, mk in zip(tau, m, strict=True))
+    dw = _angular_acceleration(w, tau, h_rot, c, model.full_inertia)
     return dv, dw, domega
 
 
@@ -209,14 +420,14 @@ def split_state(xs: tuple, n_rotor_states: int):
     return xs[0:3], xs[3:7], xs[7:10], xs[10:13], rotor
 
 
-def rhs_components(xs: tuple, us: tuple, c: Coefficients, motor_dynamics: bool) -> tuple:
+def rhs_components(xs: tuple, us, c: Coefficients, model: Model, forcing=NO_FORCING) -> tuple:
     """Time derivative of a state tuple (structure-of-arrays form of :func:`dynamics`).
 
     ``xs`` is a tuple of state components, ``us`` the input array (..., n).
     """
-    p, q, v, w, rotor = split_state(xs, us.shape[-1] if motor_dynamics else 0)
+    p, q, v, w, rotor = split_state(xs, us.shape[-1] if model.motor_dynamics else 0)
     dp, dq = kinematics(q, v, w)
-    dv, dw, domega = kinetics(q, v, w, rotor, us, c, motor_dynamics)
+    dv, dw, domega = kinetics(p, q, v, w, rotor, us, c, model, forcing)
     return (*dp, *dq, *dv, *dw, *domega)
 
 
@@ -240,19 +451,62 @@ def check_inputs(x, u, params: QuadParams) -> None:
         ) from err
 
 
+FORCING_FRAMES = {"wind": "world, m/s", "ext_force": "world, N", "ext_torque": "body, N m"}
+
+
+def check_forcing(batch: tuple, **fields) -> None:
+    """Raise ``ValueError`` naming a wind or wrench whose shape does not fit ``batch``.
+
+    Each must be (..., 3) with a batch part that broadcasts into ``batch`` (it may not
+    enlarge it).
+    """
+    for name, value in fields.items():
+        if value is None:
+            continue
+        shape = jnp.shape(value)
+        ok = len(shape) >= 1 and shape[-1] == 3
+        if ok:
+            try:
+                ok = jnp.broadcast_shapes(shape[:-1], batch) == tuple(batch)
+            except ValueError:
+                ok = False
+        if not ok:
+            raise ValueError(
+                f"{name}: expected shape (..., 3) ({FORCING_FRAMES[name]}) broadcasting with"
+                f" the batch {tuple(batch)}, got {shape}"
+            )
+
+
+def forcing_components(wind=None, ext_force=None, ext_torque=None, dtype=None) -> Forcing:
+    """A :class:`Forcing` of component tuples from (..., 3) arrays (or None)."""
+
+    def comps(a):
+        return None if a is None else unstack(jnp.asarray(a, dtype))
+
+    return Forcing(comps(wind), comps(ext_force), comps(ext_torque))
+
+
 def pack(xs: tuple):
     """Inverse of :func:`~quadjax.rotations.unstack` (components broadcast to one shape)."""
     shape = jnp.broadcast_shapes(*(jnp.shape(c) for c in xs))
     return jnp.stack([jnp.broadcast_to(c, shape) for c in xs], axis=-1)
 
 
-def dynamics(x, u, params: QuadParams):
+def batch_of(x, u, params: QuadParams) -> tuple:
+    """The broadcast batch shape of a state, an input and parameters."""
+    return jnp.broadcast_shapes(jnp.shape(x)[:-1], jnp.shape(u)[:-1], params.batch_shape)
+
+
+def dynamics(x, u, params: QuadParams, wind=None, ext_force=None, ext_torque=None):
     """Continuous-time state derivative xdot = f(x, u; params).
 
     Args:
         x: state (..., 13), or (..., 13 + n) with motor dynamics.
         u: rotor speeds (..., n) in rad/s (commands with motor dynamics).
         params: :class:`QuadParams` (batch shape broadcasting with x and u).
+        wind: air velocity (..., 3), world frame, m/s (None: still air).
+        ext_force: external force (..., 3) at the centre of mass, world frame, N.
+        ext_torque: external torque (..., 3), body frame, N m.
 
     Returns:
         xdot with the broadcast batch shape and the state's last axis.
@@ -260,8 +514,10 @@ def dynamics(x, u, params: QuadParams):
     x = jnp.asarray(x)
     u = jnp.asarray(u)
     check_inputs(x, u, params)
+    check_forcing(batch_of(x, u, params), wind=wind, ext_force=ext_force, ext_torque=ext_torque)
     c = coefficients(params)
-    return pack(rhs_components(unstack(x), u, c, params.motor_dynamics))
+    forcing = forcing_components(wind, ext_force, ext_torque, x.dtype)
+    return pack(rhs_components(unstack(x), u, c, model_of(params), forcing))
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -324,11 +580,12 @@ def world_velocity(x):
     return jnp.einsum("...ij,...j->...i", quat_to_rotmat(x[..., QUAT]), x[..., VEL])
 
 
-def specific_force(x, u, params: QuadParams):
-    """What an accelerometer at the centre of mass reads: (F_rotors - C v) / m, body frame.
+def specific_force(x, u, params: QuadParams, wind=None, ext_force=None):
+    """What an accelerometer at the centre of mass reads: contact forces / m, body frame.
 
     The non-gravitational acceleration (..., 3) in m/s^2, in B1: ``dv/dt + w x v - R^T g``
-    with g = (0, 0, -g). Level hover reads (0, 0, g); free fall reads 0. The rotor speeds
+    with g = (0, 0, -g): rotor thrust, drag, the aerodynamic terms and an external
+    (contact) force. Level hover reads (0, 0, g); free fall reads 0. The rotor speeds
     are the state's with motor dynamics, else the commands ``u`` (clipped to the limits).
     It tells a controller the thrust it actually gets per unit mass, which a policy
     sees no other way than through the motion when mass or k_thrust differ from nominal.
@@ -342,5 +599,15 @@ def specific_force(x, u, params: QuadParams):
         speeds = jnp.clip(jnp.asarray(u, x.dtype), lo, hi)
     inv_m = 1.0 / jnp.asarray(params.mass)[..., None]
     thrust_acc = jnp.asarray(params.k_thrust) * jnp.sum(speeds * speeds, axis=-1)
-    drag = -params.body_drag * x[..., VEL] * inv_m
-    return drag.at[..., 2].add(thrust_acc * inv_m[..., 0])
+    model = model_of(params)
+    forcing = forcing_components(wind, ext_force, None, x.dtype)
+    vel = x[..., VEL]
+    if forcing.wind is None and not (model.aero or model.ground_effect) and ext_force is None:
+        drag = -params.body_drag * vel * inv_m
+        return drag.at[..., 2].add(thrust_acc * inv_m[..., 0])
+    xs = unstack(x)
+    r = rotmat_components(*xs[QUAT])
+    va = airspeed(r, xs[VEL], forcing)
+    f, _ = extra_wrench(xs[0:3], r, va, xs[RATE], speeds, coefficients(params), model, forcing)
+    acc = -params.body_drag * pack(va) * inv_m + pack(f) * inv_m
+    return acc.at[..., 2].add(thrust_acc * inv_m[..., 0])

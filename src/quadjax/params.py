@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from pydantic import AfterValidator, BaseModel, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, model_validator
 
 from quadjax.schema import (
     STRICT,
@@ -28,6 +28,7 @@ from quadjax.schema import (
     Finite,
     NonNegative,
     Positive,
+    as_tuple,
     one_of,
     triple,
     validate,
@@ -109,6 +110,36 @@ def _plain(value):
 
 PositiveTriple = triple(Positive)
 NonNegativeTriple = triple(NonNegative)
+NonNegativePair = Annotated[tuple[NonNegative, NonNegative], BeforeValidator(as_tuple)]
+
+
+def _inertia(value):
+    """(Ixx, Iyy, Izz), each > 0, or a symmetric positive-definite 3x3 matrix."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"expected (Ixx, Iyy, Izz) or a 3x3 matrix, got {value!r}") from None
+    if isinstance(value, bool | str) or arr.shape not in ((3,), (3, 3)):
+        raise ValueError(f"expected (Ixx, Iyy, Izz) or a 3x3 matrix, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"must be finite, got {arr.tolist()}")
+    if arr.shape == (3,):
+        if not np.all(arr > 0):
+            raise ValueError(f"each diagonal entry must be > 0, got {arr.tolist()}")
+        return tuple(arr.tolist())
+    scale = np.max(np.abs(arr))
+    if np.max(np.abs(arr - arr.T)) > 1e-12 * scale:
+        raise ValueError(f"the inertia matrix must be symmetric, got {arr.tolist()}")
+    if not np.all(np.linalg.eigvalsh(arr) > 0):
+        raise ValueError(f"the inertia matrix must be positive definite, got {arr.tolist()}")
+    return tuple(tuple(row) for row in arr.tolist())
+
+
+Inertia = Annotated[Any, AfterValidator(_inertia)]
+"""Principal moments (Ixx, Iyy, Izz) or a full symmetric positive-definite matrix."""
+
+AERO_FIELDS = ("parasitic_drag", "rotor_drag", "k_flap", "k_lift")
+"""The coefficients of the aerodynamic terms (simulated when ``aero`` is on)."""
 
 
 class VehicleSpec(BaseModel):
@@ -122,8 +153,10 @@ class VehicleSpec(BaseModel):
 
     mass: Positive
     """Total mass, kg."""
-    inertia: PositiveTriple
-    """Diagonal (Ixx, Iyy, Izz) about the centre of mass, body frame, kg m^2."""
+    inertia: Inertia
+    """About the centre of mass, body frame, kg m^2: the diagonal (Ixx, Iyy, Izz), or the
+    full symmetric positive-definite matrix [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz,
+    Izz]] (products of inertia as the matrix's off-diagonal entries)."""
     arm_length: Positive
     """Centre of mass to each rotor axis, m."""
     k_thrust: Positive
@@ -147,6 +180,31 @@ class VehicleSpec(BaseModel):
     """Linear body drag (cx, cy, cz), body frame, N s/m."""
     motor_dynamics: bool = False
     """Rotor speeds as state (x has 13 + n entries), the input u is the command."""
+    parasitic_drag: NonNegativeTriple = (0.0, 0.0, 0.0)
+    """Quadratic parasitic drag (c_Dx, c_Dy, c_Dz) at the centre of mass, body frame:
+    D = -|v_a| diag(c_D) v_a on the airspeed v_a, N/(m/s)^2."""
+    rotor_drag: NonNegativePair = (0.0, 0.0)
+    """Rotor drag (k_d, k_z): H-force -w_i diag(k_d, k_d, k_z) v_i at each hub from the
+    hub's airspeed v_i, N/((rad/s) m/s) = kg/rad (RotorPy's k_d, k_z)."""
+    k_flap: NonNegative = 0.0
+    """Blade-flapping moment -k_flap w_i (v_i x e_z) per rotor, N m/((rad/s) m/s)."""
+    k_lift: NonNegative = 0.0
+    """Translational lift k_lift (v_i,x^2 + v_i,y^2) added to each rotor's thrust,
+    N/(m/s)^2 (RotorPy's k_h)."""
+    aero: bool | None = None
+    """Simulate the aerodynamic terms (parasitic drag, rotor drag, flapping, translational
+    lift); default (null): on when any of their coefficients is nonzero. ``true`` keeps
+    them in the model at zero coefficients (a fit that starts from 0)."""
+    full_inertia: bool | None = None
+    """Products of inertia in the equations; default (null): on when the inertia matrix
+    has a nonzero off-diagonal entry."""
+    ground_effect: bool = False
+    """Ground effect (Cheeseman-Bennett 1955) below each rotor, over a horizontal ground
+    plane at ``ground_height``; needs ``rotor_radius`` > 0."""
+    rotor_radius: NonNegative = 0.0
+    """Propeller radius R_p, m (ground effect)."""
+    ground_height: Finite = 0.0
+    """Height of the ground plane in the world frame, m (ground effect)."""
 
     @model_validator(mode="before")
     @classmethod
@@ -159,7 +217,33 @@ class VehicleSpec(BaseModel):
             raise ValueError(
                 f"omega_max: must be > omega_min ({self.omega_min}), got {self.omega_max}"
             )
+        if self.aero is False:
+            for name in AERO_FIELDS:
+                if np.any(np.asarray(getattr(self, name)) != 0):
+                    raise ValueError(
+                        f"{name}: nonzero, but aero is false (the term would be ignored); "
+                        "set aero: true or leave it out"
+                    )
+        if self.full_inertia is False and np.any(self.products_of_inertia() != 0):
+            raise ValueError(
+                "inertia: the matrix has products of inertia, but full_inertia is false "
+                "(they would be ignored); set full_inertia: true or leave it out"
+            )
+        if self.ground_effect and not self.rotor_radius > 0:
+            raise ValueError(
+                f"rotor_radius: ground effect needs a rotor radius > 0 m, got {self.rotor_radius}"
+            )
         return self
+
+    def principal_inertia(self) -> np.ndarray:
+        """The diagonal (Ixx, Iyy, Izz) of the inertia, kg m^2."""
+        arr = np.asarray(self.inertia, dtype=np.float64)
+        return np.diag(arr).copy() if arr.ndim == 2 else arr
+
+    def products_of_inertia(self) -> np.ndarray:
+        """The off-diagonal entries (Ixy, Ixz, Iyz) of the inertia matrix, kg m^2."""
+        arr = np.asarray(self.inertia, dtype=np.float64)
+        return arr[[0, 0, 1], [1, 2, 2]] if arr.ndim == 2 else np.zeros(3)
 
 
 class PresetFile(VehicleSpec):
@@ -209,7 +293,8 @@ class QuadParams:
     mass: jax.Array
     """Total mass m of the vehicle, kg (scalar)."""
     inertia: jax.Array
-    """Diagonal (Ixx, Iyy, Izz) of the inertia of B1 about its centre of mass, kg m^2, (3,)."""
+    """Diagonal (Ixx, Iyy, Izz) of the inertia of B1 about its centre of mass, body frame,
+    kg m^2, (3,)."""
     arm_length: jax.Array
     """Distance d from the centre of mass to each rotor axis, m (scalar)."""
     k_thrust: jax.Array
@@ -232,8 +317,32 @@ class QuadParams:
     """Azimuth a_i of rotor i in the body x-y plane, rad, (n,)."""
     rotor_spins: jax.Array
     """Spin sign s_i of rotor i: +1 about body +z (CCW from above), -1 otherwise, (n,)."""
+    products_of_inertia: jax.Array
+    """Off-diagonal entries (Ixy, Ixz, Iyz) of the inertia matrix J, body frame, kg m^2,
+    (3,); used when ``full_inertia`` is on."""
+    parasitic_drag: jax.Array
+    """Quadratic parasitic drag (c_Dx, c_Dy, c_Dz): D = -|v_a| diag(c_D) v_a at the centre
+    of mass on the body-frame airspeed v_a, N/(m/s)^2, (3,)."""
+    rotor_drag: jax.Array
+    """Rotor drag (k_d, k_z): H_i = -w_i diag(k_d, k_d, k_z) v_i at hub i from its
+    body-frame airspeed v_i, kg/rad, (2,)."""
+    k_flap: jax.Array
+    """Flapping moment M_i = -k_flap w_i (v_i x e_z), body frame, kg m/rad (scalar)."""
+    k_lift: jax.Array
+    """Translational lift: rotor thrust + k_lift (v_i,x^2 + v_i,y^2), kg/m (scalar)."""
+    rotor_radius: jax.Array
+    """Propeller radius R_p, m (scalar; ground effect)."""
+    ground_height: jax.Array
+    """World-frame height of the ground plane, m (scalar; ground effect)."""
     motor_dynamics: bool = dataclasses.field(default=False, metadata=dict(static=True))
     """If True, rotor speeds are extra state (x has 13 + n entries) and u is the command."""
+    aero: bool = dataclasses.field(default=False, metadata=dict(static=True))
+    """If True, the aerodynamic terms (parasitic and rotor drag, flapping, translational
+    lift) are in the equations; off, they cost nothing."""
+    full_inertia: bool = dataclasses.field(default=False, metadata=dict(static=True))
+    """If True, the products of inertia are in the equations."""
+    ground_effect: bool = dataclasses.field(default=False, metadata=dict(static=True))
+    """If True, each rotor's thrust gains the Cheeseman-Bennett ground-effect factor."""
 
     @classmethod
     def create(
@@ -252,12 +361,22 @@ class QuadParams:
         omega_max: float | None = None,
         body_drag: Sequence[float] = (0.0, 0.0, 0.0),
         motor_dynamics: bool = False,
+        parasitic_drag: Sequence[float] = (0.0, 0.0, 0.0),
+        rotor_drag: Sequence[float] = (0.0, 0.0),
+        k_flap: float = 0.0,
+        k_lift: float = 0.0,
+        aero: bool | None = None,
+        full_inertia: bool | None = None,
+        ground_effect: bool = False,
+        rotor_radius: float = 0.0,
+        ground_height: float = 0.0,
     ) -> QuadParams:
         """Build validated parameters for one vehicle.
 
         Args:
             mass: kg, > 0.
-            inertia: (Ixx, Iyy, Izz), kg m^2, each > 0.
+            inertia: (Ixx, Iyy, Izz), kg m^2, each > 0, or a symmetric positive-definite
+                3x3 matrix (products of inertia off the diagonal).
             arm_length: m, > 0.
             k_thrust: N/(rad/s)^2, > 0.
             k_drag: N m/(rad/s)^2, >= 0.
@@ -270,6 +389,15 @@ class QuadParams:
             omega_max: rad/s, > omega_min; default: 3x the hover speed.
             body_drag: (cx, cy, cz), N s/m, each >= 0.
             motor_dynamics: turn on first-order motor dynamics (rotor speeds in the state).
+            parasitic_drag: (c_Dx, c_Dy, c_Dz), N/(m/s)^2, each >= 0.
+            rotor_drag: (k_d, k_z), kg/rad, each >= 0.
+            k_flap: kg m/rad, >= 0.
+            k_lift: kg/m, >= 0.
+            aero: simulate the aerodynamic terms; default: when a coefficient is nonzero.
+            full_inertia: products of inertia in the equations; default: when the inertia
+                matrix has nonzero off-diagonal entries.
+            ground_effect: Cheeseman-Bennett ground effect over a plane at ``ground_height``
+                (m, world frame), for propellers of radius ``rotor_radius`` (m, > 0).
 
         Raises:
             ValueError: naming the offending field.
@@ -290,9 +418,14 @@ class QuadParams:
         w_max = spec.omega_max
         if w_max is None:
             w_max = 3.0 * math.sqrt(spec.mass * spec.gravity / (angles.size * spec.k_thrust))
+        aero = spec.aero
+        if aero is None:
+            aero = any(np.any(np.asarray(getattr(spec, f)) != 0) for f in AERO_FIELDS)
+        products = spec.products_of_inertia()
+        full = bool(np.any(products != 0)) if spec.full_inertia is None else spec.full_inertia
         out = cls(
             mass=_leaf(spec.mass),
-            inertia=_leaf(spec.inertia),
+            inertia=_leaf(spec.principal_inertia()),
             arm_length=_leaf(spec.arm_length),
             k_thrust=_leaf(spec.k_thrust),
             k_drag=_leaf(spec.k_drag),
@@ -304,7 +437,17 @@ class QuadParams:
             body_drag=_leaf(spec.body_drag),
             rotor_angles=_leaf(angles),
             rotor_spins=_leaf(spins),
+            products_of_inertia=_leaf(products),
+            parasitic_drag=_leaf(spec.parasitic_drag),
+            rotor_drag=_leaf(spec.rotor_drag),
+            k_flap=_leaf(spec.k_flap),
+            k_lift=_leaf(spec.k_lift),
+            rotor_radius=_leaf(spec.rotor_radius),
+            ground_height=_leaf(spec.ground_height),
             motor_dynamics=spec.motor_dynamics,
+            aero=bool(aero),
+            full_inertia=full,
+            ground_effect=spec.ground_effect,
         )
         try:  # the values as stored: float32 by default turns 1e-300 into 0, 1e39 into inf
             return out.validate()
@@ -321,6 +464,22 @@ class QuadParams:
     def state_dim(self) -> int:
         """Length of the state vector: 13, or 13 + n with motor dynamics."""
         return 13 + (self.num_rotors if self.motor_dynamics else 0)
+
+    @property
+    def model_terms(self) -> tuple[bool, bool, bool, bool]:
+        """The static switches ``(motor_dynamics, aero, full_inertia, ground_effect)``."""
+        return (self.motor_dynamics, self.aero, self.full_inertia, self.ground_effect)
+
+    @property
+    def inertia_matrix(self) -> jax.Array:
+        """The inertia matrix J (..., 3, 3), kg m^2 (products included when on)."""
+        Ixx, Iyy, Izz = (self.inertia[..., k] for k in range(3))
+        if self.full_inertia:
+            Ixy, Ixz, Iyz = (self.products_of_inertia[..., k] for k in range(3))
+        else:
+            Ixy = Ixz = Iyz = jnp.zeros_like(Ixx)
+        rows = [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]
+        return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -363,8 +522,11 @@ def stack_params(params: Sequence[QuadParams]) -> QuadParams:
     """Stack parameter sets along a new leading axis (for ``vmap`` / per-drone physics)."""
     if not params:
         raise ValueError("stack_params: need at least one QuadParams")
-    if len({(p.num_rotors, p.motor_dynamics) for p in params}) != 1:
-        raise ValueError("stack_params: all parameter sets need the same rotors and motor model")
+    if len({(p.num_rotors, *p.model_terms) for p in params}) != 1:
+        raise ValueError(
+            "stack_params: all parameter sets need the same rotors and model terms "
+            "(motor_dynamics, aero, full_inertia, ground_effect)"
+        )
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params)
 
 
@@ -413,15 +575,24 @@ def params_to_dict(params: QuadParams) -> dict[str, Any]:
         raise ValueError("params_to_dict: expects one parameter set, not a batch")
     out: dict[str, Any] = {}
     for f in dataclasses.fields(params):
-        if f.name in ("rotor_angles", "rotor_spins"):
+        if f.name in ("rotor_angles", "rotor_spins", "products_of_inertia"):
             continue
         v = getattr(params, f.name)
         out[f.name] = v if isinstance(v, bool) else np.asarray(v).tolist()
+    if params.full_inertia or np.any(np.asarray(params.products_of_inertia) != 0):
+        out["inertia"] = np.asarray(_inertia_matrix_np(params)).tolist()
     out["frame"] = {
         "angles_deg": np.rad2deg(np.asarray(params.rotor_angles, dtype=np.float64)).tolist(),
         "spins": np.asarray(params.rotor_spins).tolist(),
     }
     return out
+
+
+def _inertia_matrix_np(params: QuadParams) -> np.ndarray:
+    """The inertia matrix of one parameter set with its stored products, on the host."""
+    d = np.asarray(params.inertia, dtype=np.float64)
+    xy, xz, yz = np.asarray(params.products_of_inertia, dtype=np.float64)
+    return np.array([[d[0], xy, xz], [xy, d[1], yz], [xz, yz, d[2]]])
 
 
 def save_params(params: QuadParams, path: str | os.PathLike, source: str, **meta: str) -> Path:

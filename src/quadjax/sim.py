@@ -9,7 +9,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.dynamics import check_inputs, coefficients, dynamics, pack
+from quadjax.dynamics import (
+    Forcing,
+    batch_of,
+    check_forcing,
+    check_inputs,
+    coefficients,
+    dynamics,
+    forcing_components,
+    model_of,
+    pack,
+)
 from quadjax.integrators import INTEGRATORS
 from quadjax.params import QuadParams
 from quadjax.rotations import unstack
@@ -48,7 +58,17 @@ def _renormalise(xs: tuple) -> tuple:
     return (*xs[:3], *(c * inv for c in q), *xs[7:])
 
 
-def step(x, u, params: QuadParams, dt, method: str = "rk4"):
+def step(
+    x,
+    u,
+    params: QuadParams,
+    dt,
+    method: str = "rk4",
+    *,
+    wind=None,
+    ext_force=None,
+    ext_torque=None,
+):
     """Advance the state by one step of length ``dt`` with the input held constant.
 
     Args:
@@ -57,6 +77,9 @@ def step(x, u, params: QuadParams, dt, method: str = "rk4"):
         params: :class:`QuadParams`, batch shape broadcasting with x and u.
         dt: step length, s (> 0; may be a traced array).
         method: "euler", "semi_implicit_euler" or "rk4".
+        wind: air velocity (..., 3), world frame, m/s, held over the step (None: still).
+        ext_force: force (..., 3) at the centre of mass, world frame, N, held.
+        ext_torque: torque (..., 3), body frame, N m, held.
 
     Returns:
         The next state, quaternion renormalised.
@@ -66,8 +89,10 @@ def step(x, u, params: QuadParams, dt, method: str = "rk4"):
     x = jnp.asarray(x)
     u = jnp.asarray(u)
     check_inputs(x, u, params)
+    check_forcing(batch_of(x, u, params), wind=wind, ext_force=ext_force, ext_torque=ext_torque)
     c = coefficients(params)
-    xs = integrator(unstack(x), u, c, params.motor_dynamics, dt)
+    forcing = forcing_components(wind, ext_force, ext_torque, x.dtype)
+    xs = integrator(unstack(x), u, c, model_of(params), dt, forcing)
     return pack(_renormalise(xs))
 
 
@@ -154,7 +179,46 @@ def _flat_batch(leaf, batch_shape, size):
     return jnp.broadcast_to(leaf, batch_shape).reshape(size)
 
 
-def rollout(x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: bool = True):
+def _rollout_forcing(batch, T, size, dtype, **fields):
+    """Forcing for a rollout: per step ``(T, *batch, 3)`` or constant ``(..., 3)``.
+
+    Returns ``(constant, per_step)``: a :class:`Forcing` of flat (size,) components (or
+    scalars) closed over by the scan, and a dict of (T, size) components scanned over.
+    """
+    constant, per_step = {}, {}
+    for name, value in fields.items():
+        if value is None:
+            constant[name] = None
+            continue
+        value = jnp.asarray(value, dtype)
+        if value.ndim == len(batch) + 2:  # one row per step
+            if value.shape[0] != T:
+                raise ValueError(
+                    f"{name}: per-step values need {T} rows (one per input), got {value.shape}"
+                )
+            check_forcing(batch, **{name: value[0]})
+            flat = jnp.broadcast_to(value, (T, *batch, 3)).reshape(T, size, 3)
+            per_step[name] = tuple(flat[..., k] for k in range(3))
+            constant[name] = None
+        else:
+            check_forcing(batch, **{name: value})
+            flat = jnp.broadcast_to(value, (*batch, 3)).reshape(size, 3)
+            constant[name] = tuple(flat[:, k] for k in range(3))
+    return Forcing(**constant), per_step
+
+
+def rollout(
+    x0,
+    us,
+    params: QuadParams,
+    dt,
+    method: str = "rk4",
+    *,
+    trajectory: bool = True,
+    wind=None,
+    ext_force=None,
+    ext_torque=None,
+):
     """Simulate an input sequence with ``lax.scan`` and return every visited state.
 
     Internally the batch is laid out last (structure of arrays: one contiguous array per
@@ -168,6 +232,10 @@ def rollout(x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: 
         method: "euler", "semi_implicit_euler" or "rk4".
         trajectory: if False, return only the final state (..., 13): same computation
             without writing T states to memory (about 1.5x faster for large batches).
+        wind: air velocity, world frame, m/s: per step ``(T, *batch, 3)`` (the full
+            batch shape after time) or constant ``(..., 3)``; None: still air.
+        ext_force: force at the centre of mass, world frame, N; shapes as ``wind``.
+        ext_torque: torque, body frame, N m; shapes as ``wind``.
 
     Returns:
         States after each step, shape (T, ..., 13) (x0 itself is not included), or the
@@ -192,14 +260,19 @@ def rollout(x0, us, params: QuadParams, dt, method: str = "rk4", *, trajectory: 
     xs0 = tuple(jnp.broadcast_to(x0, batch + (nx,)).reshape(size, nx).T)
     us = jnp.broadcast_to(us, (T,) + batch + (n,)).reshape(T, size, n)
     c = jax.tree_util.tree_map(lambda a: _flat_batch(a, batch, size), coefficients(params))
-    motor = params.motor_dynamics
+    model = model_of(params)
+    constant, per_step = _rollout_forcing(
+        batch, T, size, dtype, wind=wind, ext_force=ext_force, ext_torque=ext_torque
+    )
 
-    def body(xs, u_t):
-        xs = _renormalise(integrator(xs, u_t, c, motor, dt))
+    def body(xs, inputs):
+        u_t, f_t = inputs
+        forcing = constant._replace(**f_t)
+        xs = _renormalise(integrator(xs, u_t, c, model, dt, forcing))
         # Written straight into the (T, batch, state) layout: no transpose pass at the end.
         return xs, (jnp.stack(xs, axis=-1) if trajectory else None)
 
-    final, traj = jax.lax.scan(body, xs0, us)
+    final, traj = jax.lax.scan(body, xs0, (us, per_step))
     if not trajectory:
         return jnp.stack(final, axis=-1).reshape(batch + (nx,))
     return traj.reshape((T,) + batch + (nx,))
