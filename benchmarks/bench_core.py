@@ -5,9 +5,13 @@ Prints, for batches of 1k / 16k / 128k drones (float32, Crazyflie "x" preset):
   returned), and ``rollout(..., trajectory=False)`` (final state only),
 - ``vmap(step)`` inside a ``lax.scan`` over (N, 13) rows (what users and environments
   write), also returning every state,
-- a vectorised NumPy RK4 of the same model (the baseline), and the ratios.
+- a vectorised NumPy RK4 of the same model (the baseline), and the ratios;
+- the cost of each term beyond the seed's model (wind, aerodynamics, products of inertia,
+  ground effect, external wrench, all together), as ``rollout`` throughput beside the
+  plain model's in the same run (``--terms-size`` drones).
 
-Usage: ``python benchmarks/bench_core.py [--sizes 1024 16384 131072] [--steps 100]``
+Usage: ``python benchmarks/bench_core.py [--sizes 1024 16384 131072] [--steps 100]
+[--terms-size 16384]``
 """
 
 from __future__ import annotations
@@ -102,6 +106,7 @@ def main():
     ap.add_argument("--steps", type=int, default=100, help="steps per compiled scan")
     ap.add_argument("--numpy-steps", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--terms-size", type=int, default=16384, help="drones, 0: skip the table")
     args = ap.parse_args()
 
     p = qj.load_params("crazyflie_x")
@@ -158,6 +163,45 @@ def main():
         "\nmemory per drone: 52 B of state carried (13 x float32), 16 B of input and 52 B of"
         " returned state per step"
     )
+    if args.terms_size:
+        model_terms_table(rollout, args.terms_size, args.steps, dt, args.repeats)
+
+
+def model_terms_table(rollout, n, steps, dt, repeats):
+    """``rollout`` throughput with each extension of the model on, against it off."""
+    base = qj.load_params("crazyflie_x")
+    aero = qj.load_params("crazyflie_x_aero")  # RotorPy's rotor drag
+    J = np.diag(np.asarray(base.inertia, dtype=np.float64))
+    J[0, 1] = J[1, 0] = 1e-7
+    full = qj.load_params("crazyflie_x", inertia=J.tolist())
+    ground = qj.load_params("crazyflie_x", ground_effect=True, rotor_radius=0.023)
+    every = qj.load_params("crazyflie_x_aero", inertia=J.tolist(), ground_effect=True)
+    rng = np.random.default_rng(1)
+    x0 = np.tile(np.asarray(qj.hover_state(base, (0, 0, 0.1))), (n, 1)).astype(np.float32)
+    x0[:, 7:13] += rng.normal(0, 0.1, (n, 6)).astype(np.float32)
+    us = (np.asarray(qj.hover_omega(base)) + rng.normal(0, 20.0, (steps, n, 4))).astype(np.float32)
+    wind = jnp.asarray(rng.normal(0, 2.0, (n, 3)), jnp.float32)
+    push = jnp.asarray(rng.normal(0, 0.05, (n, 3)), jnp.float32)
+    cases = [
+        ("plain (seed model)", base, {}),
+        ("wind (constant per drone)", base, {"wind": wind}),
+        ("aero (rotor drag), no wind", aero, {}),
+        ("aero + wind", aero, {"wind": wind}),
+        ("products of inertia", full, {}),
+        ("ground effect", ground, {}),
+        ("external force + torque", base, {"ext_force": push, "ext_torque": push * 1e-3}),
+        ("everything", every, {"wind": wind, "ext_force": push, "ext_torque": push * 1e-3}),
+    ]
+    x0_j, us_j = jnp.asarray(x0), jnp.asarray(us)
+    print(f"\nmodel terms: rollout, {n} drones, {steps} steps (M drone-steps/s)")
+    print(f"{'terms':<28} | {'M/s':>6} | {'vs plain':>8}")
+    print("-" * 48)
+    plain = None
+    for label, params, forcing in cases:
+        t = best_time(lambda: rollout(x0_j, us_j, params, dt, **forcing), repeats)  # noqa: B023
+        rate = n * steps / t / 1e6
+        plain = plain or rate
+        print(f"{label:<28} | {rate:>6.1f} | {rate / plain:>7.2f}x")
 
 
 if __name__ == "__main__":

@@ -463,3 +463,32 @@ def test_new_fields_round_trip_through_yaml_and_batch(tmp_path):
     np.testing.assert_allclose(out[0], out[1])
     with pytest.raises(ValueError, match="model terms"):
         qj.stack_params([p, p.replace(aero=False)])
+
+
+def test_closed_form_aero_equals_the_rotor_by_rotor_sum(x64):
+    """The O(1) closed form (no ground effect) and the per-rotor loop (ground effect on,
+    ground so far below that its factor is exactly 1) give the same wrench; so do one
+    shared parameter set (matrix product) and a batch of them (elementwise sums)."""
+    a = qj.QuadParams.create(**AIRFRAMES["quad450"], frame="x")
+    b = qj.QuadParams.create(**AIRFRAMES["crazyflie"], frame="+")
+    rng = np.random.default_rng(21)
+    cases = [_random_case(rng, p) for p in (a, b)]
+    for p, (x, cmd, wind) in zip((a, b), cases, strict=True):
+        far = p.replace(ground_effect=True, rotor_radius=jnp.asarray(0.1))
+        far = far.replace(ground_height=jnp.asarray(-1e9))
+        np.testing.assert_allclose(
+            qj.dynamics(x[:13], cmd, far, wind=wind),
+            qj.dynamics(x[:13], cmd, p, wind=wind),
+            rtol=1e-12,
+            atol=1e-12,
+        )
+    b_x = qj.QuadParams.create(**AIRFRAMES["crazyflie"], frame="x")
+    batch = qj.stack_params([a, b_x])
+    xs = np.stack([cases[0][0][:13], cases[1][0][:13]])
+    us = np.stack([cases[0][1], cases[1][1]])
+    winds = np.stack([cases[0][2], cases[1][2]])
+    together = qj.dynamics(xs, us, batch, wind=winds)
+    for i, p in enumerate((a, b_x)):
+        np.testing.assert_allclose(
+            together[i], qj.dynamics(xs[i], us[i], p, wind=winds[i]), rtol=1e-12, atol=1e-12
+        )

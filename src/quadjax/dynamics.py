@@ -117,6 +117,8 @@ class Coefficients(NamedTuple):
     omega_max: jax.Array
     rotor_x: tuple | None = None  # per rotor: hub position d cos a_i, m (aero, ground)
     rotor_y: tuple | None = None  # per rotor: hub position d sin a_i, m
+    hub_rows: tuple | None = None  # per moment: (1, x, y, xx, xy, yy) of each hub (aero)
+    hub_sums: tuple | None = None  # sums over hubs: (x, y, xx, xy, yy, x r^2, y r^2), n
     products: tuple | None = None  # (Ixy, Ixz, Iyz) (full inertia)
     inv_inertia_full: tuple | None = None  # J^-1 entries (00, 01, 02, 11, 12, 22)
     parasitic: tuple | None = None  # (c_Dx, c_Dy, c_Dz), N/(m/s)^2 (aero)
@@ -157,8 +159,27 @@ def coefficients(params: QuadParams) -> Coefficients:
     J = tuple(params.inertia[..., k] for k in range(3))
     extra = {}
     if params.aero or params.ground_effect:
-        extra["rotor_x"] = tuple(d * cos_a[..., i] for i in range(n))
-        extra["rotor_y"] = tuple(d * sin_a[..., i] for i in range(n))
+        rx = tuple(d * cos_a[..., i] for i in range(n))
+        ry = tuple(d * sin_a[..., i] for i in range(n))
+        extra["rotor_x"], extra["rotor_y"] = rx, ry
+        one = tuple(jnp.ones_like(a) for a in rx)
+        xx = tuple(a * a for a in rx)
+        xy = tuple(a * b for a, b in zip(rx, ry, strict=True))
+        yy = tuple(b * b for b in ry)
+        extra["hub_rows"] = (one, rx, ry, xx, xy, yy)
+        r2 = tuple(a + b for a, b in zip(xx, yy, strict=True))
+        extra["hub_sums"] = tuple(
+            sum(row)
+            for row in (
+                rx,
+                ry,
+                xx,
+                xy,
+                yy,
+                tuple(a * b for a, b in zip(rx, r2, strict=True)),
+                tuple(b * q for b, q in zip(ry, r2, strict=True)),
+            )
+        )
     if params.full_inertia:
         P = tuple(params.products_of_inertia[..., k] for k in range(3))
         extra["products"] = P
@@ -211,16 +232,19 @@ def kinematics(q, v, w):
     return dp, dq
 
 
-def rotor_wrench(speeds, c: Coefficients):
+def rotor_wrench(speeds, c: Coefficients, hub_moments: bool = False):
     """Thrust acceleration, torques and rotor angular momentum from rotor speeds.
 
     Args:
         speeds: rotor speeds (..., n), rad/s, rotor axis last.
         c: coefficients from :func:`coefficients`.
+        hub_moments: also return the speed-weighted hub moments sum_i w_i (1, x_i, y_i,
+            x_i^2, x_i y_i, y_i^2) (the aerodynamic terms' closed form, :func:`_aero`).
 
     Returns:
         ``(F/m, tau_x, tau_y, tau_z, h)``, each of the batch shape, with
-        h = I_M sum s_i w_i the rotors' angular momentum along body z.
+        h = I_M sum s_i w_i the rotors' angular momentum along body z; then the six hub
+        moments if asked.
 
     With one parameter set for the whole batch this is one small matrix product: XLA
     keeps its (5, batch) result in memory instead of re-deriving it inside every fused
@@ -230,17 +254,18 @@ def rotor_wrench(speeds, c: Coefficients):
     sq = speeds * speeds
     kt = (c.k_thrust * c.inv_mass,) * n
     rows = (kt, c.moment_x, c.moment_y, c.moment_z)
-    if all(jnp.ndim(k) == 0 for row in (*rows, c.spin_inertia) for k in row):
+    linear = (c.spin_inertia, *(c.hub_rows if hub_moments else ()))
+    if all(jnp.ndim(k) == 0 for row in (*rows, *linear) for k in row):
         zeros = (jnp.zeros((), dtype=speeds.dtype),) * n
         mixer = jnp.stack(
-            [jnp.stack(row + zeros) for row in rows] + [jnp.stack(zeros + c.spin_inertia)]
+            [jnp.stack(row + zeros) for row in rows] + [jnp.stack(zeros + r) for r in linear]
         ).astype(speeds.dtype)
         feats = jnp.concatenate([sq, speeds], axis=-1)
         w = jnp.einsum("kj,...j->k...", mixer, feats)
-        return tuple(w[k] for k in range(5))
+        return tuple(w[k] for k in range(len(rows) + len(linear)))
     # Per-vehicle coefficients (a batch of parameter sets): plain elementwise sums.
     out = [sum(k * sq[..., i] for i, k in enumerate(row)) for row in rows]
-    out.append(sum(k * speeds[..., i] for i, k in enumerate(c.spin_inertia)))
+    out += [sum(k * speeds[..., i] for i, k in enumerate(row)) for row in linear]
     return tuple(out)
 
 
@@ -280,7 +305,44 @@ def airspeed(r, v, forcing: Forcing):
     return tuple(a - b for a, b in zip(v, to_body(r, forcing.wind), strict=True))
 
 
-def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Forcing):
+def _aero(va, w, hub, c: Coefficients):
+    """The rotors' aerodynamic force and moment in closed form (no ground effect).
+
+    Each hub's airspeed v_i = v_a + w x r_i is linear in the hub position r_i = (x_i,
+    y_i, 0), so the sums over rotors of the H-force, flapping and translational lift and
+    their moments r_i x F_i need only the speed-weighted hub moments ``hub`` = sum_i w_i
+    (1, x_i, y_i, x_i^2, x_i y_i, y_i^2) (one matrix product with the mixer) and the
+    fixed sums of the hub positions: O(1) work per drone for any rotor count.
+    """
+    vx, vy, vz = va
+    wx, wy, wz = w
+    s0, sx, sy, sxx, sxy, syy = hub
+    kd, kz, kf = c.k_d, c.k_z, c.k_flap
+    # H-force -w_i diag(kd, kd, kz) v_i, summed, and its moment sum r_i x H_i
+    fx = -kd * (vx * s0 - wz * sy)
+    fy = -kd * (vy * s0 + wz * sx)
+    fz = -kz * (vz * s0 + wx * sy - wy * sx)
+    mx = -kz * (vz * sy + wx * syy - wy * sxy)
+    my = kz * (vz * sx + wx * sxy - wy * sxx)
+    mz = kd * (vx * sy - wz * syy) - kd * (vy * sx + wz * sxx)
+    # flapping -k_flap w_i (v_i,y, -v_i,x, 0)
+    mx = mx - kf * (vy * s0 + wz * sx)
+    my = my + kf * (vx * s0 - wz * sy)
+    # translational lift k_lift |v_i,xy|^2 = k_lift (a + b y_i + e x_i + g r_i^2)
+    cx, cy, cxx, cxy, cyy, cxr, cyr = c.hub_sums
+    n = len(c.rotor_x)
+    a = vx * vx + vy * vy
+    b = -2.0 * vx * wz
+    e = 2.0 * vy * wz
+    g = wz * wz
+    kl = c.k_lift
+    fz = fz + kl * (n * a + b * cy + e * cx + g * (cxx + cyy))
+    mx = mx + kl * (a * cy + b * cyy + e * cxy + g * cyr)
+    my = my - kl * (a * cx + b * cxy + e * cxx + g * cxr)
+    return [fx, fy, fz], [mx, my, mz]
+
+
+def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Forcing, hub=None):
     """Body force and torque beyond the seed's rotor thrust and drag torque.
 
     Aerodynamics (RotorPy 3.0's ``compute_body_wrench``, aero on), ground effect and the
@@ -288,7 +350,8 @@ def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Fo
 
     Args:
         p: position components (world, m); r: the 9 components of R(q); va: body
-            airspeed; w: body rates; speeds: rotor speeds (..., n), rad/s.
+            airspeed; w: body rates; speeds: rotor speeds (..., n), rad/s; hub: the
+            hub moments of :func:`rotor_wrench` (aero without ground effect).
     """
     rotors = model.aero or model.ground_effect
     if not (rotors or forcing.ext_force is not None or forcing.ext_torque is not None):
@@ -296,7 +359,11 @@ def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Fo
     zero = jnp.zeros_like(va[0])
     f = [zero, zero, zero]
     m = [zero, zero, zero]
-    if rotors:
+    if model.aero and not model.ground_effect:
+        if hub is None:
+            hub = rotor_wrench(speeds, c, hub_moments=True)[5:]
+        f, m = _aero(va, w, hub, c)
+    elif rotors:  # ground effect: each rotor's own factor, rotor by rotor
         wx, wy, wz = w
         for i in range(speeds.shape[-1]):
             rx, ry, wi = c.rotor_x[i], c.rotor_y[i], speeds[..., i]
@@ -387,7 +454,8 @@ def kinetics(p, q, v, w, rotor, command, c: Coefficients, model: Model, forcing=
         without motor dynamics).
     """
     speeds, domega = rotor_speeds(rotor, command, c, model.motor_dynamics)
-    thrust_acc, tau_x, tau_y, tau_z, h_rot = rotor_wrench(speeds, c)
+    closed_form = model.aero and not model.ground_effect
+    thrust_acc, tau_x, tau_y, tau_z, h_rot, *hub = rotor_wrench(speeds, c, closed_form)
     if model.motor_dynamics:
         tau_z = tau_z - sum(k * a for k, a in zip(c.spin_inertia, domega, strict=True))
 
@@ -405,7 +473,7 @@ def kinetics(p, q, v, w, rotor, command, c: Coefficients, model: Model, forcing=
         -(wx * vy - wy * vx) - g * r22 - cz * va[2] + thrust_acc,
     )
     tau = (tau_x, tau_y, tau_z)
-    extra = extra_wrench(p, r, va, w, speeds, c, model, forcing)
+    extra = extra_wrench(p, r, va, w, speeds, c, model, forcing, tuple(hub) or None)
     if extra is not None:
         f, m = extra
         dv = tuple(a + fk * c.inv_mass for a, fk in zip(dv, f, strict=True))
