@@ -64,12 +64,16 @@ def omega_to_command(omega, params: QuadParams, config, u_hover=None):
     return fn(omega, params, config.thrust_range, u_hover)
 
 
-def advance(x, u, params: QuadParams, control_dt: float, substeps: int):
-    """Hold rotor command u for one control period, with ``substeps`` RK4 steps."""
+def advance(x, u, params: QuadParams, control_dt: float, substeps: int, **forcing):
+    """Hold rotor command u for one control period, with ``substeps`` RK4 steps.
+
+    ``forcing``: ``wind``, ``ext_force``, ``ext_torque`` of :func:`quadjax.step`, held
+    over the period.
+    """
     dt = control_dt / substeps
 
     def body(x, _):
-        return sim_step(x, u, params, dt), None
+        return sim_step(x, u, params, dt, **forcing), None
 
     # A loop, not unrolled Python: its result is materialised once, so XLA does not
     # re-derive the whole RK4 chain inside every observation and reward kernel.

@@ -68,6 +68,26 @@ def _resolve_params(params, motor_dynamics):
     return params
 
 
+def _with_surroundings(config, randomization, params: QuadParams):
+    """The task config with the randomisation's wind and pushes; checks they can act."""
+    for name in ("wind", "disturbance"):
+        extra = getattr(randomization, name, None)
+        if extra is None:
+            continue
+        if getattr(config, name) is not None:
+            raise ValueError(
+                f"{name}: set both in the task options and in the randomization; give it once"
+            )
+        config = dataclasses.replace(config, **{name: extra})
+    wind = config.wind
+    if wind is not None and wind.active and not params.aero and not np.any(params.body_drag):
+        raise ValueError(
+            "wind: the vehicle has no drag (aero off and body_drag 0), so wind would not act "
+            "on it; fly a vehicle with rotor or parasitic drag (e.g. params='crazyflie_x_aero')"
+        )
+    return config
+
+
 def _resolve_randomization(randomization):
     if randomization is None or isinstance(randomization, Randomization):
         return randomization
@@ -114,9 +134,9 @@ class QuadEnv:
             raise ValueError(
                 f"config: expected {config_cls.__name__}, got {type(config).__name__}"
             )
-        self.config = config
         self.params = _resolve_params(params, motor_dynamics)
         self.randomization = _resolve_randomization(randomization)
+        self.config = _with_surroundings(config, self.randomization, self.params)
 
     @property
     def task(self) -> Task:

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 
 from quadjax.dynamics import hover_omega, specific_force
 from quadjax.envs.actions import action_size
+from quadjax.envs.surroundings import new_surroundings
 from quadjax.params import QuadParams
 
 if TYPE_CHECKING:
@@ -54,14 +55,35 @@ class EnvState(NamedTuple):
     last_omega: jax.Array
     """Rotor speed commands (n,) of the previous control period, rad/s (the hover
     command at the start): what the accelerometer reading is taken under."""
+    surroundings: Any = None
+    """Wind and push of the episode (:class:`~quadjax.envs.surroundings.Surroundings`),
+    or None when the task has neither (then nothing is carried or computed)."""
+
+
+SURROUNDINGS_KEY = 0x5EED
+"""Folded into a reset's or step's key for the wind and pushes (their draws leave the
+task's own draws as they were without them)."""
 
 
 def new_episode(
-    x, params: QuadParams, ref, nominal: QuadParams | None = None, config=None
+    x, params: QuadParams, ref, nominal: QuadParams | None = None, config=None, key=None
 ) -> EnvState:
-    """Episode state at step 0: no previous action, action mapping on ``nominal``."""
+    """Episode state at step 0: no previous action, action mapping on ``nominal``.
+
+    ``key`` draws the episode's wind and pushes when ``config`` has them.
+    """
     u_hover = hover_omega(params if nominal is None else nominal)
     n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
+    surroundings = None
+    if config is not None and key is not None:
+        surroundings = new_surroundings(
+            jax.random.fold_in(key, SURROUNDINGS_KEY),
+            config.wind,
+            config.disturbance,
+            params.mass * params.gravity,
+            config.control_dt,
+            x.dtype,
+        )
     return EnvState(
         x=x,
         params=params,
@@ -72,6 +94,7 @@ def new_episode(
         err_int=jnp.zeros(3, dtype=x.dtype),
         hover_scale=jnp.ones((), dtype=x.dtype),
         last_omega=u_hover,
+        surroundings=surroundings,
     )
 
 

@@ -121,7 +121,7 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     x = random_pose(k_pose, params, target, config)
     at_target = jax.random.uniform(k_at, ()) < config.p_at_target
     x = jnp.where(at_target, hover_state(params, target), x)
-    state = new_episode(x, params, target, nominal, config)
+    state = new_episode(x, params, target, nominal, config, key)
     return observation(state, config, k_obs), state
 
 
@@ -131,7 +131,7 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()) -> S
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.
     """
-    a, new, finite = apply_action(state, action, config)
+    a, new, finite = apply_action(state, action, config, key)
     err = new.x[0:3] - state.ref
     new = integrate_error(new, err, config)
     terminated = jnp.any(jnp.abs(err) > config.max_pos_error)

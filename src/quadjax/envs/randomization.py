@@ -21,6 +21,12 @@ import jax
 import jax.numpy as jnp
 from pydantic import AfterValidator, BeforeValidator, create_model
 
+from quadjax.envs.surroundings import (
+    DisturbanceConfig,
+    DisturbanceSection,
+    WindConfig,
+    WindSection,
+)
 from quadjax.params import QuadParams
 from quadjax.schema import STRICT, Positive, Probability, as_tuple, validate
 
@@ -50,8 +56,11 @@ FactorRange = Annotated[
 RandomizationSpec = create_model(
     "RandomizationSpec",
     __config__=STRICT,
-    __doc__="A randomisation file: ``{parameter: [low, high], edge_probability: p}``.",
+    __doc__="A randomisation file: ``{parameter: [low, high], edge_probability: p}``, and "
+    "optionally the episodes' ``wind`` and ``disturbance`` (as the task options).",
     edge_probability=(Probability, 0.0),
+    wind=(WindSection, None),
+    disturbance=(DisturbanceSection, None),
     **{name: (FactorRange | None, None) for name in RANDOMIZABLE},
 )
 """The schema of ``configs/randomization/*.yaml``: a factor range per parameter."""
@@ -70,11 +79,18 @@ class Randomization:
     edge_probability: float = 0.0
     """Probability per episode of drawing every factor at ``low`` or ``high`` (each end with
     probability 1/2, independently per parameter and inertia axis) instead of uniformly."""
+    wind: WindConfig | None = None
+    """Wind drawn per episode (the task option of the same name), or None."""
+    disturbance: DisturbanceConfig | None = None
+    """Pushes per episode (the task option of the same name), or None."""
 
     def __post_init__(self):
         spec = {name: [low, high] for name, low, high in self.ranges}
+        extra = {"wind": self.wind, "disturbance": self.disturbance}
         validate(
-            RandomizationSpec, {**spec, "edge_probability": self.edge_probability}, "randomization"
+            RandomizationSpec,
+            {**spec, "edge_probability": self.edge_probability, **extra},
+            "randomization",
         )
 
     @classmethod
@@ -84,8 +100,9 @@ class Randomization:
         The ranges keep the mapping's order (it fixes which random draw each one takes).
         """
         spec = validate(RandomizationSpec, data, "randomization", what)
-        ranges = tuple((name, *getattr(spec, name)) for name in data if name != "edge_probability")
-        return cls(ranges, spec.edge_probability)
+        other = ("edge_probability", "wind", "disturbance")
+        ranges = tuple((name, *getattr(spec, name)) for name in data if name not in other)
+        return cls(ranges, spec.edge_probability, spec.wind, spec.disturbance)
 
 
 def load_randomization(name_or_path: str | os.PathLike) -> Randomization:

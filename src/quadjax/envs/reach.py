@@ -65,13 +65,13 @@ def reset(key, params: QuadParams, config: ReachConfig = ReachConfig(), nominal=
     r = config.goal_range
     goal = start + jax.random.uniform(k_goal, (3,), dtype, -r, r)
     x = random_pose(k_pose, params, start, config)
-    state = new_episode(x, params, goal, nominal, config)
+    state = new_episode(x, params, goal, nominal, config, key)
     return observation(state, config, k_obs), state
 
 
 def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    a, new, finite = apply_action(state, action, config)
+    a, new, finite = apply_action(state, action, config, key)
     err = new.x[0:3] - state.ref
     new = integrate_error(new, err, config)
     terminated = jnp.linalg.norm(err) > config.max_pos_error

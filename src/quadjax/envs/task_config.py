@@ -11,6 +11,7 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import Field
 
+from quadjax.envs.surroundings import DisturbanceSection, WindSection
 from quadjax.schema import (
     Count,
     NonNegative,
@@ -100,6 +101,13 @@ class TaskConfig:
     """Reward per step for staying in the episode."""
     crash_penalty: NonNegative = 10.0
     """Reward on the step that terminates is minus this."""
+    wind: WindSection = None
+    """Wind drawn per episode and drone (:class:`~quadjax.envs.surroundings.WindConfig`:
+    mean speed, sinusoidal gusts, Dryden turbulence); None: still air. It acts through
+    the vehicle's drag, so the vehicle needs ``aero`` or a ``body_drag``."""
+    disturbance: DisturbanceSection = None
+    """Random force and torque pushes
+    (:class:`~quadjax.envs.surroundings.DisturbanceConfig`); None: none."""
 
     def __post_init__(self):
         # The one rule between two fields; every other rule is a field's type.

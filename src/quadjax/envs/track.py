@@ -206,13 +206,13 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
     x = random_pose(k_pose, params, pos0, config)
     R = quat_to_rotmat(x[QUAT])
     x = x.at[VEL].add(R.T @ vel0)
-    state = new_episode(x, params, ref, nominal, config)
+    state = new_episode(x, params, ref, nominal, config, key)
     return observation(state, config, k_obs), state
 
 
 def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    a, new, finite = apply_action(state, action, config)
+    a, new, finite = apply_action(state, action, config, key)
     x = new.x
     pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
     err = x[0:3] - pos_r

@@ -2,19 +2,28 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from quadjax.envs.actions import action_size, advance, command_to_omega
-from quadjax.envs.episode import EnvState, action_hover, estimate_hover_scale
+from quadjax.envs.episode import (
+    SURROUNDINGS_KEY,
+    EnvState,
+    action_hover,
+    estimate_hover_scale,
+)
 from quadjax.envs.mixer import sanitize_action
+from quadjax.envs.surroundings import step_surroundings, surroundings_forcing
 from quadjax.envs.task import StepResult
 from quadjax.envs.task_config import TaskConfig
 
 __all__ = ["apply_action", "finish_step", "option_active"]
 
 
-def apply_action(state: EnvState, action, config: TaskConfig):
+def apply_action(state: EnvState, action, config: TaskConfig, key=None):
     """Check and map the action, then fly one control period.
+
+    The episode's wind and push (if any) act over the period; ``key`` then advances them.
 
     Returns ``(a, new_state, finite)``: the sanitised action, the advanced state (step
     count + 1) and whether the new drone state is finite.
@@ -25,8 +34,21 @@ def apply_action(state: EnvState, action, config: TaskConfig):
         raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
     a = sanitize_action(action, state.x.dtype)
     u = command_to_omega(a, p, config, action_hover(state))
-    x = advance(state.x, u, p, config.control_dt, config.substeps)
-    new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u)
+    s = state.surroundings
+    forcing = surroundings_forcing(s, config.wind, state.t * config.control_dt)
+    x = advance(state.x, u, p, config.control_dt, config.substeps, **forcing)
+    if s is not None:
+        if key is None:
+            raise ValueError("key: a task with wind or pushes needs the step's key")
+        s = step_surroundings(
+            jax.random.fold_in(key, SURROUNDINGS_KEY),
+            s,
+            config.wind,
+            config.disturbance,
+            p.mass * p.gravity,
+            config.control_dt,
+        )
+    new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u, surroundings=s)
     if config.hover_estimator_tau > 0:  # the reading after this period, for the next
         new = new._replace(hover_scale=estimate_hover_scale(new, config))
     return a, new, jnp.all(jnp.isfinite(x))
