@@ -150,6 +150,16 @@ def evaluate_main(argv=None, prog: str | None = None) -> int:
         metavar="NAME=FACTOR",
         help="fly off-nominal physics, e.g. mass=1.2 (repeatable); controllers keep nominal",
     )
+    parser.add_argument("--wind", type=float, metavar="SPEED", help="mean wind, m/s")
+    parser.add_argument(
+        "--turbulence", type=float, default=0.0, metavar="SIGMA", help="Dryden sigma_w, m/s"
+    )
+    parser.add_argument(
+        "--push", type=float, metavar="FRACTION", help="pushes of this fraction of the weight"
+    )
+    parser.add_argument(
+        "--params", help="fly another vehicle (preset or YAML), e.g. crazyflie_x_aero for wind"
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-gif", action="store_true", help="skip the GIF")
     parser.add_argument("--force", action="store_true", help="replace an existing report")
@@ -168,6 +178,10 @@ def evaluate_main(argv=None, prog: str | None = None) -> int:
             plots=not args.no_plots,
             gif=not args.no_gif,
             force=args.force,
+            wind=args.wind,
+            turbulence=args.turbulence,
+            push=args.push,
+            params=args.params,
         )
     except (ValueError, FileExistsError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

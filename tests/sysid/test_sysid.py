@@ -236,3 +236,37 @@ def test_fit_options_and_guess_are_validated(tmp_path):
     code = cli(["fit", str(path), "--params", "crazyflie_x", "--out", str(out2),
                 "--report", str(blocked / "r.json")])  # fmt: skip
     assert code == 2 and not out2.exists()  # refused before anything was written
+
+
+def test_fit_recovers_rotor_and_parasitic_drag_from_a_flight_in_known_wind():
+    import warnings
+
+    p = qj.load_params("crazyflie_x_aero", parasitic_drag=[2e-3, 2e-3, 3e-3])
+    wind = np.array([2.5, -1.0, 0.8])
+    t, xs, us = sysid.simulate_excited_flight(p, 4.0, 200.0, wind=wind, amplitude=0.5)
+    guess = p.replace(
+        rotor_drag=p.rotor_drag * np.array([1.3, 0.7]), parasitic_drag=p.parasitic_drag * 1.4
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitted, rep = sysid.fit(t, xs, us, guess, fit=("rotor_drag", "parasitic_drag"), wind=wind)
+    np.testing.assert_allclose(fitted.rotor_drag, p.rotor_drag, rtol=0.02)
+    np.testing.assert_allclose(fitted.parasitic_drag[:2], p.parasitic_drag[:2], rtol=0.05)
+    assert rep.identifiable["rotor_drag"][0] == "yes"
+    # in still air at hover the drag terms are hardly excited: the report says so
+    t, xs, us = sysid.simulate_excited_flight(p, 4.0, 200.0, amplitude=0.5)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _, still = sysid.fit(t, xs, us, guess, fit=("rotor_drag", "parasitic_drag"))
+    flat = still.identifiable["rotor_drag"] + still.identifiable["parasitic_drag"]
+    assert any(s != "yes" for s in flat) and caught
+
+
+def test_fit_of_aero_coefficients_needs_aero_on_and_a_valid_wind():
+    p = qj.load_params("crazyflie_x")
+    t, xs, us = sysid.simulate_excited_flight(p, 1.0, 200.0)
+    with pytest.raises(ValueError, match="rotor_drag: fitting an aerodynamic coefficient"):
+        sysid.fit(t, xs, us, p, fit=("rotor_drag",))
+    pa = qj.load_params("crazyflie_x_aero")
+    with pytest.raises(ValueError, match="wind: expected"):
+        sysid.fit(t, xs, us, pa, fit=("rotor_drag",), wind=np.zeros(2))

@@ -59,6 +59,10 @@ Range = Annotated[
     tuple[NonNegative, NonNegative], BeforeValidator(as_tuple), AfterValidator(_ordered)
 ]
 """``[low, high]``, 0 <= low <= high: drawn uniformly per episode."""
+PositiveRange = Annotated[
+    tuple[Positive, Positive], BeforeValidator(as_tuple), AfterValidator(_ordered)
+]
+"""``[low, high]``, 0 < low <= high."""
 
 FT = 0.3048
 """One foot, m (MIL-F-8785C states its scales in feet)."""
@@ -72,7 +76,7 @@ class WindConfig:
     """Mean horizontal wind speed range, m/s; the direction is uniform in azimuth."""
     gust_amplitude: Range = (0.0, 0.0)
     """Amplitude range of the sinusoidal gust along the mean wind, m/s."""
-    gust_period: tuple[Positive, Positive] = (2.0, 5.0)
+    gust_period: PositiveRange = (2.0, 5.0)
     """Period range of the sinusoidal gust, s."""
     turbulence: NonNegative = 0.0
     """Dryden vertical intensity sigma_w, m/s (0: none). The horizontal intensities follow
@@ -82,9 +86,6 @@ class WindConfig:
     altitude: Positive = 2.0
     """Flight height for the Dryden length scales and intensity ratio, m (RotorPy's
     default): L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (in feet)."""
-
-    def __post_init__(self):
-        _ordered(self.gust_period)
 
     @property
     def active(self) -> bool:
@@ -104,6 +105,9 @@ class DisturbanceConfig:
     """Torque magnitude range, N m (body frame)."""
     duration: Positive = 0.1
     """How long each push is held, s (about one control period: an impulse)."""
+    until: Positive | None = None
+    """Latest time into the episode a push may start, s (None: any time); e.g. to leave
+    the hold window at an episode's end for judging the recovery."""
 
     @property
     def active(self) -> bool:
@@ -299,11 +303,16 @@ def _no_push(dtype) -> PushState:
     return PushState(z, z, jnp.zeros((), jnp.int32))
 
 
-def _step_push(key, push: PushState, cfg: DisturbanceConfig, weight, dt, dtype) -> PushState:
-    """After a control step: the push holds one step less; a new one may arrive."""
+def _step_push(key, push: PushState, cfg: DisturbanceConfig, weight, dt, dtype, t=0) -> PushState:
+    """After a control step: the push holds one step less; a new one may arrive.
+
+    ``t``: control steps into the episode (for ``until``).
+    """
     left = push.steps_left - 1
     k_arrive, k_new = jax.random.split(key)
     arrives = (left <= 0) & (jax.random.uniform(k_arrive, (), dtype) < cfg.rate * dt)
+    if cfg.until is not None:
+        arrives = arrives & (t * dt <= cfg.until)
     ended = jax.tree_util.tree_map(
         lambda z, a: jnp.where(left > 0, a, z), _no_push(dtype), push._replace(steps_left=left)
     )
@@ -323,15 +332,18 @@ def new_surroundings(key, wind: WindConfig | None, disturbance, weight, dt, dtyp
     return Surroundings(w, p)
 
 
-def step_surroundings(key, s: Surroundings | None, wind, disturbance, weight, dt):
-    """Advance the surroundings by one control period (after the physics used them)."""
+def step_surroundings(key, s: Surroundings | None, wind, disturbance, weight, dt, t=0):
+    """Advance the surroundings by one control period (after the physics used them).
+
+    ``t``: control steps into the episode after this period.
+    """
     if s is None:
         return None
     k_wind, k_push = jax.random.split(key)
     w = _step_wind(k_wind, s.wind, wind) if s.wind is not None else None
     p = s.push
     if p is not None:
-        p = _step_push(k_push, p, disturbance, weight, dt, p.force.dtype)
+        p = _step_push(k_push, p, disturbance, weight, dt, p.force.dtype, t)
     return Surroundings(w, p)
 
 

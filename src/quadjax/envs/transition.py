@@ -47,6 +47,7 @@ def apply_action(state: EnvState, action, config: TaskConfig, key=None):
             config.disturbance,
             p.mass * p.gravity,
             config.control_dt,
+            state.t + 1,
         )
     new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u, surroundings=s)
     if config.hover_estimator_tau > 0:  # the reading after this period, for the next

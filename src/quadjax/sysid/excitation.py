@@ -58,8 +58,12 @@ def simulate_excited_flight(
     amplitude: float = 0.3,
     substeps: int = 5,
     seed: int = 0,
+    wind=None,
 ):
     """Closed-loop hover with multi-sine wrench excitation, logged at ``rate`` Hz.
+
+    ``wind``: a constant wind (3,), world frame, m/s, to fly in (None: still air); the
+    aerodynamic terms see it (identify them with the same ``wind`` given to ``fit``).
 
     The SE(3) controller holds the origin; the excitation adds ``amplitude`` x (hover
     thrust) on the thrust axis (``amplitude`` may also be 4 values: thrust, roll, pitch,
@@ -101,13 +105,14 @@ def simulate_excited_flight(
     )
     dt = 1.0 / (rate * substeps)
     amp = jnp.broadcast_to(jnp.asarray(amplitude, dtype=exc.dtype), (4,))
+    w = None if wind is None else jnp.asarray(wind, dtype=exc.dtype)
 
     def body(x, e):
         wrench = geometric_wrench(x, params) + amp * scale * e
         u = wrench_to_omega(wrench, params)
         x_next = x
         for _ in range(substeps):
-            x_next = step(x_next, u, params, dt)
+            x_next = step(x_next, u, params, dt, wind=w)
         return x_next, (x, u)
 
     _, (xs, us) = jax.jit(lambda x0, e: jax.lax.scan(body, x0, e))(hover_state(params), exc)

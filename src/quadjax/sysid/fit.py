@@ -49,13 +49,30 @@ __all__ = [
     "savgol_kernels",
 ]
 
-FITTABLE = ("k_thrust", "k_drag", "inertia", "mass", "rotor_inertia", "motor_tau")
+FITTABLE = (
+    "k_thrust",
+    "k_drag",
+    "inertia",
+    "mass",
+    "rotor_inertia",
+    "motor_tau",
+    "rotor_drag",
+    "parasitic_drag",
+    "k_flap",
+    "k_lift",
+)
+AERO_FITTABLE = ("rotor_drag", "parasitic_drag", "k_flap", "k_lift")
+"""Aerodynamic coefficients: fitted in the model with ``aero`` on (params0's)."""
 ABSURD_LOSS = 0.5
 """A final loss above this (residuals half the spread of the measured derivatives, or
 more) means the model does not explain the data: the fit is not usable."""
 ABSURD_RATIO = 1e3
 """A fitted value more than this factor from its initial guess is not believed."""
-_NAMES = {"inertia": ("Ixx", "Iyy", "Izz")}
+_NAMES = {
+    "inertia": ("Ixx", "Iyy", "Izz"),
+    "rotor_drag": ("k_d", "k_z"),
+    "parasitic_drag": ("c_Dx", "c_Dy", "c_Dz"),
+}
 
 
 class IdentifiabilityWarning(UserWarning):
@@ -162,12 +179,15 @@ def fit(
             measured rotor speeds (needed to fit ``motor_tau``).
         us: (T, n) rotor speeds (commands with motor dynamics), rad/s, held between samples.
         params0: initial guess; parameters not in ``fit`` are taken as known.
-        fit: names among ``FITTABLE`` ("inertia" = the three diagonal entries).
+        fit: names among ``FITTABLE`` ("inertia" = the three diagonal entries; the
+            aerodynamic ``rotor_drag``, ``parasitic_drag``, ``k_flap``, ``k_lift`` need
+            params0 with ``aero`` on and guesses > 0).
         **kwargs: ``half_window`` (Savitzky-Golay half window in samples, default ~40 ms),
             ``poly_order`` (3), ``max_iter`` (200), ``tol`` (1e-12: stop when the loss
             changes by less than this, relative, over 5 iterations), ``warn`` (True: emit
-            :class:`IdentifiabilityWarning` for poorly determined directions). The
-            method is deterministic.
+            :class:`IdentifiabilityWarning` for poorly determined directions), ``wind``
+            (the known wind during the flight, world frame, m/s: (T, 3) per sample or
+            (3,) constant). The method is deterministic.
 
     The fit always runs in float64 (weakly identified directions move the loss by less
     than float32 resolves); the returned parameters have ``params0``'s dtype.
@@ -179,7 +199,7 @@ def fit(
         ValueError: bad data (see :func:`quadjax.sysid.check_flight`), unknown names in
             ``fit``, a guess of 0 for a fitted parameter, or data that do not fit params0.
     """
-    unknown_kw = set(kwargs) - {"half_window", "poly_order", "max_iter", "tol", "warn"}
+    unknown_kw = set(kwargs) - {"half_window", "poly_order", "max_iter", "tol", "warn", "wind"}
     if unknown_kw:
         raise ValueError(f"fit: unknown options {sorted(unknown_kw)}")
     _check_options(**kwargs)
@@ -197,7 +217,7 @@ def fit(
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype), fitted), report
 
 
-def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn=True):
+def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn=True, wind=None):
     """Validate :func:`fit`'s keyword options, naming the bad one."""
     check("half_window", half_window, Count | None)
     check("poly_order", poly_order, Annotated[int, Field(ge=1, le=6)])
@@ -239,6 +259,12 @@ def _check_fit(flight: Flight, fit, params0: QuadParams):
     if "motor_tau" in fit and not rotor_states:
         raise ValueError("fit: motor_tau needs logged rotor speeds (xs with 13 + n columns)")
     params0 = dataclasses.replace(params0, motor_dynamics=rotor_states)
+    aero = [f for f in fit if f in AERO_FITTABLE]
+    if aero and not params0.aero:
+        raise ValueError(
+            f"{aero[0]}: fitting an aerodynamic coefficient needs params0 with aero on "
+            "(QuadParams.create(..., aero=True) or nonzero guesses)"
+        )
     for name in fit:
         if not np.all(np.asarray(getattr(params0, name)) > 0):
             raise ValueError(f"{name}: the initial guess must be > 0 to be fitted")
@@ -297,7 +323,21 @@ def _row_weights(measured, mask, n: int, rotor_states: bool):
     return mask_j[:, None] / scale[None, :]
 
 
-def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
+def _interval_wind(wind, n_samples: int, dtype):
+    """The known wind at each interval's midpoint, (T-1, 3), or None."""
+    if wind is None:
+        return None
+    w = np.asarray(wind, dtype=np.float64)
+    if w.shape == (3,):
+        w = np.broadcast_to(w, (n_samples, 3))
+    if w.shape != (n_samples, 3) or not np.all(np.isfinite(w)):
+        raise ValueError(
+            f"wind: expected finite (3,) or ({n_samples}, 3) m/s (world frame), got {w.shape}"
+        )
+    return jnp.asarray(0.5 * (w[:-1] + w[1:]), dtype)
+
+
+def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Problem:
     """Validate inputs and build the (jit-able) residual and loss of the fit."""
     flight = t if isinstance(t, Flight) else check_flight(t, xs, us)
     fit, params0, rotor_states = _check_fit(flight, fit, params0)
@@ -311,13 +351,14 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order) -> _Problem:
     mask = _usable_intervals(flight, k, len(fit))
     rows = list(range(7, 13)) + (list(range(13, 13 + n)) if rotor_states else [])
     X, U, diffs = _interval_data(flight, rows, dtype)
+    W = _interval_wind(wind, len(flight.t), dtype)
     measured = _filter(diffs, smooth)
     weight = _row_weights(measured, mask, n, rotor_states)
     n_used = int(mask.sum())
 
     def residuals(theta):
         p = _unpack(theta, params0)
-        model = jax.vmap(dynamics, in_axes=(0, 0, None))(X, U, p)[:, rows]
+        model = dynamics(X, U, p, wind=W)[:, rows]
         return (measured - _filter(model, smooth)) * weight
 
     def loss(theta):
@@ -509,9 +550,10 @@ def _fit64(
     max_iter: int = 200,
     tol: float = 1e-12,
     warn: bool = True,
+    wind=None,
 ) -> tuple[QuadParams, FitReport]:
     """:func:`fit` in float64 (called inside ``jax.enable_x64``)."""
-    prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order)
+    prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order, wind)
     opt = _optimize(prob, max_iter, tol)
     A, cov, unravel = _covariance(prob, opt.theta)
     order = sorted(prob.fit)  # ravel_pytree flattens a dict in sorted-key order

@@ -88,6 +88,28 @@ def write_json(path: Path, data: dict) -> None:
         tmp.unlink(missing_ok=True)
 
 
+PUSH_EVAL = {"rate": 1.0, "duration": 0.1, "until": 2.5}
+"""The pushes of ``evaluate --push F``: 0.1 s each, 1 per second, none after 2.5 s."""
+
+
+def surroundings_options(wind=None, turbulence=0.0, push=None) -> dict[str, Any]:
+    """Task options for an evaluation in a fixed wind and/or under pushes.
+
+    Raises:
+        ValueError: a negative or non-finite speed, turbulence or push fraction.
+    """
+    out: dict[str, Any] = {}
+    for name, value in (("wind", wind), ("turbulence", turbulence), ("push", push)):
+        if value is not None and not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+    if wind is not None or turbulence:
+        speed = float(wind or 0.0)
+        out["wind"] = {"speed": [speed, speed], "turbulence": float(turbulence)}
+    if push is not None:
+        out["disturbance"] = {**PUSH_EVAL, "force": [float(push), float(push)]}
+    return out
+
+
 def evaluate_run(
     run,
     episodes: int | None = None,
@@ -97,6 +119,10 @@ def evaluate_run(
     plots: bool = True,
     gif: bool = True,
     force: bool = False,
+    wind: float | None = None,
+    turbulence: float = 0.0,
+    push: float | None = None,
+    params: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run's policy and the baseline controller on the same episodes.
 
@@ -111,6 +137,13 @@ def evaluate_run(
             (factors on the nominal vehicle; controllers still assume the nominal one).
             Without it the episodes use the run's training randomisation.
         force: replace an existing report instead of refusing.
+        wind: fly in a mean wind of this speed (m/s, random direction per episode), with
+            Dryden ``turbulence`` (sigma_w, m/s), instead of the run's own wind.
+        push: push each episode with forces of this fraction of the vehicle's weight
+            (0.1 s each, 1 per second on average, none after 2.5 s so the last 1.5 s
+            judge the recovery), instead of the run's own pushes.
+        params: fly another vehicle preset or YAML (e.g. ``crazyflie_x_aero``: the wind
+            acts through the vehicle's drag).
 
     Returns:
         the report: the policy's numbers at the top level, the baseline's under
@@ -130,6 +163,11 @@ def evaluate_run(
     overrides = {}
     if perturb:
         overrides["randomization"] = fixed_physics(perturb)
+    if params is not None:
+        overrides["params"] = params
+    surroundings = surroundings_options(wind, turbulence, push)
+    if surroundings:
+        overrides["options"] = {**cfg["env"].get("options", {}), **surroundings}
     env = policy.make_env(**overrides)
     keep = 4 if (plots or gif) else 0
     learned = evaluate(env, lambda obs, s: policy(obs), episodes, seed, keep=keep)
@@ -141,6 +179,8 @@ def evaluate_run(
         "trained_steps": policy.step,
         "seed": seed,
         "perturbation": perturb or None,
+        "params": params,
+        "surroundings": surroundings or None,
         "randomization": cfg["env"]["randomization"] if not perturb else None,
         **summarize(learned, policy.task),
         "baseline": {"controller": "geometric", **summarize(classic, policy.task)},
