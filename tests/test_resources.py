@@ -12,6 +12,7 @@ def test_shipped_configs_are_package_data():
         "hover_brax",
         "hover_dr_brax",
         "hover_sb3",
+        "hover_wind_brax",
         "track_apg",
         "track_brax",
         "track_sb3",

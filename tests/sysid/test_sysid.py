@@ -270,3 +270,22 @@ def test_fit_of_aero_coefficients_needs_aero_on_and_a_valid_wind():
     pa = qj.load_params("crazyflie_x_aero")
     with pytest.raises(ValueError, match="wind: expected"):
         sysid.fit(t, xs, us, pa, fit=("rotor_drag",), wind=np.zeros(2))
+
+
+def test_fit_recovers_products_of_inertia_from_a_zero_guess():
+    import warnings
+
+    J = np.diag([1.43e-5, 1.43e-5, 2.89e-5])
+    J[0, 1] = J[1, 0] = 6e-7
+    J[0, 2] = J[2, 0] = -4e-7
+    J[1, 2] = J[2, 1] = 3e-7
+    p = qj.load_params("crazyflie_x", inertia=J.tolist())
+    t, xs, us = sysid.simulate_excited_flight(p, 4.0, 200.0)
+    guess = p.replace(products_of_inertia=p.products_of_inertia * 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitted, rep = sysid.fit(t, xs, us, guess, fit=("products_of_inertia",))
+    np.testing.assert_allclose(fitted.products_of_inertia, p.products_of_inertia, atol=2e-8)
+    assert rep.identifiable["products_of_inertia"] == ["yes"] * 3
+    with pytest.raises(ValueError, match="products_of_inertia: fitting them needs"):
+        sysid.fit(t, xs, us, qj.load_params("crazyflie_x"), fit=("products_of_inertia",))

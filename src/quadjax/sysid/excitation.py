@@ -110,9 +110,9 @@ def simulate_excited_flight(
     def body(x, e):
         wrench = geometric_wrench(x, params) + amp * scale * e
         u = wrench_to_omega(wrench, params)
-        x_next = x
-        for _ in range(substeps):
-            x_next = step(x_next, u, params, dt, wind=w)
+        # A loop, not unrolled: XLA compiles an unrolled chain of RK4 steps with the
+        # aerodynamic terms and wind in minutes.
+        x_next = jax.lax.fori_loop(0, substeps, lambda _, y: step(y, u, params, dt, wind=w), x)
         return x_next, (x, u)
 
     _, (xs, us) = jax.jit(lambda x0, e: jax.lax.scan(body, x0, e))(hover_state(params), exc)

@@ -60,7 +60,11 @@ FITTABLE = (
     "parasitic_drag",
     "k_flap",
     "k_lift",
+    "products_of_inertia",
 )
+SIGNED = ("products_of_inertia",)
+"""Fitted linearly, in units of the guess's mean principal moment (they change sign);
+every other parameter is fitted as its logarithm."""
 AERO_FITTABLE = ("rotor_drag", "parasitic_drag", "k_flap", "k_lift")
 """Aerodynamic coefficients: fitted in the model with ``aero`` on (params0's)."""
 ABSURD_LOSS = 0.5
@@ -72,6 +76,7 @@ _NAMES = {
     "inertia": ("Ixx", "Iyy", "Izz"),
     "rotor_drag": ("k_d", "k_z"),
     "parasitic_drag": ("c_Dx", "c_Dy", "c_Dz"),
+    "products_of_inertia": ("Ixy", "Ixz", "Iyz"),
 }
 
 
@@ -88,9 +93,11 @@ class FitReport:
     initial: dict[str, Any]
     """Initial guesses, same layout."""
     relative_change: dict[str, Any]
-    """fitted / initial - 1."""
+    """fitted / initial - 1 (products of inertia: their change over the mean principal
+    moment)."""
     relative_std: dict[str, Any]
-    """1-sigma relative uncertainty from the Fisher information (log-parameter space);
+    """1-sigma relative uncertainty from the Fisher information (log-parameter space;
+    products of inertia: over the mean principal moment);
     ``None`` where the data do not determine the parameter on its own."""
     identifiable: dict[str, Any]
     """Per parameter (a list for inertia): ``"yes"``; ``"combination"`` (the data fix it
@@ -148,8 +155,19 @@ def _filter(cols, kernel):
     return jax.vmap(lambda c: jnp.convolve(c, kern, mode="same"), in_axes=1, out_axes=1)(cols)
 
 
+def _inertia_scale(params0: QuadParams) -> float:
+    """The unit of the signed (product-of-inertia) parameters: the mean principal moment."""
+    return float(np.mean(np.asarray(params0.inertia, dtype=np.float64)))
+
+
+def _value(name, theta_k, scale):
+    """A parameter's value from its fit coordinate (log, or linear for ``SIGNED``)."""
+    return theta_k * scale if name in SIGNED else jnp.exp(theta_k)
+
+
 def _unpack(theta: dict, params0: QuadParams) -> QuadParams:
-    return params0.replace(**{k: jnp.exp(v) for k, v in theta.items()})
+    scale = _inertia_scale(params0)
+    return params0.replace(**{k: _value(k, v, scale) for k, v in theta.items()})
 
 
 def _labels(fit_names):
@@ -159,8 +177,12 @@ def _labels(fit_names):
     return out
 
 
-def _as_py(theta, fit_names):
-    return {k: np.exp(np.asarray(theta[k], dtype=np.float64)).tolist() for k in fit_names}
+def _as_py(theta, fit_names, scale=1.0):
+    out = {}
+    for k in fit_names:
+        v = np.asarray(theta[k], dtype=np.float64)
+        out[k] = (v * scale if k in SIGNED else np.exp(v)).tolist()
+    return out
 
 
 def fit(
@@ -265,7 +287,14 @@ def _check_fit(flight: Flight, fit, params0: QuadParams):
             f"{aero[0]}: fitting an aerodynamic coefficient needs params0 with aero on "
             "(QuadParams.create(..., aero=True) or nonzero guesses)"
         )
+    if "products_of_inertia" in fit and not params0.full_inertia:
+        raise ValueError(
+            "products_of_inertia: fitting them needs params0 with full_inertia on "
+            "(QuadParams.create(..., full_inertia=True) or a 3x3 inertia)"
+        )
     for name in fit:
+        if name in SIGNED:
+            continue
         if not np.all(np.asarray(getattr(params0, name)) > 0):
             raise ValueError(f"{name}: the initial guess must be > 0 to be fitted")
     return fit, params0, rotor_states
@@ -365,7 +394,13 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Prob
         r = residuals(theta)
         return jnp.sum(r * r) / (n_used * len(rows))
 
-    theta0 = {name: jnp.log(jnp.asarray(getattr(params0, name), dtype)) for name in fit}
+    scale = _inertia_scale(params0)
+    theta0 = {
+        name: jnp.asarray(getattr(params0, name), dtype) / scale
+        if name in SIGNED
+        else jnp.log(jnp.asarray(getattr(params0, name), dtype))
+        for name in fit
+    }
     return _Problem(
         flight, fit, params0, residuals, loss, theta0, mask, weight, rows, noise_kernel, n_used
     )
@@ -416,7 +451,8 @@ def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
     state, theta = opt.init(prob.theta0), prob.theta0
     initial_loss = float(prob.loss(theta))
     best = (initial_loss, theta)
-    history, param_history = [initial_loss], [_as_py(theta, prob.fit)]
+    scale = _inertia_scale(prob.params0)
+    history, param_history = [initial_loss], [_as_py(theta, prob.fit, scale)]
     converged, message, iterations = False, "iteration limit reached", 0
     while iterations < max_iter:
         iterations += 1
@@ -428,7 +464,7 @@ def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
         if value < best[0]:  # the loss of the iterate the step started from
             best = (value, theta)
         theta = new_theta
-        param_history.append(_as_py(theta, prob.fit))
+        param_history.append(_as_py(theta, prob.fit, scale))
         history.append(value)
         if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
             converged, message = True, "loss converged"
@@ -575,13 +611,18 @@ def _fit64(
     if warn:
         for note in notes:
             warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
-    fitted, initial = _as_py(theta, prob.fit), _as_py(prob.theta0, prob.fit)
+    scale = _inertia_scale(prob.params0)
+    fitted, initial = _as_py(theta, prob.fit, scale), _as_py(prob.theta0, prob.fit, scale)
+
+    def change(k):
+        if k in SIGNED:  # in units of the mean principal moment
+            return ((np.asarray(fitted[k]) - np.asarray(initial[k])) / scale).tolist()
+        return (np.asarray(fitted[k]) / np.asarray(initial[k]) - 1).tolist()
+
     report = FitReport(
         fitted=fitted,
         initial=initial,
-        relative_change={
-            k: (np.asarray(fitted[k]) / np.asarray(initial[k]) - 1).tolist() for k in prob.fit
-        },
+        relative_change={k: change(k) for k in prob.fit},
         relative_std=_per_name(std, order, theta),
         identifiable=_per_name(status, order, theta),
         initial_loss=opt.initial_loss,

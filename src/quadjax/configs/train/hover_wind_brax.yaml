@@ -3,8 +3,10 @@
 # per episode, sinusoidal gusts up to 1 m/s, Dryden turbulence (sigma_w 0.4 m/s, so
 # 0.8 m/s horizontally at 2 m), and pushes of up to 40 % of the weight for 0.1 s about
 # every 2 s. The position-error integral is observed, so the policy can cancel the
-# steady drag of the mean wind (integral action). Otherwise hover_brax's recipe, with
-# 4x its steps. docs/physics.md, "Wind and pushes", has its figures against the calm-air
+# steady drag of the mean wind (integral action). hover_brax's network and actions,
+# 16.7 M steps at learning rate 3e-3 with gradient clipping, then 5.6 M at 3e-4 (at 5e-3
+# and 11 M steps without the stage, seeds 0 and 2 stalled at 80 % and 55 % in a 3 m/s
+# wind). docs/environments.md, "Wind and pushes", has its figures against the calm-air
 # policy and the geometric controller.
 # python train/ppo_brax.py --config configs/train/hover_wind_brax.yaml --out runs/hover_wind
 trainer: brax
@@ -32,18 +34,23 @@ network:
   activation: tanh
   init_noise_std: 0.5
 ppo:                          # brax.training.agents.ppo.train arguments
-  num_timesteps: 11141120     # 272 updates of 512 envs x 4 x 20 steps
+  num_timesteps: 16711680     # 408 updates of 512 envs x 4 x 20 steps
   episode_length: 200
   num_envs: 512
   unroll_length: 20
   batch_size: 256
   num_minibatches: 8
   num_updates_per_batch: 4
-  learning_rate: 0.005
+  learning_rate: 0.003
+  max_grad_norm: 1.0
   entropy_cost: 0.001
   discounting: 0.99
   normalize_observations: true
   num_evals: 2
+stages:
+  - num_timesteps: 22282240   # then 5.6 M steps at a tenth of the learning rate
+    learning_rate: 0.0003
+    num_evals: 2
 eval:
   episodes: 1000
   seed: 12345
