@@ -276,6 +276,26 @@ def frame_layout(frame: str | Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray
     return np.deg2rad(np.asarray(layout.angles_deg)), np.asarray(layout.spins)
 
 
+_AS_GIVEN = (
+    "mass",
+    "arm_length",
+    "k_thrust",
+    "k_drag",
+    "rotor_inertia",
+    "gravity",
+    "motor_tau",
+    "omega_min",
+    "body_drag",
+    "parasitic_drag",
+    "rotor_drag",
+    "k_flap",
+    "k_lift",
+    "rotor_radius",
+    "ground_height",
+)
+"""The array fields stored as the spec states them (the rest are derived or resolved)."""
+
+
 def _leaf(x):
     """An array leaf in JAX's default float dtype (float32, or float64 under x64)."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
@@ -424,26 +444,12 @@ class QuadParams:
         products = spec.products_of_inertia()
         full = bool(np.any(products != 0)) if spec.full_inertia is None else spec.full_inertia
         out = cls(
-            mass=_leaf(spec.mass),
+            **{name: _leaf(getattr(spec, name)) for name in _AS_GIVEN},
             inertia=_leaf(spec.principal_inertia()),
-            arm_length=_leaf(spec.arm_length),
-            k_thrust=_leaf(spec.k_thrust),
-            k_drag=_leaf(spec.k_drag),
-            rotor_inertia=_leaf(spec.rotor_inertia),
-            gravity=_leaf(spec.gravity),
-            motor_tau=_leaf(spec.motor_tau),
-            omega_min=_leaf(spec.omega_min),
             omega_max=_leaf(w_max),
-            body_drag=_leaf(spec.body_drag),
             rotor_angles=_leaf(angles),
             rotor_spins=_leaf(spins),
             products_of_inertia=_leaf(products),
-            parasitic_drag=_leaf(spec.parasitic_drag),
-            rotor_drag=_leaf(spec.rotor_drag),
-            k_flap=_leaf(spec.k_flap),
-            k_lift=_leaf(spec.k_lift),
-            rotor_radius=_leaf(spec.rotor_radius),
-            ground_height=_leaf(spec.ground_height),
             motor_dynamics=spec.motor_dynamics,
             aero=bool(aero),
             full_inertia=full,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -135,9 +136,8 @@ def test_off_by_default_carries_nothing():
     env = QuadEnv("hover")
     _, s = env.reset(jax.random.PRNGKey(0))
     assert s.surroundings is None
-    assert (
-        new_surroundings(jax.random.PRNGKey(0), WindConfig(), None, 1.0, 0.01, jnp.float32) is None
-    )
+    quiet = dataclasses.replace(env.config, wind=WindConfig())  # all ranges at 0
+    assert new_surroundings(jax.random.PRNGKey(0), quiet, env.params, jnp.float32) is None
 
 
 def test_wind_pushes_the_drone_downwind_and_the_push_accelerates_it():

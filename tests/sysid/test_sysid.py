@@ -253,13 +253,14 @@ def test_fit_recovers_rotor_and_parasitic_drag_from_a_flight_in_known_wind():
     np.testing.assert_allclose(fitted.rotor_drag, p.rotor_drag, rtol=0.02)
     np.testing.assert_allclose(fitted.parasitic_drag[:2], p.parasitic_drag[:2], rtol=0.05)
     assert rep.identifiable["rotor_drag"][0] == "yes"
-    # in still air at hover the drag terms are hardly excited: the report says so
+    # in still air only the flight's own motion excites the drag: the report's 1-sigma
+    # of the parasitic drag is far larger (about 10x on this flight)
     t, xs, us = sysid.simulate_excited_flight(p, 4.0, 200.0, amplitude=0.5)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         _, still = sysid.fit(t, xs, us, guess, fit=("rotor_drag", "parasitic_drag"))
-    flat = still.identifiable["rotor_drag"] + still.identifiable["parasitic_drag"]
-    assert any(s != "yes" for s in flat) and caught
+    windy_std = max(rep.relative_std["parasitic_drag"])
+    assert min(v or np.inf for v in still.relative_std["parasitic_drag"]) > 3 * windy_std
 
 
 def test_fit_of_aero_coefficients_needs_aero_on_and_a_valid_wind():

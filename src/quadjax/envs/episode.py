@@ -76,14 +76,8 @@ def new_episode(
     n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
     surroundings = None
     if config is not None and key is not None:
-        surroundings = new_surroundings(
-            jax.random.fold_in(key, SURROUNDINGS_KEY),
-            config.wind,
-            config.disturbance,
-            params.mass * params.gravity,
-            config.control_dt,
-            x.dtype,
-        )
+        k = jax.random.fold_in(key, SURROUNDINGS_KEY)
+        surroundings = new_surroundings(k, config, params, x.dtype)
     return EnvState(
         x=x,
         params=params,

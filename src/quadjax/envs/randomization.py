@@ -101,7 +101,11 @@ class Randomization:
         """
         spec = validate(RandomizationSpec, data, "randomization", what)
         other = ("edge_probability", "wind", "disturbance")
-        ranges = tuple((name, *getattr(spec, name)) for name in data if name not in other)
+        ranges = tuple(
+            (name, *getattr(spec, name))
+            for name in data
+            if name not in other and getattr(spec, name) is not None
+        )
         return cls(ranges, spec.edge_probability, spec.wind, spec.disturbance)
 
 

@@ -320,8 +320,14 @@ def _step_push(key, push: PushState, cfg: DisturbanceConfig, weight, dt, dtype, 
     return jax.tree_util.tree_map(lambda f, e: jnp.where(arrives, f, e), fresh, ended)
 
 
-def new_surroundings(key, wind: WindConfig | None, disturbance, weight, dt, dtype):
-    """The surroundings at an episode's start: ``None`` when both models are off."""
+def new_surroundings(key, config, params, dtype):
+    """The surroundings at an episode's start: ``None`` when both models are off.
+
+    ``config``: the task config (its ``wind``, ``disturbance``, ``control_dt``);
+    ``params``: the physics flown (the pushes scale with its weight).
+    """
+    wind, disturbance, dt = config.wind, config.disturbance, config.control_dt
+    weight = params.mass * params.gravity
     wind_on = wind is not None and wind.active
     push_on = disturbance is not None and disturbance.active
     if not (wind_on or push_on):
@@ -332,13 +338,15 @@ def new_surroundings(key, wind: WindConfig | None, disturbance, weight, dt, dtyp
     return Surroundings(w, p)
 
 
-def step_surroundings(key, s: Surroundings | None, wind, disturbance, weight, dt, t=0):
+def step_surroundings(key, s: Surroundings | None, config, params, t=0):
     """Advance the surroundings by one control period (after the physics used them).
 
     ``t``: control steps into the episode after this period.
     """
     if s is None:
         return None
+    wind, disturbance, dt = config.wind, config.disturbance, config.control_dt
+    weight = params.mass * params.gravity
     k_wind, k_push = jax.random.split(key)
     w = _step_wind(k_wind, s.wind, wind) if s.wind is not None else None
     p = s.push

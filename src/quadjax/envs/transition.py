@@ -40,15 +40,8 @@ def apply_action(state: EnvState, action, config: TaskConfig, key=None):
     if s is not None:
         if key is None:
             raise ValueError("key: a task with wind or pushes needs the step's key")
-        s = step_surroundings(
-            jax.random.fold_in(key, SURROUNDINGS_KEY),
-            s,
-            config.wind,
-            config.disturbance,
-            p.mass * p.gravity,
-            config.control_dt,
-            state.t + 1,
-        )
+        k = jax.random.fold_in(key, SURROUNDINGS_KEY)
+        s = step_surroundings(k, s, config, p, state.t + 1)
     new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u, surroundings=s)
     if config.hover_estimator_tau > 0:  # the reading after this period, for the next
         new = new._replace(hover_scale=estimate_hover_scale(new, config))
