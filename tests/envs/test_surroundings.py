@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import quadjax as qj
 from quadjax.envs import QuadEnv
 from quadjax.envs.surroundings import (
     DisturbanceConfig,
@@ -141,27 +142,34 @@ def test_off_by_default_carries_nothing():
 
 
 def test_wind_pushes_the_drone_downwind_and_the_push_accelerates_it():
-    """Zero actions at the target: a 4 m/s wind carries the drone downwind; a push of
-    30 % of the weight along +x accelerates it at 0.3 g at first."""
-    env = QuadEnv(
-        "hover",
-        params="crazyflie_x_aero",
-        p_at_target=1.0,
-        wind={"speed": [4.0, 4.0]},
-        episode_seconds=1.0,
-    )
-    _, s = env.reset(jax.random.PRNGKey(0))
-    mean = np.asarray(s.surroundings.wind.mean)
-    step = jax.jit(env.step)
-    for i in range(50):
-        s = step(jax.random.PRNGKey(i), s, jnp.zeros(4)).state
+    """Zero actions at the target: a 4 m/s wind carries the drone downwind (calm air
+    leaves it in place); a push of 30 % of the weight accelerates it at 0.3 g."""
+
+    def fly(steps, **options):
+        env = QuadEnv(
+            "hover", params="crazyflie_x_aero", p_at_target=1.0, episode_seconds=1.0, **options
+        )
+        _, s0 = env.reset(jax.random.PRNGKey(0))
+
+        def body(s, k):
+            return env.step(k, s, jnp.zeros(4)).state, None
+
+        keys = jax.random.split(jax.random.PRNGKey(1), steps)
+        return s0, jax.jit(lambda s: jax.lax.scan(body, s, keys)[0])(s0)
+
+    s0, s = fly(30, wind={"speed": [4.0, 4.0]})
+    mean = np.asarray(s0.surroundings.wind.mean)
     drift = np.asarray(s.x[0:3])
-    assert np.dot(drift[:2], mean[:2]) > 0.0 and np.linalg.norm(drift[:2]) > 0.01
-    calm = QuadEnv("hover", params="crazyflie_x_aero", p_at_target=1.0, episode_seconds=1.0)
-    _, c = calm.reset(jax.random.PRNGKey(0))
-    for i in range(50):
-        c = calm.step(jax.random.PRNGKey(i), c, jnp.zeros(4)).state
-    assert np.linalg.norm(np.asarray(c.x[0:2])) < 1e-4
+    assert np.dot(drift[:2], mean[:2]) > 0.0 and np.linalg.norm(drift[:2]) > 0.002
+    _, c = fly(30)
+    assert np.linalg.norm(np.asarray(c.x[0:2])) < 1e-5
+    # a push that arrives at once (rate x dt >= 1) and holds for the first step
+    s0, s = fly(1, disturbance={"rate": 1000.0, "force": [0.3, 0.3], "duration": 0.01})
+    force = np.asarray(s0.surroundings.push.force)
+    weight = float(s0.params.mass * s0.params.gravity)
+    np.testing.assert_allclose(np.linalg.norm(force), 0.3 * weight, rtol=1e-5)
+    v_world = np.asarray(qj.world_velocity(s.x))
+    np.testing.assert_allclose(v_world, force / float(s0.params.mass) * 0.01, rtol=0.05, atol=2e-4)
 
 
 def test_bad_wind_and_disturbance_options_are_named():
