@@ -205,3 +205,21 @@ def test_randomization_file_carries_wind_and_pushes():
         jax.random.PRNGKey(0), env.reset(jax.random.PRNGKey(1))[1], jnp.zeros(4)
     )
     assert out.state.surroundings.wind is not None and out.state.surroundings.push is not None
+
+
+def test_gymnax_adapter_carries_the_wind_as_a_static_option():
+    """The gymnax adapter's traced options are numbers; wind and pushes stay static."""
+    from quadjax.envs.gymnax_env import QuadjaxGymnaxEnv, numeric_options
+
+    env = QuadjaxGymnaxEnv(
+        "hover",
+        params="crazyflie_x_aero",
+        wind={"speed": [2.0, 2.0], "turbulence": 0.2},
+        disturbance={"rate": 1.0, "force": [0.1, 0.2]},
+    )
+    assert "wind" not in numeric_options(env.quad_env.config)
+    p = env.default_params
+    _, s = env.reset(jax.random.PRNGKey(0), p)
+    assert s.surroundings.wind is not None
+    out = jax.jit(env.step)(jax.random.PRNGKey(1), s, jnp.zeros(4), p)
+    assert np.isfinite(float(out[2]))
