@@ -38,7 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from quadjax.params import QuadParams
+from quadjax.params import ModelTerms, QuadParams
 from quadjax.rotations import quat_mul_components, quat_to_rotmat, rotmat_components, unstack
 
 __all__ = [
@@ -70,13 +70,8 @@ ratio stays at its value there, 4/3 (the Cheeseman-Bennett form diverges at 1/4 
 and was fitted for heights above about half a radius)."""
 
 
-class Model(NamedTuple):
-    """Which terms the equations of motion carry: the static switches of the parameters."""
-
-    motor_dynamics: bool = False
-    aero: bool = False
-    full_inertia: bool = False
-    ground_effect: bool = False
+Model = ModelTerms
+"""Which terms the equations of motion carry (:attr:`QuadParams.model_terms`)."""
 
 
 class Forcing(NamedTuple):
@@ -117,8 +112,8 @@ class Coefficients(NamedTuple):
     omega_max: jax.Array
     rotor_x: tuple | None = None  # per rotor: hub position d cos a_i, m (aero, ground)
     rotor_y: tuple | None = None  # per rotor: hub position d sin a_i, m
-    hub_rows: tuple | None = None  # per moment: (1, x, y, xx, xy, yy) of each hub (aero)
-    hub_sums: tuple | None = None  # sums over hubs: (x, y, xx, xy, yy, x r^2, y r^2), n
+    hub_rows: tuple | None = None  # per moment: (1, x, y, xx, xy, yy) of each hub
+    hub_sums: tuple | None = None  # sums over hubs: (x, y, xx, xy, yy, x r^2, y r^2)
     products: tuple | None = None  # (Ixy, Ixz, Iyz) (full inertia)
     inv_inertia_full: tuple | None = None  # J^-1 entries (00, 01, 02, 11, 12, 22)
     parasitic: tuple | None = None  # (c_Dx, c_Dy, c_Dz), N/(m/s)^2 (aero)
@@ -128,11 +123,6 @@ class Coefficients(NamedTuple):
     k_lift: jax.Array | None = None
     rotor_radius: jax.Array | None = None  # m (ground effect)
     ground_height: jax.Array | None = None  # m
-
-
-def model_of(params: QuadParams) -> Model:
-    """The static switches of a parameter set."""
-    return Model(*params.model_terms)
 
 
 def _symmetric_inverse(J: tuple, P: tuple) -> tuple:
@@ -162,6 +152,7 @@ def coefficients(params: QuadParams) -> Coefficients:
         rx = tuple(d * cos_a[..., i] for i in range(n))
         ry = tuple(d * sin_a[..., i] for i in range(n))
         extra["rotor_x"], extra["rotor_y"] = rx, ry
+    if params.aero and not params.ground_effect:  # the closed form of :func:`_aero`
         one = tuple(jnp.ones_like(a) for a in rx)
         xx = tuple(a * a for a in rx)
         xy = tuple(a * b for a, b in zip(rx, ry, strict=True))
@@ -585,7 +576,7 @@ def dynamics(x, u, params: QuadParams, wind=None, ext_force=None, ext_torque=Non
     check_forcing(batch_of(x, u, params), wind=wind, ext_force=ext_force, ext_torque=ext_torque)
     c = coefficients(params)
     forcing = forcing_components(wind, ext_force, ext_torque, x.dtype)
-    return pack(rhs_components(unstack(x), u, c, model_of(params), forcing))
+    return pack(rhs_components(unstack(x), u, c, params.model_terms, forcing))
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -667,7 +658,7 @@ def specific_force(x, u, params: QuadParams, wind=None, ext_force=None):
         speeds = jnp.clip(jnp.asarray(u, x.dtype), lo, hi)
     inv_m = 1.0 / jnp.asarray(params.mass)[..., None]
     thrust_acc = jnp.asarray(params.k_thrust) * jnp.sum(speeds * speeds, axis=-1)
-    model = model_of(params)
+    model = params.model_terms
     forcing = forcing_components(wind, ext_force, None, x.dtype)
     vel = x[..., VEL]
     if forcing.wind is None and not (model.aero or model.ground_effect) and ext_force is None:

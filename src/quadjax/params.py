@@ -15,7 +15,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +35,7 @@ from quadjax.schema import (
 )
 
 __all__ = [
+    "ModelTerms",
     "QuadParams",
     "FRAMES",
     "frame_layout",
@@ -296,6 +297,15 @@ _AS_GIVEN = (
 """The array fields stored as the spec states them (the rest are derived or resolved)."""
 
 
+class ModelTerms(NamedTuple):
+    """Which terms the equations of motion carry: the static switches of :class:`QuadParams`."""
+
+    motor_dynamics: bool = False
+    aero: bool = False
+    full_inertia: bool = False
+    ground_effect: bool = False
+
+
 def _leaf(x):
     """An array leaf in JAX's default float dtype (float32, or float64 under x64)."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
@@ -472,9 +482,9 @@ class QuadParams:
         return 13 + (self.num_rotors if self.motor_dynamics else 0)
 
     @property
-    def model_terms(self) -> tuple[bool, bool, bool, bool]:
+    def model_terms(self) -> ModelTerms:
         """The static switches ``(motor_dynamics, aero, full_inertia, ground_effect)``."""
-        return (self.motor_dynamics, self.aero, self.full_inertia, self.ground_effect)
+        return ModelTerms(self.motor_dynamics, self.aero, self.full_inertia, self.ground_effect)
 
     @property
     def inertia_matrix(self) -> jax.Array:
@@ -586,19 +596,14 @@ def params_to_dict(params: QuadParams) -> dict[str, Any]:
         v = getattr(params, f.name)
         out[f.name] = v if isinstance(v, bool) else np.asarray(v).tolist()
     if params.full_inertia or np.any(np.asarray(params.products_of_inertia) != 0):
-        out["inertia"] = np.asarray(_inertia_matrix_np(params)).tolist()
+        # the stored products as they are (validate() then refuses them if switched off)
+        matrix = params.replace(full_inertia=True).inertia_matrix
+        out["inertia"] = np.asarray(matrix, dtype=np.float64).tolist()
     out["frame"] = {
         "angles_deg": np.rad2deg(np.asarray(params.rotor_angles, dtype=np.float64)).tolist(),
         "spins": np.asarray(params.rotor_spins).tolist(),
     }
     return out
-
-
-def _inertia_matrix_np(params: QuadParams) -> np.ndarray:
-    """The inertia matrix of one parameter set with its stored products, on the host."""
-    d = np.asarray(params.inertia, dtype=np.float64)
-    xy, xz, yz = np.asarray(params.products_of_inertia, dtype=np.float64)
-    return np.array([[d[0], xy, xz], [xy, d[1], yz], [xz, yz, d[2]]])
 
 
 def save_params(params: QuadParams, path: str | os.PathLike, source: str, **meta: str) -> Path:

@@ -26,6 +26,7 @@ from typing import Annotated, Any, Union
 
 import numpy as np
 from pydantic import (
+    AfterValidator,
     BeforeValidator,
     ConfigDict,
     Discriminator,
@@ -49,6 +50,7 @@ __all__ = [
     "as_tuple",
     "check",
     "triple",
+    "value_range",
     "config_dataclass",
     "format_errors",
     "one_of",
@@ -82,6 +84,17 @@ NonNegativeInt = Annotated[int, Field(ge=0)]
 def triple(kind):
     """Three values of one type (a 3-vector), given as a list or a tuple."""
     return Annotated[tuple[kind, kind, kind], BeforeValidator(as_tuple)]
+
+
+def _ordered(bounds):
+    if not bounds[0] <= bounds[1]:
+        raise ValueError(f"expected [low, high] with low <= high, got {list(bounds)}")
+    return bounds
+
+
+def value_range(kind):
+    """A range ``[low, high]`` of one type with low <= high, given as a list or a tuple."""
+    return Annotated[tuple[kind, kind], BeforeValidator(as_tuple), AfterValidator(_ordered)]
 
 
 Point = triple(Finite)

@@ -17,7 +17,6 @@ from quadjax.dynamics import (
     coefficients,
     dynamics,
     forcing_components,
-    model_of,
     pack,
 )
 from quadjax.integrators import INTEGRATORS
@@ -92,7 +91,7 @@ def step(
     check_forcing(batch_of(x, u, params), wind=wind, ext_force=ext_force, ext_torque=ext_torque)
     c = coefficients(params)
     forcing = forcing_components(wind, ext_force, ext_torque, x.dtype)
-    xs = integrator(unstack(x), u, c, model_of(params), dt, forcing)
+    xs = integrator(unstack(x), u, c, params.model_terms, dt, forcing)
     return pack(_renormalise(xs))
 
 
@@ -260,7 +259,7 @@ def rollout(
     xs0 = tuple(jnp.broadcast_to(x0, batch + (nx,)).reshape(size, nx).T)
     us = jnp.broadcast_to(us, (T,) + batch + (n,)).reshape(T, size, n)
     c = jax.tree_util.tree_map(lambda a: _flat_batch(a, batch, size), coefficients(params))
-    model = model_of(params)
+    model = params.model_terms
     constant, per_step = _rollout_forcing(
         batch, T, size, dtype, wind=wind, ext_force=ext_force, ext_torque=ext_torque
     )

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Annotated
 
 import jax
 import jax.numpy as jnp
-from pydantic import AfterValidator, BeforeValidator, create_model
+from pydantic import create_model
 
 from quadjax.envs.surroundings import (
     DisturbanceConfig,
@@ -28,7 +27,7 @@ from quadjax.envs.surroundings import (
     WindSection,
 )
 from quadjax.params import QuadParams
-from quadjax.schema import STRICT, Positive, Probability, as_tuple, validate
+from quadjax.schema import STRICT, Positive, Probability, validate, value_range
 
 __all__ = [
     "RANDOMIZABLE",
@@ -42,15 +41,7 @@ __all__ = [
 RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "motor_tau", "rotor_inertia")
 
 
-def _ordered(bounds: tuple[float, float]) -> tuple[float, float]:
-    if not bounds[0] <= bounds[1]:
-        raise ValueError(f"expected [low, high] with low <= high, got {list(bounds)}")
-    return bounds
-
-
-FactorRange = Annotated[
-    tuple[Positive, Positive], BeforeValidator(as_tuple), AfterValidator(_ordered)
-]
+FactorRange = value_range(Positive)
 """Multiplicative factors ``[low, high]``, 0 < low <= high (dimensionless)."""
 
 RandomizationSpec = create_model(

@@ -32,9 +32,9 @@ from typing import Annotated, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-from pydantic import AfterValidator, BeforeValidator
+from pydantic import BeforeValidator
 
-from quadjax.schema import NonNegative, Positive, as_tuple, config_dataclass, validate
+from quadjax.schema import NonNegative, Positive, config_dataclass, validate, value_range
 
 __all__ = [
     "DisturbanceConfig",
@@ -49,19 +49,9 @@ __all__ = [
 ]
 
 
-def _ordered(bounds):
-    if not bounds[0] <= bounds[1]:
-        raise ValueError(f"expected [low, high] with low <= high, got {list(bounds)}")
-    return bounds
-
-
-Range = Annotated[
-    tuple[NonNegative, NonNegative], BeforeValidator(as_tuple), AfterValidator(_ordered)
-]
+Range = value_range(NonNegative)
 """``[low, high]``, 0 <= low <= high: drawn uniformly per episode."""
-PositiveRange = Annotated[
-    tuple[Positive, Positive], BeforeValidator(as_tuple), AfterValidator(_ordered)
-]
+PositiveRange = value_range(Positive)
 """``[low, high]``, 0 < low <= high."""
 
 FT = 0.3048
@@ -148,7 +138,7 @@ class WindState(NamedTuple):
     turb_vw: jax.Array
     """Cross-wind and vertical filter states (2, 2): per component two states, m/s."""
     coeffs: jax.Array
-    """The episode's exact-discretisation coefficients (:func:`_filters`), (16,)."""
+    """The episode's exact-discretisation coefficients (:func:`_filters`), (17,)."""
 
 
 class PushState(NamedTuple):

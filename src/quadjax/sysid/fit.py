@@ -165,8 +165,7 @@ def _value(name, theta_k, scale):
     return theta_k * scale if name in SIGNED else jnp.exp(theta_k)
 
 
-def _unpack(theta: dict, params0: QuadParams) -> QuadParams:
-    scale = _inertia_scale(params0)
+def _unpack(theta: dict, params0: QuadParams, scale: float) -> QuadParams:
     return params0.replace(**{k: _value(k, v, scale) for k, v in theta.items()})
 
 
@@ -262,6 +261,8 @@ class _Problem(NamedTuple):
     rows: list
     noise_kernel: np.ndarray
     n_used: int
+    scale: float
+    """The unit of the signed parameters (:func:`_inertia_scale`)."""
 
 
 def _check_fit(flight: Flight, fit, params0: QuadParams):
@@ -384,9 +385,10 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Prob
     measured = _filter(diffs, smooth)
     weight = _row_weights(measured, mask, n, rotor_states)
     n_used = int(mask.sum())
+    scale = _inertia_scale(params0)
 
     def residuals(theta):
-        p = _unpack(theta, params0)
+        p = _unpack(theta, params0, scale)
         model = dynamics(X, U, p, wind=W)[:, rows]
         return (measured - _filter(model, smooth)) * weight
 
@@ -394,7 +396,6 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Prob
         r = residuals(theta)
         return jnp.sum(r * r) / (n_used * len(rows))
 
-    scale = _inertia_scale(params0)
     theta0 = {
         name: jnp.asarray(getattr(params0, name), dtype) / scale
         if name in SIGNED
@@ -402,8 +403,9 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Prob
         for name in fit
     }
     return _Problem(
-        flight, fit, params0, residuals, loss, theta0, mask, weight, rows, noise_kernel, n_used
-    )
+        flight, fit, params0, residuals, loss, theta0, mask, weight, rows, noise_kernel, n_used,
+        scale,
+    )  # fmt: skip
 
 
 def loss_function(
@@ -451,7 +453,7 @@ def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
     state, theta = opt.init(prob.theta0), prob.theta0
     initial_loss = float(prob.loss(theta))
     best = (initial_loss, theta)
-    scale = _inertia_scale(prob.params0)
+    scale = prob.scale
     history, param_history = [initial_loss], [_as_py(theta, prob.fit, scale)]
     converged, message, iterations = False, "iteration limit reached", 0
     while iterations < max_iter:
@@ -611,7 +613,7 @@ def _fit64(
     if warn:
         for note in notes:
             warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
-    scale = _inertia_scale(prob.params0)
+    scale = prob.scale
     fitted, initial = _as_py(theta, prob.fit, scale), _as_py(prob.theta0, prob.fit, scale)
 
     def change(k):
@@ -637,5 +639,5 @@ def _fit64(
         loss_history=opt.history,
         param_history=opt.param_history,
     )
-    fitted_params = dataclasses.replace(_unpack(theta, prob.params0), motor_dynamics=False)
+    fitted_params = dataclasses.replace(_unpack(theta, prob.params0, scale), motor_dynamics=False)
     return fitted_params, report
