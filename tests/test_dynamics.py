@@ -184,6 +184,25 @@ def test_motor_dynamics_first_order_lag(x64, make_params):
     np.testing.assert_allclose(traj[-1, 13:], 800 - 500 * np.exp(-t / 0.05), rtol=1e-8)
 
 
+def test_asymmetric_motor_lag_rises_and_falls_with_their_own_time_constants(x64, make_params):
+    p = make_params(motor_dynamics=True, motor_tau=0.05, motor_tau_down=0.2)
+    x = jnp.concatenate([rest_state(), jnp.array([300.0, 300.0, 900.0, 900.0])])
+    cmd = jnp.full(4, 600.0)  # rotors 0, 1 spin up, 2, 3 spin down
+    xdot = qj.dynamics(x, cmd, p)
+    np.testing.assert_allclose(xdot[13:], [300 / 0.05, 300 / 0.05, -300 / 0.2, -300 / 0.2])
+    t = 0.15
+    traj = qj.rollout(x, jnp.tile(cmd, (150, 1)), p, 0.001)
+    np.testing.assert_allclose(traj[-1, 13:15], 600 - 300 * np.exp(-t / 0.05), rtol=1e-8)
+    np.testing.assert_allclose(traj[-1, 15:], 600 + 300 * np.exp(-t / 0.2), rtol=1e-8)
+    # The default fall time constant is the rise one: the symmetric model, bit for bit.
+    sym = make_params(motor_dynamics=True, motor_tau=0.05)
+    same = make_params(motor_dynamics=True, motor_tau=0.05, motor_tau_down=0.05)
+    a = qj.rollout(x, jnp.tile(cmd, (50, 1)), sym, 0.001)
+    np.testing.assert_array_equal(a, qj.rollout(x, jnp.tile(cmd, (50, 1)), same, 0.001))
+    with pytest.raises(ValueError, match="motor_tau_down"):
+        make_params(motor_tau_down=0.0)
+
+
 def test_motor_spin_up_reaction_conserves_yaw_momentum(x64, make_params):
     """With no aerodynamic torque, spinning one rotor up turns the body the other way."""
     p = make_params("+", motor_dynamics=True, k_drag=0.0, k_thrust=1e-12, rotor_inertia=1e-4)

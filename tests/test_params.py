@@ -17,7 +17,7 @@ def test_create_float32_default_and_leaves(make_params):
     leaves = jax.tree_util.tree_leaves(p)
     # every numeric field is a leaf; the model switches (motor_dynamics, aero,
     # full_inertia, ground_effect) are static
-    assert len(leaves) == 20
+    assert len(leaves) == 21
     assert p.model_terms == (False, False, False, False)
 
 

@@ -9,7 +9,8 @@ is the velocity of the centre of mass in the BODY frame B1 (m/s), w the body rat
     m (dv/dt + w x v) = R(q)^T (0, 0, -m g) + (0, 0, sum F_i) - C v          (1.37)
     dq/dt = 1/2 q ⊗ (0, w)                                                  (1.38)
     J dw/dt + w x (J w) + (w x e_z) I_M sum s_i w_i = tau - e_z I_M sum s_i dw_i/dt
-    tau_m dw_i/dt = w_cmd,i - w_i         (motor dynamics only; otherwise w_i = u_i)
+    tau_m dw_i/dt = w_cmd,i - w_i         (motor dynamics only; otherwise w_i = u_i;
+                                           tau_m = motor_tau rising, motor_tau_down falling)
 
 with F_i = k_T w_i^2, tau = sum_i r_i x (0, 0, F_i) + (0, 0, -sum s_i k_drag w_i^2),
 r_i = d (cos a_i, sin a_i, 0), and C = diag(body_drag). Rotor speeds are clipped to
@@ -108,6 +109,7 @@ class Coefficients(NamedTuple):
     moment_z: tuple  # per rotor: tau_z = moment_z_i * w_i^2  (-s_i k_drag)
     spin_inertia: tuple  # per rotor: s_i I_M
     inv_motor_tau: jax.Array
+    inv_motor_tau_down: jax.Array
     omega_min: jax.Array
     omega_max: jax.Array
     rotor_x: tuple | None = None  # per rotor: hub position d cos a_i, m (aero, ground)
@@ -196,6 +198,7 @@ def coefficients(params: QuadParams) -> Coefficients:
         moment_z=tuple(-params.rotor_spins[..., i] * params.k_drag for i in range(n)),
         spin_inertia=tuple(params.rotor_spins[..., i] * params.rotor_inertia for i in range(n)),
         inv_motor_tau=1.0 / params.motor_tau,
+        inv_motor_tau_down=1.0 / params.motor_tau_down,
         omega_min=params.omega_min,
         omega_max=params.omega_max,
         **extra,
@@ -388,13 +391,18 @@ def rotor_speeds(rotor, command, c: Coefficients, motor_dynamics: bool):
     """Rotor speeds (..., n) acting now and their accelerations (a tuple, or empty).
 
     Commands are clipped to the motor limits; with motor dynamics the speeds are the
-    state's and follow the commands with the first-order lag.
+    state's and follow the commands with the first-order lag: time constant
+    ``motor_tau`` while a rotor spins up, ``motor_tau_down`` while it spins down.
     """
     lo = jnp.asarray(c.omega_min)[..., None]
     hi = jnp.asarray(c.omega_max)[..., None]
     cmd = jnp.clip(command, lo, hi)
     if motor_dynamics:
-        domega = tuple((cmd[..., i] - wi) * c.inv_motor_tau for i, wi in enumerate(rotor))
+        up, down = c.inv_motor_tau, c.inv_motor_tau_down
+        domega = tuple(
+            (cmd[..., i] - wi) * jnp.where(cmd[..., i] > wi, up, down)
+            for i, wi in enumerate(rotor)
+        )
         return jnp.stack(rotor, axis=-1), domega
     return cmd, ()
 

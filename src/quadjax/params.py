@@ -172,7 +172,12 @@ class VehicleSpec(BaseModel):
     gravity: NonNegative = 9.81
     """Gravitational acceleration, m/s^2."""
     motor_tau: Positive = 0.02
-    """First-order motor time constant, s."""
+    """First-order motor time constant, s (the rise time constant when
+    ``motor_tau_down`` is set)."""
+    motor_tau_down: Positive | None = None
+    """Fall time constant of the motors, s, when it differs from the rise
+    (``motor_tau``): brushed motors spin down more slowly or quickly than they spin up
+    (crazyflow's rotor model). Default (null): ``motor_tau`` (symmetric)."""
     omega_min: NonNegative = 0.0
     """Lowest rotor speed, rad/s."""
     omega_max: Positive | None = None
@@ -336,7 +341,11 @@ class QuadParams:
     gravity: jax.Array
     """Gravitational acceleration g, m/s^2; gravity is (0, 0, -g) in the world frame."""
     motor_tau: jax.Array
-    """First-order motor time constant tau_m, s (used when ``motor_dynamics`` is on)."""
+    """First-order motor time constant tau_m, s (used when ``motor_dynamics`` is on): the
+    rise time constant, while the command is above the rotor speed."""
+    motor_tau_down: jax.Array
+    """Fall time constant, s, while the command is below the rotor speed (equal to
+    ``motor_tau`` for a symmetric motor)."""
     omega_min: jax.Array
     """Lowest rotor speed the motors hold, rad/s; commands are clipped to it."""
     omega_max: jax.Array
@@ -387,6 +396,7 @@ class QuadParams:
         frame: str | Mapping[str, Any] = "x",
         gravity: float = 9.81,
         motor_tau: float = 0.02,
+        motor_tau_down: float | None = None,
         omega_min: float = 0.0,
         omega_max: float | None = None,
         body_drag: Sequence[float] = (0.0, 0.0, 0.0),
@@ -414,7 +424,8 @@ class QuadParams:
             frame: "+", "x" (the source's quadrotor layouts), "hex+", "hexx", "octo+",
                 "octox", or ``{"angles_deg": [...], "spins": [...]}``.
             gravity: m/s^2, >= 0.
-            motor_tau: s, > 0.
+            motor_tau: s, > 0 (the rise time constant if ``motor_tau_down`` is given).
+            motor_tau_down: fall time constant, s, > 0; default ``motor_tau``.
             omega_min: rad/s, >= 0.
             omega_max: rad/s, > omega_min; default: 3x the hover speed.
             body_drag: (cx, cy, cz), N s/m, each >= 0.
@@ -457,6 +468,9 @@ class QuadParams:
             **{name: _leaf(getattr(spec, name)) for name in _AS_GIVEN},
             inertia=_leaf(spec.principal_inertia()),
             omega_max=_leaf(w_max),
+            motor_tau_down=_leaf(
+                spec.motor_tau if spec.motor_tau_down is None else spec.motor_tau_down
+            ),
             rotor_angles=_leaf(angles),
             rotor_spins=_leaf(spins),
             products_of_inertia=_leaf(products),

@@ -132,6 +132,8 @@ def sample_params(key, base: QuadParams, randomization: Randomization | None) ->
             end = jnp.where(factor >= 0.5 * (low + high), high, low).astype(value.dtype)
             factor = jnp.where(at_edge, end, factor)
         changes[name] = value * factor
+        if name == "motor_tau":  # one motor-lag factor: rise and fall time constants
+            changes["motor_tau_down"] = base.motor_tau_down * factor
     return base.replace(**changes)
 
 

@@ -56,6 +56,7 @@ FITTABLE = (
     "mass",
     "rotor_inertia",
     "motor_tau",
+    "motor_tau_down",
     "rotor_drag",
     "parasitic_drag",
     "k_flap",
@@ -279,8 +280,9 @@ def _check_fit(flight: Flight, fit, params0: QuadParams):
     if flight.us.shape[1] != n:
         raise ValueError(f"us: {flight.us.shape[1]} rotor columns but params0 has {n} rotors")
     rotor_states = flight.xs.shape[1] == 13 + n
-    if "motor_tau" in fit and not rotor_states:
-        raise ValueError("fit: motor_tau needs logged rotor speeds (xs with 13 + n columns)")
+    for name in ("motor_tau", "motor_tau_down"):
+        if name in fit and not rotor_states:
+            raise ValueError(f"fit: {name} needs logged rotor speeds (xs with 13 + n columns)")
     params0 = dataclasses.replace(params0, motor_dynamics=rotor_states)
     aero = [f for f in fit if f in AERO_FITTABLE]
     if aero and not params0.aero:
