@@ -2,28 +2,44 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
-from quadjax.dynamics import hover_omega
+from quadjax.controllers.rate_pid import (
+    PIDState,
+    attitude_rate_setpoint,
+    firmware_rate_gains,
+    new_pid_state,
+    rate_pid,
+)
+from quadjax.dynamics import RATE, allocation_matrix, hover_omega
+from quadjax.envs.actuators import motor_thrust, motor_voltage_for_thrust
 from quadjax.envs.mixer import (
     omega_to_thrust_torque,
     sanitize_action,
     thrust_ratio_sqrt,
+    thrust_torque_basis,
     thrust_torque_to_omega,
 )
-from quadjax.envs.task_config import ACTION_MODES
+from quadjax.envs.task_config import ACTION_MODES, INNER_LOOP_MODES
 from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
 
 __all__ = [
     "ACTION_MODES",
+    "InnerLoop",
     "action_size",
     "action_to_omega",
     "advance",
     "command_to_omega",
+    "inner_loop_action",
+    "inner_loop_scales",
     "omega_to_action",
     "omega_to_command",
+    "pwm_to_omega",
+    "omega_limit",
 ]
 
 
@@ -49,19 +65,116 @@ def omega_to_action(omega, params: QuadParams, thrust_range: float = 1.0, u_hove
 
 def action_size(config, num_rotors: int) -> int:
     """Length of the action vector under ``config.action_mode``."""
-    return 4 if config.action_mode == "thrust_torque" else num_rotors
+    return num_rotors if config.action_mode in ("rotors", "pwm") else 4
 
 
-def command_to_omega(action, params: QuadParams, config, u_hover=None):
-    """Rotor speeds for an action under ``config.action_mode`` and ``config.thrust_range``."""
-    fn = thrust_torque_to_omega if config.action_mode == "thrust_torque" else action_to_omega
-    return fn(action, params, config.thrust_range, u_hover)
+def pwm_to_omega(action, params: QuadParams, curve, volts):
+    """Rotor speeds for PWM actions: duty ``(a + 1) / 2`` of the bus voltage ``volts``.
+
+    The motor voltage ``duty x volts`` gives the thrust of the curve
+    (:func:`~quadjax.envs.actuators.motor_thrust`), and ``omega = sqrt(thrust / k_T)``,
+    clipped to the rotor-speed range.
+    """
+    a = sanitize_action(action, params.mass.dtype)
+    thrust = motor_thrust(0.5 * (a + 1.0) * volts, curve)
+    omega = thrust_ratio_sqrt(thrust / params.k_thrust)
+    return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 
-def omega_to_command(omega, params: QuadParams, config, u_hover=None):
-    """The action under ``config.action_mode`` that commands rotor speeds ``omega``."""
-    fn = omega_to_thrust_torque if config.action_mode == "thrust_torque" else omega_to_action
+def omega_limit(params: QuadParams, curve, volts):
+    """The highest rotor speed the motors reach at full duty on ``volts``, rad/s."""
+    return thrust_ratio_sqrt(motor_thrust(volts, curve) / params.k_thrust)
+
+
+def command_to_omega(action, params: QuadParams, config, u_hover=None, volts=None):
+    """Rotor speeds for an action under ``config.action_mode`` and ``config.thrust_range``.
+
+    "pwm" actions use the bus voltage ``volts`` (default: the powertrain's constant one);
+    the "ctbr" and "attitude" modes reach here as their inner loop's thrust-torque action.
+    """
+    if config.action_mode == "pwm":
+        power = config.powertrain
+        return pwm_to_omega(
+            action, params, power.thrust_curve, power.voltage if volts is None else volts
+        )
+    if config.action_mode == "rotors":
+        return action_to_omega(action, params, config.thrust_range, u_hover)
+    return thrust_torque_to_omega(action, params, config.thrust_range, u_hover)
+
+
+def omega_to_command(omega, params: QuadParams, config, u_hover=None, volts=None):
+    """The action under ``config.action_mode`` that commands rotor speeds ``omega``.
+
+    Raises:
+        ValueError: in the "ctbr" and "attitude" modes (an onboard loop sits between the
+            action and the rotors; there is no inverse).
+    """
+    mode = config.action_mode
+    if mode in INNER_LOOP_MODES:
+        raise ValueError(
+            f"action_mode: {mode!r} commands an onboard PID loop, not rotor speeds; "
+            "a rotor-speed controller cannot drive it"
+        )
+    if mode == "pwm":
+        power = config.powertrain
+        v = power.voltage if volts is None else volts
+        thrust = params.k_thrust * omega**2
+        duty = motor_voltage_for_thrust(thrust, power.thrust_curve, v) / v
+        return jnp.clip(2.0 * duty - 1.0, -1.0, 1.0)
+    fn = omega_to_thrust_torque if mode == "thrust_torque" else omega_to_action
     return fn(omega, params, config.thrust_range, u_hover)
+
+
+class InnerLoop(NamedTuple):
+    """The onboard PID loops of one drone ("ctbr" and "attitude" action modes)."""
+
+    pid: PIDState
+    """The loops' memory."""
+    accel_to_action: jax.Array
+    """Thrust-torque action entries (roll, pitch, yaw) per rad/s^2 of body angular
+    acceleration on the NOMINAL vehicle (what the firmware knows), (3,)."""
+
+
+def inner_loop_scales(x, nominal: QuadParams, config):
+    """The inner loop's state at an episode's start (None outside its action modes).
+
+    ``accel_to_action``: the nominal inertia over the torque of a unit thrust-torque action
+    at hover (rotor thrust ``(1 + thrust_range d) x`` its hover share, ``d`` the mixer's
+    torque patterns).
+    """
+    if config.action_mode not in INNER_LOOP_MODES:
+        return None
+    f_hover = nominal.k_thrust * hover_omega(nominal) ** 2  # (n,)
+    M = allocation_matrix(nominal)  # (4, n) on w^2 = thrust / k_T
+    G = thrust_torque_basis(nominal)
+    torque_per_action = jnp.diagonal(
+        (M[1:] / nominal.k_thrust) @ (config.thrust_range * f_hover[:, None] * G[:, 1:])
+    )
+    pid = new_pid_state(x[RATE], x.dtype)
+    return InnerLoop(pid, (nominal.inertia / torque_per_action).astype(x.dtype))
+
+
+def inner_loop_action(loop: InnerLoop, action, x, config, dt):
+    """One tick of the onboard loops: ``(new loop, thrust-torque action (4,))``.
+
+    "ctbr": body-rate setpoint ``action[1:] * max_rate``; "attitude": roll and pitch
+    setpoints ``action[1:3] * max_tilt_cmd_deg`` and yaw rate ``action[3] * max_rate[2]``.
+    The collective passes through; the torque entries are clipped to [-1, 1] (the mixer
+    then saturates them in its order).
+    """
+    gains = firmware_rate_gains()
+    max_rate = jnp.asarray(config.max_rate, x.dtype)
+    pid = loop.pid
+    if config.action_mode == "attitude":
+        tilt = jnp.deg2rad(config.max_tilt_cmd_deg)
+        pid, rate_cmd = attitude_rate_setpoint(
+            pid, action[1:3] * tilt, action[3] * max_rate[2], x[3:7], gains, dt
+        )
+    else:
+        rate_cmd = action[1:] * max_rate
+    pid, accel = rate_pid(pid, rate_cmd, x[RATE], gains, dt)
+    torque = jnp.clip(accel * loop.accel_to_action, -1.0, 1.0)
+    return loop._replace(pid=pid), jnp.concatenate([action[:1], torque])
 
 
 def advance(x, u, params: QuadParams, control_dt: float, substeps: int, **forcing):

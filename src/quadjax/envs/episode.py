@@ -8,7 +8,8 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.dynamics import hover_omega, specific_force
-from quadjax.envs.actions import action_size
+from quadjax.envs.actions import action_size, inner_loop_scales
+from quadjax.envs.actuators import new_actuator_state
 from quadjax.envs.surroundings import new_surroundings
 from quadjax.params import QuadParams
 
@@ -58,11 +59,19 @@ class EnvState(NamedTuple):
     surroundings: Any = None
     """Wind and push of the episode (:class:`~quadjax.envs.surroundings.Surroundings`),
     or None when the task has neither (then nothing is carried or computed)."""
+    actuator: Any = None
+    """Action queue, latency and battery of the episode
+    (:class:`~quadjax.envs.actuators.ActuatorState`), or None when all are off."""
+    controller: Any = None
+    """The onboard PID loops' memory in the "ctbr" and "attitude" action modes
+    (:class:`~quadjax.envs.actions.InnerLoop`), else None."""
 
 
 SURROUNDINGS_KEY = 0x5EED
 """Folded into a reset's or step's key for the wind and pushes (their draws leave the
 task's own draws as they were without them)."""
+ACTUATOR_KEY = 0xAC7
+"""Folded into a reset's or step's key for the latency, battery and motor noise."""
 
 
 def new_episode(
@@ -74,10 +83,14 @@ def new_episode(
     """
     u_hover = hover_omega(params if nominal is None else nominal)
     n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
-    surroundings = None
+    surroundings = actuator = controller = None
     if config is not None and key is not None:
         k = jax.random.fold_in(key, SURROUNDINGS_KEY)
         surroundings = new_surroundings(k, config, params, x.dtype)
+        k = jax.random.fold_in(key, ACTUATOR_KEY)
+        actuator = new_actuator_state(k, config, n_act, x.dtype)
+    if config is not None:
+        controller = inner_loop_scales(x, params if nominal is None else nominal, config)
     return EnvState(
         x=x,
         params=params,
@@ -89,6 +102,8 @@ def new_episode(
         hover_scale=jnp.ones((), dtype=x.dtype),
         last_omega=u_hover,
         surroundings=surroundings,
+        actuator=actuator,
+        controller=controller,
     )
 
 
@@ -130,14 +145,30 @@ def integrate_error(state: EnvState, err, config: TaskConfig) -> EnvState:
     return state._replace(err_int=jnp.clip(state.err_int + err * config.control_dt, -lim, lim))
 
 
-def extra_observation_size(config) -> int:
-    """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``."""
-    return 3 * (int(config.integral_obs) + int(config.accel_obs))
+def _history_length(config) -> int:
+    act = config.actuator
+    return 0 if act is None else act.action_history
+
+
+def extra_observation_size(config, num_rotors: int = 4) -> int:
+    """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``,
+    the action history (H actions), and 1 for the battery's state of charge.
+    """
+    size = 3 * (int(config.integral_obs) + int(config.accel_obs))
+    size += _history_length(config) * action_size(config, num_rotors)
+    return size + int(config.powertrain is not None and config.powertrain.battery is not None)
 
 
 def extra_observation(state: EnvState, config) -> list:
-    """The optional tail of every task's observation: error integral, accelerometer."""
+    """The optional tail of every task's observation: error integral, accelerometer,
+    the actions before the last one (newest first), the battery's state of charge.
+    """
     parts = [state.err_int] if config.integral_obs else []
     if config.accel_obs:
         parts.append(specific_force(state.x, state.last_omega, state.params))
+    h = _history_length(config)
+    if h:
+        parts.append(state.actuator.queue[1 : h + 1].reshape(-1))
+    if config.powertrain is not None and config.powertrain.battery is not None:
+        parts.append(state.actuator.charge[None])
     return parts

@@ -74,7 +74,7 @@ def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     """Length of the hover observation vector."""
     if config is None:
         return 18 + num_rotors
-    return 18 + action_size(config, num_rotors) + extra_observation_size(config)
+    return 18 + action_size(config, num_rotors) + extra_observation_size(config, num_rotors)
 
 
 def random_pose(key, params: QuadParams, center, config):

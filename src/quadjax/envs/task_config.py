@@ -11,23 +11,31 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import Field
 
+from quadjax.envs.actuators import ActuatorSection, PowertrainSection, latency_steps
 from quadjax.envs.surroundings import DisturbanceSection, WindSection
 from quadjax.schema import (
     Count,
     NonNegative,
     Positive,
     config_dataclass,
+    triple,
     validate,
 )
 
 __all__ = ["ACTION_MODES", "TaskConfig"]
 
-ActionMode = Literal["rotors", "thrust_torque"]
+ActionMode = Literal["rotors", "thrust_torque", "ctbr", "attitude", "pwm"]
 ACTION_MODES = get_args(ActionMode)
-"""Action parameterisations: one entry per rotor, or collective thrust + body torques."""
+"""Action parameterisations: one entry per rotor (rotor speeds, or PWM duties), collective
+thrust + body torques, collective thrust + body rates (CTBR), or collective thrust + roll
+and pitch angles + yaw rate."""
+INNER_LOOP_MODES = ("ctbr", "attitude")
+"""Action modes flown through the onboard PID loops (:mod:`quadjax.controllers.rate_pid`)."""
 
 ThrustRange = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 Degrees180 = Annotated[float, Field(ge=0, le=180, allow_inf_nan=False)]
+TiltDegrees = Annotated[float, Field(gt=0, lt=90, allow_inf_nan=False)]
+Rates = triple(Positive)
 
 
 @config_dataclass
@@ -59,7 +67,19 @@ class TaskConfig:
     action_mode: ActionMode = "rotors"
     """"rotors": one action per rotor around hover thrust (:func:`action_to_omega`);
     "thrust_torque": (collective, roll, pitch, yaw torque) through a mixer that keeps
-    roll/pitch authority when rotors saturate (:func:`thrust_torque_to_omega`)."""
+    roll/pitch authority when rotors saturate (:func:`thrust_torque_to_omega`);
+    "ctbr": (collective, body rates), the rates times ``max_rate``, flown by the
+    Crazyflie firmware's rate PID at every physics sub-step; "attitude": (collective,
+    roll and pitch angles times ``max_tilt_cmd_deg``, yaw rate), through the firmware's
+    attitude loop too; "pwm": one PWM duty per rotor ((a + 1) / 2), through the
+    powertrain's voltage-dependent thrust curve (needs ``powertrain``). A command beyond
+    the vehicle's limits is clipped: actions to [-1, 1], torques and thrusts by the
+    mixer (yaw first, then collective, then roll/pitch), rotor speeds to their range."""
+    max_rate: Rates = (6.0, 6.0, 3.0)
+    """Body rates (x, y, z) of a CTBR action of 1, rad/s (also the yaw rate of the
+    attitude mode)."""
+    max_tilt_cmd_deg: TiltDegrees = 30.0
+    """Roll or pitch angle of an attitude action of 1, degrees."""
     obs_noise: NonNegative = 0.0
     """Standard deviation of Gaussian noise added to every observation entry."""
     integral_obs: bool = False
@@ -108,13 +128,33 @@ class TaskConfig:
     disturbance: DisturbanceSection = None
     """Random force and torque pushes
     (:class:`~quadjax.envs.surroundings.DisturbanceConfig`); None: none."""
+    actuator: ActuatorSection = None
+    """Latency, action history and motor noise
+    (:class:`~quadjax.envs.actuators.ActuatorConfig`); None: none."""
+    powertrain: PowertrainSection = None
+    """Voltage-dependent thrust curve and battery
+    (:class:`~quadjax.envs.actuators.PowertrainConfig`); None: ideal motors."""
 
     def __post_init__(self):
-        # The one rule between two fields; every other rule is a field's type.
+        # The rules between fields; every other rule is a field's type.
         if 0 < self.hover_estimator_tau < self.control_dt:
             raise ValueError(
                 f"hover_estimator_tau: expected 0 (off) or >= control_dt "
                 f"({self.control_dt} s), got {self.hover_estimator_tau!r}"
+            )
+        act = self.actuator
+        if act is not None and act.buffer_steps is not None:
+            need = latency_steps(act.latency[1], self.control_dt)
+            if act.buffer_steps < need:
+                raise ValueError(
+                    f"actuator.buffer_steps: {act.buffer_steps} control steps are shorter "
+                    f"than the latency of up to {act.latency[1]} s ({need} steps of "
+                    f"{self.control_dt} s)"
+                )
+        if self.action_mode == "pwm" and self.powertrain is None:
+            raise ValueError(
+                "action_mode: 'pwm' needs a powertrain (its thrust curve maps duties to "
+                "thrust); set powertrain: {} for the Crazyflie's"
             )
 
     @property

@@ -159,7 +159,7 @@ def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
     """Length of the tracking observation vector."""
     config = TrackConfig() if config is None else config
     n_act = action_size(config, num_rotors)
-    return 18 + n_act + 3 * len(config.lookahead) + extra_observation_size(config)
+    return 18 + n_act + 3 * len(config.lookahead) + extra_observation_size(config, num_rotors)
 
 
 def observation(state: EnvState, config: TrackConfig, key=None):

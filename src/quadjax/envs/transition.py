@@ -5,8 +5,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from quadjax.envs.actions import action_size, advance, command_to_omega
+from quadjax.envs.actions import (
+    action_size,
+    advance,
+    command_to_omega,
+    inner_loop_action,
+    omega_limit,
+)
+from quadjax.envs.actuators import discharge, open_circuit_voltage
 from quadjax.envs.episode import (
+    ACTUATOR_KEY,
     SURROUNDINGS_KEY,
     EnvState,
     action_hover,
@@ -15,7 +23,8 @@ from quadjax.envs.episode import (
 from quadjax.envs.mixer import sanitize_action
 from quadjax.envs.surroundings import step_surroundings, surroundings_forcing
 from quadjax.envs.task import StepResult
-from quadjax.envs.task_config import TaskConfig
+from quadjax.envs.task_config import INNER_LOOP_MODES, TaskConfig
+from quadjax.sim import step as sim_step
 
 __all__ = ["apply_action", "finish_step", "option_active"]
 
@@ -33,19 +42,135 @@ def apply_action(state: EnvState, action, config: TaskConfig, key=None):
     if jnp.shape(action) != (n,):
         raise ValueError(f"action: expected shape ({n},), got {jnp.shape(action)}")
     a = sanitize_action(action, state.x.dtype)
-    u = command_to_omega(a, p, config, action_hover(state))
     s = state.surroundings
     forcing = surroundings_forcing(s, config.wind, state.t * config.control_dt)
-    x = advance(state.x, u, p, config.control_dt, config.substeps, **forcing)
+    if _plain(config):
+        u = command_to_omega(a, p, config, action_hover(state))
+        x = advance(state.x, u, p, config.control_dt, config.substeps, **forcing)
+        actuator, controller = state.actuator, state.controller
+    else:
+        if key is None and config.actuator is not None and config.actuator.motor_noise > 0:
+            raise ValueError("key: a task with motor noise needs the step's key")
+        k = None if key is None else jax.random.fold_in(key, ACTUATOR_KEY)
+        x, u, actuator, controller = _fly(state, a, config, forcing, k)
     if s is not None:
         if key is None:
             raise ValueError("key: a task with wind or pushes needs the step's key")
         k = jax.random.fold_in(key, SURROUNDINGS_KEY)
         s = step_surroundings(k, s, config, p, state.t + 1)
-    new = state._replace(x=x, last_action=a, t=state.t + 1, last_omega=u, surroundings=s)
+    new = state._replace(
+        x=x,
+        last_action=a,
+        t=state.t + 1,
+        last_omega=u,
+        surroundings=s,
+        actuator=actuator,
+        controller=controller,
+    )
     if config.hover_estimator_tau > 0:  # the reading after this period, for the next
         new = new._replace(hover_scale=estimate_hover_scale(new, config))
     return a, new, jnp.all(jnp.isfinite(x))
+
+
+def _loaded_voltage(charge, cmd, p, power, battery, iterations: int = 24):
+    """The terminal voltage V with V = terminal(load at rotor speeds min(cmd, cap(V))).
+
+    The terminal voltage falls as the load grows and the load grows with V, so the
+    equation has one root in [0, ocv]: bisection.
+    """
+
+    def residual(v):
+        u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, v))
+        return discharge(charge, p.k_thrust * u**2, battery, 0.0)[1] - v
+
+    lo = jnp.zeros_like(charge)
+    hi = open_circuit_voltage(charge)
+
+    def body(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        up = residual(mid) > 0
+        return jnp.where(up, mid, lo), jnp.where(up, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, body, (lo, hi))
+    return 0.5 * (lo + hi)
+
+
+def _plain(config) -> bool:
+    """No latency, noise, powertrain or inner loop: one rotor command held per period."""
+    act = config.actuator
+    return (
+        (act is None or not act.active)
+        and config.powertrain is None
+        and config.action_mode not in INNER_LOOP_MODES
+    )
+
+
+def _fly(state: EnvState, a, config, forcing, key):
+    """One control period with the actuator options: sub-step by sub-step.
+
+    At each physics sub-step: the action in force (after the latency), through the
+    onboard loops (CTBR, attitude) to rotor commands, capped by the bus voltage, plus the
+    period's motor noise; then the physics, then the battery's discharge.
+
+    Returns ``(x, last rotor command, actuator state, controller state)``.
+    """
+    p = state.params
+    T, S = config.control_dt, config.substeps
+    h = T / S
+    act, cfg_act = state.actuator, config.actuator
+    power = config.powertrain
+    battery = None if power is None else power.battery
+    queue = latency = None
+    if act is not None and act.queue is not None:
+        queue = jnp.concatenate([a[None], act.queue[:-1]], axis=0)
+        latency = act.latency if cfg_act.latency[1] > 0 else None
+    noise = None
+    if cfg_act is not None and cfg_act.motor_noise > 0:
+        noise = cfg_act.motor_noise * jax.random.normal(key, (p.num_rotors,), a.dtype)
+    hover = action_hover(state)
+
+    def in_force(j):
+        if latency is None:
+            return a
+        back = jnp.ceil((latency - j * h) / T - 1e-6).astype(jnp.int32)
+        return queue[jnp.clip(back, 0, queue.shape[0] - 1)]
+
+    def body(carry, j):
+        x, loop, charge, volts = carry
+        aj = in_force(j)
+        if config.action_mode in INNER_LOOP_MODES:
+            loop, aj = inner_loop_action(loop, aj, x, config, h)
+        cmd = command_to_omega(aj, p, config, hover, volts)
+        u = cmd
+        if power is not None:
+            u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, volts))
+        if battery is not None and not p.motor_dynamics:
+            # The bus voltage sags under the load it allows: solve that algebraic loop.
+            volts = _loaded_voltage(charge, cmd, p, power, battery)
+            u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, volts))
+        if noise is not None and not p.motor_dynamics:
+            u = jnp.maximum(u + noise, 0.0)
+        x = sim_step(x, u, p, h, **forcing)
+        if battery is not None:
+            speeds = x[13:] if p.motor_dynamics else u
+            charge, volts = discharge(charge, p.k_thrust * speeds**2, battery, h)
+        return (x, loop, charge, volts), u
+
+    charge = None if act is None else act.charge
+    volts = None if act is None else act.voltage
+    if volts is None and power is not None:
+        volts = jnp.asarray(power.voltage, state.x.dtype)
+    carry = (state.x, state.controller, charge, volts)
+    (x, loop, charge, volts), us = jax.lax.scan(body, carry, jnp.arange(S))
+    if noise is not None and p.motor_dynamics:  # RotorPy: noise on the rotor-speed state
+        x = x.at[13:].set(jnp.maximum(x[13:] + noise, 0.0))
+    if act is not None:
+        act = act._replace(queue=queue if queue is not None else act.queue)
+        if battery is not None:
+            act = act._replace(charge=charge, voltage=volts)
+    del volts
+    return x, us[-1], act, loop
 
 
 def option_active(value) -> bool:
