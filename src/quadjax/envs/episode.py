@@ -151,8 +151,10 @@ def _history_length(config) -> int:
 
 
 def extra_observation_size(config, num_rotors: int = 4) -> int:
-    """Length of the optional observation tail: 3 per ``integral_obs`` / ``accel_obs``,
-    the action history (H actions), and 1 for the battery's state of charge.
+    """Length of the optional observation tail.
+
+    3 per ``integral_obs`` / ``accel_obs``, the action history (H actions), and 1 for
+    the battery's state of charge.
     """
     size = 3 * (int(config.integral_obs) + int(config.accel_obs))
     size += _history_length(config) * action_size(config, num_rotors)
@@ -160,8 +162,10 @@ def extra_observation_size(config, num_rotors: int = 4) -> int:
 
 
 def extra_observation(state: EnvState, config) -> list:
-    """The optional tail of every task's observation: error integral, accelerometer,
-    the actions before the last one (newest first), the battery's state of charge.
+    """The optional tail of every task's observation.
+
+    In order: error integral, accelerometer, the actions before the last one (newest
+    first), the battery's state of charge.
     """
     parts = [state.err_int] if config.integral_obs else []
     if config.accel_obs:
