@@ -17,7 +17,7 @@ def test_create_float32_default_and_leaves(make_params):
     leaves = jax.tree_util.tree_leaves(p)
     # every numeric field is a leaf; the model switches (motor_dynamics, aero,
     # full_inertia, ground_effect) are static
-    assert len(leaves) == 21
+    assert len(leaves) == 20  # motor_tau_down: None (symmetric motors)
     assert p.model_terms == (False, False, False, False)
 
 
@@ -154,14 +154,17 @@ def test_unknown_preset_and_missing_file(tmp_path):
         qj.load_params(tmp_path / "missing.yaml")
 
 
-def test_save_load_round_trip(tmp_path):
-    p = qj.load_params("firefly_hex")
+@pytest.mark.parametrize("preset", ["firefly_hex", "crazyflie_x_lag"])
+def test_save_load_round_trip(tmp_path, preset):
+    p = qj.load_params(preset)
     path = qj.save_params(p, tmp_path / "rt.yaml", source="round-trip test")
     q = qj.load_params(path)
     for f in dataclasses.fields(p):
-        np.testing.assert_allclose(
-            np.asarray(getattr(q, f.name)), np.asarray(getattr(p, f.name)), rtol=1e-6, atol=1e-6
-        )
+        a, b = getattr(q, f.name), getattr(p, f.name)
+        if b is None:  # an optional leaf that is off
+            assert a is None, f.name
+            continue
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
     assert not list(tmp_path.glob("*.tmp"))
 
 

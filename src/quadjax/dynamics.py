@@ -109,7 +109,7 @@ class Coefficients(NamedTuple):
     moment_z: tuple  # per rotor: tau_z = moment_z_i * w_i^2  (-s_i k_drag)
     spin_inertia: tuple  # per rotor: s_i I_M
     inv_motor_tau: jax.Array
-    inv_motor_tau_down: jax.Array
+    inv_motor_tau_down: jax.Array | None
     omega_min: jax.Array
     omega_max: jax.Array
     rotor_x: tuple | None = None  # per rotor: hub position d cos a_i, m (aero, ground)
@@ -198,7 +198,7 @@ def coefficients(params: QuadParams) -> Coefficients:
         moment_z=tuple(-params.rotor_spins[..., i] * params.k_drag for i in range(n)),
         spin_inertia=tuple(params.rotor_spins[..., i] * params.rotor_inertia for i in range(n)),
         inv_motor_tau=1.0 / params.motor_tau,
-        inv_motor_tau_down=1.0 / params.motor_tau_down,
+        inv_motor_tau_down=None if params.motor_tau_down is None else 1.0 / params.motor_tau_down,
         omega_min=params.omega_min,
         omega_max=params.omega_max,
         **extra,
@@ -397,6 +397,9 @@ def rotor_speeds(rotor, command, c: Coefficients, motor_dynamics: bool):
     lo = jnp.asarray(c.omega_min)[..., None]
     hi = jnp.asarray(c.omega_max)[..., None]
     cmd = jnp.clip(command, lo, hi)
+    if motor_dynamics and c.inv_motor_tau_down is None:
+        domega = tuple((cmd[..., i] - wi) * c.inv_motor_tau for i, wi in enumerate(rotor))
+        return jnp.stack(rotor, axis=-1), domega
     if motor_dynamics:
         up, down = c.inv_motor_tau, c.inv_motor_tau_down
         domega = tuple(

@@ -343,9 +343,9 @@ class QuadParams:
     motor_tau: jax.Array
     """First-order motor time constant tau_m, s (used when ``motor_dynamics`` is on): the
     rise time constant, while the command is above the rotor speed."""
-    motor_tau_down: jax.Array
-    """Fall time constant, s, while the command is below the rotor speed (equal to
-    ``motor_tau`` for a symmetric motor)."""
+    motor_tau_down: jax.Array | None
+    """Fall time constant, s, while the command is below the rotor speed; None for a
+    symmetric motor (then ``motor_tau`` both ways, and nothing is stored or computed)."""
     omega_min: jax.Array
     """Lowest rotor speed the motors hold, rad/s; commands are clipped to it."""
     omega_max: jax.Array
@@ -468,9 +468,7 @@ class QuadParams:
             **{name: _leaf(getattr(spec, name)) for name in _AS_GIVEN},
             inertia=_leaf(spec.principal_inertia()),
             omega_max=_leaf(w_max),
-            motor_tau_down=_leaf(
-                spec.motor_tau if spec.motor_tau_down is None else spec.motor_tau_down
-            ),
+            motor_tau_down=None if spec.motor_tau_down is None else _leaf(spec.motor_tau_down),
             rotor_angles=_leaf(angles),
             rotor_spins=_leaf(spins),
             products_of_inertia=_leaf(products),
@@ -552,10 +550,11 @@ def stack_params(params: Sequence[QuadParams]) -> QuadParams:
     """Stack parameter sets along a new leading axis (for ``vmap`` / per-drone physics)."""
     if not params:
         raise ValueError("stack_params: need at least one QuadParams")
-    if len({(p.num_rotors, *p.model_terms) for p in params}) != 1:
+    if len({(p.num_rotors, *p.model_terms, p.motor_tau_down is None) for p in params}) != 1:
         raise ValueError(
             "stack_params: all parameter sets need the same rotors and model terms "
-            "(motor_dynamics, aero, full_inertia, ground_effect)"
+            "(motor_dynamics, aero, full_inertia, ground_effect, and motor_tau_down given "
+            "for all or none)"
         )
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params)
 
@@ -608,6 +607,8 @@ def params_to_dict(params: QuadParams) -> dict[str, Any]:
         if f.name in ("rotor_angles", "rotor_spins", "products_of_inertia"):
             continue
         v = getattr(params, f.name)
+        if v is None:  # an optional leaf that is off (motor_tau_down)
+            continue
         out[f.name] = v if isinstance(v, bool) else np.asarray(v).tolist()
     if params.full_inertia or np.any(np.asarray(params.products_of_inertia) != 0):
         # the stored products as they are (validate() then refuses them if switched off)

@@ -132,7 +132,7 @@ def sample_params(key, base: QuadParams, randomization: Randomization | None) ->
             end = jnp.where(factor >= 0.5 * (low + high), high, low).astype(value.dtype)
             factor = jnp.where(at_edge, end, factor)
         changes[name] = value * factor
-        if name == "motor_tau":  # one motor-lag factor: rise and fall time constants
+        if name == "motor_tau" and base.motor_tau_down is not None:  # one lag factor
             changes["motor_tau_down"] = base.motor_tau_down * factor
     return base.replace(**changes)
 

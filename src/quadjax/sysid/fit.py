@@ -284,6 +284,11 @@ def _check_fit(flight: Flight, fit, params0: QuadParams):
         if name in fit and not rotor_states:
             raise ValueError(f"fit: {name} needs logged rotor speeds (xs with 13 + n columns)")
     params0 = dataclasses.replace(params0, motor_dynamics=rotor_states)
+    if "motor_tau_down" in fit and params0.motor_tau_down is None:
+        raise ValueError(
+            "motor_tau_down: params0 has symmetric motors (no fall time constant); give "
+            "a guess, e.g. QuadParams.create(..., motor_tau_down=...)"
+        )
     aero = [f for f in fit if f in AERO_FITTABLE]
     if aero and not params0.aero:
         raise ValueError(
