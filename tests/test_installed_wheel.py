@@ -23,6 +23,7 @@ USE = textwrap.dedent(
         "crazyflie_plus",
         "crazyflie_x",
         "crazyflie_x_aero",
+        "crazyflie_x_lag",
         "firefly_hex",
         "quad450_x",
     ], names

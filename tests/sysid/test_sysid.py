@@ -290,3 +290,24 @@ def test_fit_recovers_products_of_inertia_from_a_zero_guess():
     assert rep.identifiable["products_of_inertia"] == ["yes"] * 3
     with pytest.raises(ValueError, match="products_of_inertia: fitting them needs"):
         sysid.fit(t, xs, us, qj.load_params("crazyflie_x"), fit=("products_of_inertia",))
+
+
+def test_fit_recovers_asymmetric_motor_time_constants_from_rotor_speed_logs():
+    """Rise and fall time constants from commanded and measured rotor speeds (2 s, 200 Hz)."""
+    true = qj.load_params("crazyflie_x_lag")
+    rate, seconds = 200.0, 2.0
+    t = np.arange(int(rate * seconds)) / rate
+    hover = np.asarray(qj.hover_omega(true))
+    phases = np.array([0.0, 1.3, 2.1, 4.0])
+    us = hover * (1 + 0.08 * np.sin(2 * np.pi * 1.7 * t[:, None] + phases))
+    sub = 5
+    x0 = np.asarray(qj.hover_state(true))
+    xs = np.asarray(
+        qj.rollout(x0, np.repeat(us, sub, axis=0), true, 1 / (rate * sub))[::sub][: len(t)]
+    )
+    guess = true.replace(motor_tau=true.motor_tau * 1.4, motor_tau_down=true.motor_tau_down * 0.7)
+    fp, report = sysid.fit(t, xs, us, guess, fit=("motor_tau", "motor_tau_down"))
+    assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.02, report.fitted
+    assert abs(float(fp.motor_tau_down) / 0.120 - 1) < 0.02, report.fitted
+    with pytest.raises(ValueError, match="motor_tau_down: params0 has symmetric motors"):
+        sysid.fit(t, xs, us, qj.load_params("crazyflie_x"), fit=("motor_tau_down",))
