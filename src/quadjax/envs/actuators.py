@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from pydantic import BeforeValidator
 
+from quadjax.envs.surroundings import _section as section
 from quadjax.schema import (
     Count,
     NonNegative,
@@ -42,7 +43,6 @@ from quadjax.schema import (
     Positive,
     Probability,
     config_dataclass,
-    validate,
     value_range,
 )
 
@@ -156,13 +156,7 @@ class BatteryConfig:
     ``DEFAULT_BAT_CRITICAL_LOW_VOLTAGE``)."""
 
 
-def _battery_section(value):
-    if value is None or isinstance(value, BatteryConfig):
-        return value
-    return validate(BatteryConfig, value)
-
-
-BatterySection = Annotated[BatteryConfig | None, BeforeValidator(_battery_section)]
+BatterySection = section(BatteryConfig)
 
 ThrustCurve = Annotated[tuple[float, float, float, float], BeforeValidator(tuple)]
 
@@ -178,15 +172,6 @@ class PowertrainConfig:
     """Bus voltage without a battery model, V (a mid-charge LiPo)."""
     battery: BatterySection = None
     """The battery (:class:`BatteryConfig`); None: a constant ``voltage``."""
-
-
-def _section(cls):
-    def convert(value):
-        if value is None or isinstance(value, cls):
-            return value
-        return validate(cls, value)
-
-    return Annotated[cls | None, BeforeValidator(convert)]
 
 
 @config_dataclass
@@ -214,8 +199,8 @@ class ActuatorConfig:
         return max(need, self.buffer_steps or 0) + 1
 
 
-PowertrainSection = _section(PowertrainConfig)
-ActuatorSection = _section(ActuatorConfig)
+PowertrainSection = section(PowertrainConfig)
+ActuatorSection = section(ActuatorConfig)
 
 
 def latency_steps(latency: float, control_dt: float) -> int:
