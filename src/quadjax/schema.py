@@ -55,6 +55,7 @@ __all__ = [
     "format_errors",
     "one_of",
     "json_schemas",
+    "section",
     "validate",
 ]
 
@@ -265,3 +266,14 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def section(cls):
+    """A nested config section: a mapping validated into ``cls``, or None (off)."""
+
+    def convert(value):
+        if value is None or isinstance(value, cls):
+            return value
+        return validate(cls, value)
+
+    return Annotated[cls | None, BeforeValidator(convert)]

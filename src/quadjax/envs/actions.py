@@ -76,8 +76,7 @@ def pwm_to_omega(action, params: QuadParams, curve, volts):
     clipped to the rotor-speed range.
     """
     a = sanitize_action(action, params.mass.dtype)
-    thrust = motor_thrust(0.5 * (a + 1.0) * volts, curve)
-    omega = thrust_ratio_sqrt(thrust / params.k_thrust)
+    omega = omega_limit(params, curve, 0.5 * (a + 1.0) * volts)
     return jnp.clip(omega, params.omega_min[..., None], params.omega_max[..., None])
 
 

@@ -35,7 +35,6 @@ import jax.numpy as jnp
 import numpy as np
 from pydantic import BeforeValidator
 
-from quadjax.envs.surroundings import _section as section
 from quadjax.schema import (
     Count,
     NonNegative,
@@ -43,6 +42,7 @@ from quadjax.schema import (
     Positive,
     Probability,
     config_dataclass,
+    section,
     value_range,
 )
 
@@ -54,6 +54,7 @@ __all__ = [
     "BatteryConfig",
     "PowertrainConfig",
     "battery_current",
+    "battery_of",
     "crazyflie_power_fit",
     "crazyflie_thrust_curve",
     "hover_endurance",
@@ -221,11 +222,16 @@ class ActuatorState(NamedTuple):
     """Battery terminal voltage under the last period's load, V."""
 
 
+def battery_of(config) -> BatteryConfig | None:
+    """The task config's battery, or None (no powertrain, or one without a battery)."""
+    return None if config.powertrain is None else config.powertrain.battery
+
+
 def new_actuator_state(key, config, n_act: int, dtype) -> ActuatorState | None:
     """The actuator state at an episode's start (``None`` when every option is off)."""
-    act, power = config.actuator, config.powertrain
+    act = config.actuator
     act_on = act is not None and act.active
-    battery = power.battery if power is not None else None
+    battery = battery_of(config)
     if not act_on and battery is None:
         return None
     k_lat, k_charge = jax.random.split(key)
@@ -250,6 +256,23 @@ def motor_thrust(volts, curve):
     return jnp.maximum(c0 + volts * (c1 + volts * (c2 + volts * c3)), 0.0)
 
 
+def bisect(root_above, lo, hi, iterations: int):
+    """Bisection for the root of a monotone equation on [lo, hi] (arrays, inside jit).
+
+    ``root_above(mid)`` is True where the root lies above ``mid``. Returns the midpoint of
+    the final bracket.
+    """
+
+    def body(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        up = root_above(mid)
+        return jnp.where(up, mid, lo), jnp.where(up, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, body, (lo, hi))
+    return 0.5 * (lo + hi)
+
+
 def motor_voltage_for_thrust(thrust, curve, v_max, iterations: int = 30):
     """The motor voltage (V) in [0, v_max] whose thrust is ``thrust`` (bisection).
 
@@ -258,15 +281,7 @@ def motor_voltage_for_thrust(thrust, curve, v_max, iterations: int = 30):
     """
     lo = jnp.zeros_like(thrust)
     hi = jnp.broadcast_to(jnp.asarray(v_max, thrust.dtype), jnp.shape(thrust))
-
-    def body(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        above = motor_thrust(mid, curve) > thrust
-        return jnp.where(above, lo, mid), jnp.where(above, mid, hi)
-
-    lo, hi = jax.lax.fori_loop(0, iterations, body, (lo, hi))
-    return 0.5 * (lo + hi)
+    return bisect(lambda v: ~(motor_thrust(v, curve) > thrust), lo, hi, iterations)
 
 
 def open_circuit_voltage(charge):
@@ -305,20 +320,21 @@ def discharge(charge, thrusts, battery: BatteryConfig, dt):
 def hover_endurance(weight: float, battery: BatteryConfig, num_rotors: int = 4, dt=1.0):
     """Seconds a vehicle of ``weight`` (N) hovers from full until the cutoff voltage.
 
-    Integrates :func:`discharge` at the hover thrust with steps of ``dt`` s (float64 on
-    the host; the discharge is slow, so 1 s steps resolve it).
+    Steps :func:`discharge` at the hover thrust by ``dt`` s (the discharge is slow, so
+    1 s steps resolve it) while the terminal voltage holds the cutoff and the battery
+    can deliver the power (past its maximum the terminal voltage is ocv / 2).
     """
-    thrusts = np.full(num_rotors, weight / num_rotors)
-    charge, t = 1.0, 0.0
-    while True:
-        ocv = float(np.interp(charge, *LIPO_OCV))
-        power = battery.idle_power + battery.power_per_thrust * thrusts.sum()
-        r = battery.resistance
-        disc = ocv * ocv - 4 * r * power
-        if disc < 0:
-            return t
-        current = power / ocv if r == 0 else (ocv - math.sqrt(disc)) / (2 * r)
-        if ocv - current * r < battery.cutoff_voltage or charge <= 0:
-            return t
-        charge -= current * dt / (3600.0 * battery.capacity_ah)
-        t += dt
+    thrusts = jnp.full(num_rotors, weight / num_rotors)
+
+    def flying(charge):
+        _, volts = discharge(charge, thrusts, battery, 0.0)
+        ocv = open_circuit_voltage(charge)
+        return (volts >= battery.cutoff_voltage) & (volts > 0.5 * ocv) & (charge > 0)
+
+    def body(carry):
+        charge, t = carry
+        return discharge(charge, thrusts, battery, dt)[0], t + dt
+
+    one = jnp.ones((), thrusts.dtype)
+    _, seconds = jax.lax.while_loop(lambda c: flying(c[0]), body, (one, 0.0 * one))
+    return float(seconds)

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from quadjax.dynamics import hover_omega, specific_force
 from quadjax.envs.actions import action_size, inner_loop_scales
-from quadjax.envs.actuators import new_actuator_state
+from quadjax.envs.actuators import battery_of, new_actuator_state
 from quadjax.envs.surroundings import new_surroundings
 from quadjax.params import QuadParams
 
@@ -158,7 +158,7 @@ def extra_observation_size(config, num_rotors: int = 4) -> int:
     """
     size = 3 * (int(config.integral_obs) + int(config.accel_obs))
     size += _history_length(config) * action_size(config, num_rotors)
-    return size + int(config.powertrain is not None and config.powertrain.battery is not None)
+    return size + int(battery_of(config) is not None)
 
 
 def extra_observation(state: EnvState, config) -> list:
@@ -173,6 +173,6 @@ def extra_observation(state: EnvState, config) -> list:
     h = _history_length(config)
     if h:
         parts.append(state.actuator.queue[1 : h + 1].reshape(-1))
-    if config.powertrain is not None and config.powertrain.battery is not None:
+    if battery_of(config) is not None:
         parts.append(state.actuator.charge[None])
     return parts

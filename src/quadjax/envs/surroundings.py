@@ -28,13 +28,12 @@ physics sees no wind and no wrench.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-from pydantic import BeforeValidator
 
-from quadjax.schema import NonNegative, Positive, config_dataclass, validate, value_range
+from quadjax.schema import NonNegative, Positive, config_dataclass, section, value_range
 
 __all__ = [
     "DisturbanceConfig",
@@ -105,19 +104,8 @@ class DisturbanceConfig:
         return self.rate > 0 and (self.force[1] > 0 or self.torque[1] > 0)
 
 
-def _section(cls):
-    """A nested section of a task config: a mapping validated into ``cls`` (or None)."""
-
-    def convert(value):
-        if value is None or isinstance(value, cls):
-            return value
-        return validate(cls, value)
-
-    return Annotated[cls | None, BeforeValidator(convert)]
-
-
-WindSection = _section(WindConfig)
-DisturbanceSection = _section(DisturbanceConfig)
+WindSection = section(WindConfig)
+DisturbanceSection = section(DisturbanceConfig)
 
 
 class WindState(NamedTuple):

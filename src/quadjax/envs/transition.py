@@ -12,7 +12,7 @@ from quadjax.envs.actions import (
     inner_loop_action,
     omega_limit,
 )
-from quadjax.envs.actuators import discharge, open_circuit_voltage
+from quadjax.envs.actuators import battery_of, bisect, discharge, open_circuit_voltage
 from quadjax.envs.episode import (
     ACTUATOR_KEY,
     SURROUNDINGS_KEY,
@@ -79,21 +79,11 @@ def _loaded_voltage(charge, cmd, p, power, battery, iterations: int = 24):
     equation has one root in [0, ocv]: bisection.
     """
 
-    def residual(v):
+    def root_above(v):
         u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, v))
-        return discharge(charge, p.k_thrust * u**2, battery, 0.0)[1] - v
+        return discharge(charge, p.k_thrust * u**2, battery, 0.0)[1] > v
 
-    lo = jnp.zeros_like(charge)
-    hi = open_circuit_voltage(charge)
-
-    def body(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        up = residual(mid) > 0
-        return jnp.where(up, mid, lo), jnp.where(up, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, iterations, body, (lo, hi))
-    return 0.5 * (lo + hi)
+    return bisect(root_above, jnp.zeros_like(charge), open_circuit_voltage(charge), iterations)
 
 
 def _plain(config) -> bool:
@@ -120,7 +110,7 @@ def _fly(state: EnvState, a, config, forcing, key):
     h = T / S
     act, cfg_act = state.actuator, config.actuator
     power = config.powertrain
-    battery = None if power is None else power.battery
+    battery = battery_of(config)
     queue = latency = None
     if act is not None and act.queue is not None:
         queue = jnp.concatenate([a[None], act.queue[:-1]], axis=0)
@@ -141,14 +131,12 @@ def _fly(state: EnvState, a, config, forcing, key):
         aj = in_force(j)
         if config.action_mode in INNER_LOOP_MODES:
             loop, aj = inner_loop_action(loop, aj, x, config, h)
-        cmd = command_to_omega(aj, p, config, hover, volts)
-        u = cmd
-        if power is not None:
-            u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, volts))
+        u = command_to_omega(aj, p, config, hover, volts)
         if battery is not None and not p.motor_dynamics:
             # The bus voltage sags under the load it allows: solve that algebraic loop.
-            volts = _loaded_voltage(charge, cmd, p, power, battery)
-            u = jnp.minimum(cmd, omega_limit(p, power.thrust_curve, volts))
+            volts = _loaded_voltage(charge, u, p, power, battery)
+        if power is not None:
+            u = jnp.minimum(u, omega_limit(p, power.thrust_curve, volts))
         if noise is not None and not p.motor_dynamics:
             u = jnp.maximum(u + noise, 0.0)
         x = sim_step(x, u, p, h, **forcing)
