@@ -113,6 +113,20 @@ def test_motor_noise_has_the_configured_spread():
     assert abs(dev.std() / sigma - 1) < 0.05
 
 
+def test_motor_noise_range_is_drawn_per_episode():
+    env = QuadEnv("hover", actuator={"motor_noise": [10.0, 30.0]})
+    _, states = env.reset_batch(jax.random.PRNGKey(0), 4000)
+    level = np.asarray(states.actuator.noise)
+    assert level.min() >= 10.0 and level.max() <= 30.0 and abs(level.mean() - 20.0) < 0.5
+    out = jax.vmap(env.step)(
+        jax.random.split(jax.random.PRNGKey(1), 4000), states, jnp.zeros((4000, 4))
+    )
+    dev = np.asarray(out.state.last_omega - states.u_hover)
+    # each drone's spread is its own episode's level: normalised, unit variance
+    assert abs((dev / level[:, None]).std() - 1) < 0.03
+    assert QuadEnv("hover", actuator={"motor_noise": 5.0}).config.actuator.motor_noise == (5, 5)
+
+
 def test_thrust_curve_and_power_fit_reproduce_the_thrust_stand():
     t = CRAZYFLIE_THRUST_STAND
     volts = t[:, 3] / 100 * t[:, 2]

@@ -311,3 +311,50 @@ def test_fit_recovers_asymmetric_motor_time_constants_from_rotor_speed_logs():
     assert abs(float(fp.motor_tau_down) / 0.120 - 1) < 0.02, report.fitted
     with pytest.raises(ValueError, match="motor_tau_down: params0 has symmetric motors"):
         sysid.fit(t, xs, us, qj.load_params("crazyflie_x"), fit=("motor_tau_down",))
+
+
+def _lagged_log(latency, rate=200.0, seconds=2.0):
+    """Commands and the motion they give when each acts ``latency`` s after its log time."""
+    true = qj.load_params("crazyflie_x_lag")
+    t = np.arange(int(rate * seconds)) / rate
+    hover = np.asarray(qj.hover_omega(true))
+    phases = np.array([0.0, 1.3, 2.1, 4.0])
+    us = hover * (1 + 0.08 * np.sin(2 * np.pi * 1.7 * t[:, None] + phases))
+    sub = 10  # the physics at 2 kHz: the latency a whole number of its steps
+    flown = sysid.delay_commands(np.repeat(us, sub, axis=0), latency, 1 / (rate * sub))
+    x0 = np.asarray(qj.hover_state(true))
+    xs = np.asarray(qj.rollout(x0, flown, true, 1 / (rate * sub))[::sub][: len(t)])
+    return t, xs, us, true
+
+
+def test_delay_commands_shifts_and_blends():
+    us = np.arange(6.0)[:, None] * np.ones((1, 4))
+    np.testing.assert_allclose(sysid.delay_commands(us, 0.0, 0.01), us)
+    np.testing.assert_allclose(sysid.delay_commands(us, 0.02, 0.01)[:, 0], [0, 0, 0, 1, 2, 3])
+    np.testing.assert_allclose(
+        sysid.delay_commands(us, 0.015, 0.01)[:, 0], [0, 0, 0.5, 1.5, 2.5, 3.5]
+    )
+    with pytest.raises(ValueError, match="latency"):
+        sysid.delay_commands(us, -0.01, 0.01)
+
+
+def test_fit_latency_picks_the_whole_sample_latency():
+    """A 20 ms latency at 100 Hz, searched on whole samples only (3 fits, fast)."""
+    t, xs, us, true = _lagged_log(0.02, rate=100.0, seconds=2.0)
+    guess = true.replace(motor_tau=true.motor_tau * 1.3, motor_tau_down=true.motor_tau_down * 0.8)
+    latency, fp, _ = sysid.fit_latency(t, xs, us, guess, max_latency=0.02, resolution=0.01)
+    assert latency == pytest.approx(0.02)
+    assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.03
+    with pytest.raises(ValueError, match="max_latency"):
+        sysid.fit_latency(t, xs, us, guess, max_latency=-0.01)
+
+
+@pytest.mark.slow
+def test_fit_latency_recovers_latency_and_time_constants():
+    """A 17.5 ms latency (3.5 samples at 200 Hz) and the lag time constants, from 2 s."""
+    t, xs, us, true = _lagged_log(0.0175)
+    guess = true.replace(motor_tau=true.motor_tau * 1.4, motor_tau_down=true.motor_tau_down * 0.7)
+    latency, fp, report = sysid.fit_latency(t, xs, us, guess, max_latency=0.025)
+    assert abs(latency - 0.0175) < 0.001, latency
+    assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.03, report.fitted
+    assert abs(float(fp.motor_tau_down) / 0.120 - 1) < 0.03, report.fitted

@@ -70,6 +70,14 @@ SecondsRange = value_range(NonNegative)
 ChargeRange = value_range(Probability)
 """``[low, high]`` state of charge, 0 <= low <= high <= 1."""
 
+
+def _number_as_range(value):
+    return (value, value) if isinstance(value, int | float) else value
+
+
+NoiseRange = Annotated[value_range(NonNegative), BeforeValidator(_number_as_range)]
+"""A noise level, or ``[low, high]`` drawn uniformly per episode (0 <= low <= high)."""
+
 # Bitcraze, "PWM to Thrust" (crazyflie-firmware docs/functional-areas/pwm-to-thrust.md,
 # measurements of 2015 on a Crazyflie 2.0): the whole vehicle on a scale, PWM stepped from
 # 0 to 93.75 %, supply from a power box through its cables. Columns: current (A), thrust
@@ -186,13 +194,14 @@ class ActuatorConfig:
     latency and the history). Shorter than the latency is an error."""
     action_history: NonNegativeInt = 0
     """Observe the H actions before the last one (newest first)."""
-    motor_noise: NonNegative = 0.0
-    """Standard deviation of Gaussian rotor-speed noise per control step, rad/s."""
+    motor_noise: NoiseRange = (0.0, 0.0)
+    """Standard deviation of Gaussian rotor-speed noise per control step, rad/s: a number,
+    or ``[low, high]`` drawn uniformly per episode."""
 
     @property
     def active(self) -> bool:
         """Whether the option changes anything."""
-        return self.latency[1] > 0 or self.action_history > 0 or self.motor_noise > 0
+        return self.latency[1] > 0 or self.action_history > 0 or self.motor_noise[1] > 0
 
     def queue_length(self, control_dt: float) -> int:
         """Actions the queue holds: the newest plus enough older ones."""
@@ -220,6 +229,8 @@ class ActuatorState(NamedTuple):
     """Battery state of charge (0 empty .. 1 full)."""
     voltage: jax.Array | None = None
     """Battery terminal voltage under the last period's load, V."""
+    noise: jax.Array | None = None
+    """This episode's motor-noise standard deviation, rad/s."""
 
 
 def battery_of(config) -> BatteryConfig | None:
@@ -235,16 +246,19 @@ def new_actuator_state(key, config, n_act: int, dtype) -> ActuatorState | None:
     if not act_on and battery is None:
         return None
     k_lat, k_charge = jax.random.split(key)
-    queue = latency = charge = voltage = None
+    queue = latency = charge = voltage = noise = None
     if act_on:
         queue = jnp.zeros((act.queue_length(config.control_dt), n_act), dtype)
         lo, hi = act.latency
         latency = jax.random.uniform(k_lat, (), dtype, lo, hi)
+        if act.motor_noise[1] > 0:
+            lo, hi = act.motor_noise
+            noise = jax.random.uniform(jax.random.fold_in(key, 3), (), dtype, lo, hi)
     if battery is not None:
         lo, hi = battery.charge
         charge = jax.random.uniform(k_charge, (), dtype, lo, hi)
         voltage = open_circuit_voltage(charge)
-    return ActuatorState(queue, latency, charge, voltage)
+    return ActuatorState(queue, latency, charge, voltage, noise)
 
 
 # ------------------------------------------------------------------------------ powertrain

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 from quadjax.dynamics import hover_omega, specific_force
 from quadjax.envs.actions import action_size, inner_loop_scales
 from quadjax.envs.actuators import battery_of, new_actuator_state
+from quadjax.envs.sensors import new_sensor_state, observed_accel
 from quadjax.envs.surroundings import new_surroundings
 from quadjax.params import QuadParams
 
@@ -65,6 +66,9 @@ class EnvState(NamedTuple):
     controller: Any = None
     """The onboard PID loops' memory in the "ctbr" and "attitude" action modes
     (:class:`~quadjax.envs.actions.InnerLoop`), else None."""
+    sensors: Any = None
+    """IMU, motion capture and the estimate a policy observes through
+    (:class:`~quadjax.envs.sensors.SensorState`), or None (the true state is observed)."""
 
 
 SURROUNDINGS_KEY = 0x5EED
@@ -72,6 +76,8 @@ SURROUNDINGS_KEY = 0x5EED
 task's own draws as they were without them)."""
 ACTUATOR_KEY = 0xAC7
 """Folded into a reset's or step's key for the latency, battery and motor noise."""
+SENSORS_KEY = 0x5E45
+"""Folded into a reset's or step's key for the sensors' noise, biases and dropouts."""
 
 
 def new_episode(
@@ -83,12 +89,14 @@ def new_episode(
     """
     u_hover = hover_omega(params if nominal is None else nominal)
     n_act = params.num_rotors if config is None else action_size(config, params.num_rotors)
-    surroundings = actuator = controller = None
+    surroundings = actuator = controller = sensors = None
     if config is not None and key is not None:
         k = jax.random.fold_in(key, SURROUNDINGS_KEY)
         surroundings = new_surroundings(k, config, params, x.dtype)
         k = jax.random.fold_in(key, ACTUATOR_KEY)
         actuator = new_actuator_state(k, config, n_act, x.dtype)
+        k = jax.random.fold_in(key, SENSORS_KEY)
+        sensors = new_sensor_state(k, x, u_hover, params, config)
     if config is not None:
         controller = inner_loop_scales(x, params if nominal is None else nominal, config)
     return EnvState(
@@ -104,6 +112,7 @@ def new_episode(
         surroundings=surroundings,
         actuator=actuator,
         controller=controller,
+        sensors=sensors,
     )
 
 
@@ -164,11 +173,13 @@ def extra_observation_size(config, num_rotors: int = 4) -> int:
 def extra_observation(state: EnvState, config) -> list:
     """The optional tail of every task's observation.
 
-    In order: error integral, accelerometer, the actions before the last one (newest
-    first), the battery's state of charge.
+    In order: error integral, accelerometer (the IMU's reading with sensors), the
+    actions before the last one (newest first), the battery's state of charge.
     """
     parts = [state.err_int] if config.integral_obs else []
-    if config.accel_obs:
+    if config.accel_obs and state.sensors is not None:
+        parts.append(observed_accel(state, config))
+    elif config.accel_obs:
         parts.append(specific_force(state.x, state.last_omega, state.params))
     h = _history_length(config)
     if h:

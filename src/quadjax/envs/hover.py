@@ -38,6 +38,7 @@ from quadjax.envs.episode import (
     integrate_error,
     new_episode,
 )
+from quadjax.envs.sensors import observed_state
 from quadjax.envs.task import StepResult, Task, hold_success
 from quadjax.envs.task_config import TaskConfig
 from quadjax.envs.transition import apply_action, finish_step, option_active
@@ -100,7 +101,7 @@ def random_pose(key, params: QuadParams, center, config):
 
 def observation(state: EnvState, config: HoverConfig, key=None):
     """Observation vector (18 + n + extras); Gaussian noise added when ``key`` is given."""
-    x = state.x
+    x = observed_state(state, config)
     R = quat_to_rotmat(x[QUAT])
     err = x[0:3] - state.ref
     parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action]

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal, get_args
 from pydantic import Field
 
 from quadjax.envs.actuators import ActuatorSection, PowertrainSection, latency_steps
+from quadjax.envs.sensors import SensorSection
 from quadjax.envs.surroundings import DisturbanceSection, WindSection
 from quadjax.schema import (
     Count,
@@ -134,6 +135,10 @@ class TaskConfig:
     powertrain: PowertrainSection = None
     """Voltage-dependent thrust curve and battery
     (:class:`~quadjax.envs.actuators.PowertrainConfig`); None: ideal motors."""
+    sensors: SensorSection = None
+    """IMU, motion capture and a complementary filter
+    (:class:`~quadjax.envs.sensors.SensorConfig`): the policy observes the estimate
+    instead of the true state; None: the true state."""
 
     def __post_init__(self):
         # The rules between fields; every other rule is a field's type.

@@ -38,6 +38,7 @@ from quadjax.envs.episode import (
     new_episode,
 )
 from quadjax.envs.hover import random_pose
+from quadjax.envs.sensors import observed_state
 from quadjax.envs.task import StepResult, Task, rmse_success
 from quadjax.envs.task_config import Degrees180, TaskConfig
 from quadjax.envs.transition import apply_action, finish_step, option_active
@@ -164,7 +165,7 @@ def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
 
 def observation(state: EnvState, config: TrackConfig, key=None):
     """Observation vector (18 + n + 3 H + extras); noise added when ``key`` is given."""
-    x = state.x
+    x = observed_state(state, config)
     t = state.t * config.control_dt
     pos_r, vel_r, _ = reference(state.ref, t)
     R = quat_to_rotmat(x[QUAT])

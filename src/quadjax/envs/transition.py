@@ -15,12 +15,14 @@ from quadjax.envs.actions import (
 from quadjax.envs.actuators import battery_of, bisect, discharge, open_circuit_voltage
 from quadjax.envs.episode import (
     ACTUATOR_KEY,
+    SENSORS_KEY,
     SURROUNDINGS_KEY,
     EnvState,
     action_hover,
     estimate_hover_scale,
 )
 from quadjax.envs.mixer import sanitize_action
+from quadjax.envs.sensors import step_sensors
 from quadjax.envs.surroundings import step_surroundings, surroundings_forcing
 from quadjax.envs.task import StepResult
 from quadjax.envs.task_config import INNER_LOOP_MODES, TaskConfig
@@ -49,7 +51,8 @@ def apply_action(state: EnvState, action, config: TaskConfig, key=None):
         x = advance(state.x, u, p, config.control_dt, config.substeps, **forcing)
         actuator, controller = state.actuator, state.controller
     else:
-        if key is None and config.actuator is not None and config.actuator.motor_noise > 0:
+        act = config.actuator
+        if key is None and act is not None and act.motor_noise[1] > 0:
             raise ValueError("key: a task with motor noise needs the step's key")
         k = None if key is None else jax.random.fold_in(key, ACTUATOR_KEY)
         x, u, actuator, controller = _fly(state, a, config, forcing, k)
@@ -67,6 +70,11 @@ def apply_action(state: EnvState, action, config: TaskConfig, key=None):
         actuator=actuator,
         controller=controller,
     )
+    if state.sensors is not None:
+        if key is None:
+            raise ValueError("key: a task with sensors needs the step's key")
+        k = jax.random.fold_in(key, SENSORS_KEY)
+        new = new._replace(sensors=step_sensors(k, state.sensors, x, u, p, config))
     if config.hover_estimator_tau > 0:  # the reading after this period, for the next
         new = new._replace(hover_scale=estimate_hover_scale(new, config))
     return a, new, jnp.all(jnp.isfinite(x))
@@ -116,8 +124,8 @@ def _fly(state: EnvState, a, config, forcing, key):
         queue = jnp.concatenate([a[None], act.queue[:-1]], axis=0)
         latency = act.latency if cfg_act.latency[1] > 0 else None
     noise = None
-    if cfg_act is not None and cfg_act.motor_noise > 0:
-        noise = cfg_act.motor_noise * jax.random.normal(key, (p.num_rotors,), a.dtype)
+    if act is not None and act.noise is not None:
+        noise = act.noise * jax.random.normal(key, (p.num_rotors,), a.dtype)
     hover = action_hover(state)
 
     def in_force(j):

@@ -23,8 +23,11 @@ from quadjax.sysid.fit import (
     loss_function,
     savgol_kernels,
 )
+from quadjax.sysid.latency import delay_commands, fit_latency
 
 __all__ = [
+    "delay_commands",
+    "fit_latency",
     "FITTABLE",
     "NOISE",
     "Flight",

@@ -54,6 +54,7 @@ def baseline_action(env, knows_physics: bool = False):
     from quadjax.controllers import geometric_control
     from quadjax.envs.actions import omega_to_command
     from quadjax.envs.episode import action_hover
+    from quadjax.envs.sensors import observed_state
 
     nominal = env.params
     cfg = env.config
@@ -62,7 +63,8 @@ def baseline_action(env, knows_physics: bool = False):
         # Aim at the reference of the step the action will be applied over.
         pos_r, vel_r, acc_r = env.reference(state, state.t + 1)
         model = state.params if knows_physics else nominal
-        w = geometric_control(state.x, model, pos_r, vel_r, acc_r)
+        # what a policy sees: the estimate when the task has sensors
+        w = geometric_control(observed_state(state, cfg), model, pos_r, vel_r, acc_r)
         return omega_to_command(w, nominal, cfg, action_hover(state))
 
     return act

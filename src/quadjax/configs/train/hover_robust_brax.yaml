@@ -1,0 +1,55 @@
+# Brax PPO, hover on a randomised sim-to-real loop (docs/environments.md, "Robust hover"):
+# the Crazyflie with asymmetric motor lag (crazyflie_x_lag), and per episode and drone an
+# actuator latency of 0-30 ms, a rotor-speed noise level of 0-30 rad/s, a battery state
+# of charge of 20-100 % (the thrust at full command sags with it), and +-20 % mass,
+# inertia, thrust and drag coefficients and motor time constants (30 % of episodes at the
+# corners of that box). The observation carries the last 3 actions (what is still in
+# flight, as L2F), the battery's state of charge, the position-error integral and the
+# accelerometer.
+# python train/ppo_brax.py --config configs/train/hover_robust_brax.yaml --out runs/hover_robust
+trainer: brax
+task: hover
+seed: 0
+env:
+  params: crazyflie_x_lag
+  randomization: corners     # +-20 % mass, inertia, k_thrust, k_drag, motor_tau; 30 % corners
+  options:
+    max_tilt_deg: 30.0        # near-hover starts (after a take-off), not tumbling ones
+    vel_range: 0.5            # m/s
+    rate_range: 0.5           # rad/s
+    action_mode: thrust_torque
+    actuator:
+      latency: [0.0, 0.03]    # s
+      action_history: 3
+      motor_noise: [0.0, 30.0]  # rad/s per control step (hover: 1790 rad/s)
+    powertrain:
+      battery:
+        charge: [0.2, 1.0]
+    integral_obs: true
+    accel_obs: true
+    w_pos_fine: 1.0
+    w_tilt: 0.5
+    alive_bonus: 3.0
+network:
+  policy_hidden: [64, 64]
+  value_hidden: [64, 64]
+  activation: tanh
+  init_noise_std: 0.5
+ppo:
+  num_timesteps: 20000000
+  episode_length: 200         # training episodes, control steps (2 s; the env's: 5 s)
+  num_envs: 512
+  unroll_length: 20
+  batch_size: 256
+  num_minibatches: 8
+  num_updates_per_batch: 4
+  learning_rate: 0.003
+  max_grad_norm: 1.0
+  entropy_cost: 0.01
+  discounting: 0.99
+  reward_scaling: 0.5
+  normalize_observations: true
+  num_evals: 5
+eval:
+  episodes: 1000
+  seed: 12345
