@@ -24,6 +24,10 @@ OPTIONS = {
     "motor noise 20 rad/s": {"actuator": {"motor_noise": 20.0}},
     "battery": {"powertrain": {"battery": {}}},
     "pwm + battery": {"action_mode": "pwm", "powertrain": {"battery": {}}},
+    "sensors: IMU + mocap + estimator": {"sensors": {}},
+    "sensors, mocap latency 20 ms + dropouts": {
+        "sensors": {"mocap": {"latency": [0.0, 0.02], "dropout": 0.1}}
+    },
     "off, 5 sub-steps": {"substeps": 5},
     "ctbr (5 sub-steps)": {"action_mode": "ctbr", "substeps": 5},
     "attitude (5 sub-steps)": {"action_mode": "attitude", "substeps": 5},

@@ -10,7 +10,10 @@ def test_shipped_configs_are_package_data():
     assert list_configs("train") == [
         "hover_apg",
         "hover_brax",
+        "hover_ctbr_brax",
         "hover_dr_brax",
+        "hover_robust_brax",
+        "hover_rotors_brax",
         "hover_sb3",
         "hover_wind_brax",
         "track_apg",

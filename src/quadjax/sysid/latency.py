@@ -58,9 +58,11 @@ def fit_latency(
     """The latency (s) and parameters that best explain a log of commands and motion.
 
     Args:
-        t, xs, us: the flight log as for :func:`~quadjax.sysid.fit` (``us``: the
-            commands as issued; with measured rotor speeds in ``xs`` the motor rows
-            locate the delay best).
+        t: (T,) sample times, s, uniform (the flight log as for
+            :func:`~quadjax.sysid.fit`).
+        xs: (T, 13) or (T, 13 + n) logged states; with measured rotor speeds the motor
+            rows locate the delay best.
+        us: (T, n) the rotor commands as issued, rad/s.
         params0: initial guess of the parameters in ``fit_names`` (the rest is known).
         fit_names: parameters fitted at every candidate latency.
         max_latency: the largest latency searched, s.

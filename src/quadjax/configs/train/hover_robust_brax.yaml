@@ -20,8 +20,8 @@ env:
     action_mode: thrust_torque
     actuator:
       latency: [0.0, 0.03]    # s
-      action_history: 3
-      motor_noise: [0.0, 30.0]  # rad/s per control step (hover: 1790 rad/s)
+      action_history: 16        # 160 ms: longer than the motors' time constants (L2F: 32)
+      motor_noise: [0.0, 15.0]  # rad/s per control step (hover: 1790 rad/s)
     powertrain:
       battery:
         charge: [0.2, 1.0]
@@ -53,3 +53,7 @@ ppo:
 eval:
   episodes: 1000
   seed: 12345
+stages:                       # then settle the policy at a lower learning rate
+  - num_timesteps: 35000000   # the run's total at the end of this stage
+    learning_rate: 0.0005
+    num_evals: 4

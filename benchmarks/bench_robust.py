@@ -1,0 +1,107 @@
+"""Hover success of a robust policy, a nominal policy and the geometric controller, per
+condition of the sim-to-real randomisation.
+
+    python benchmarks/bench_robust.py --robust RUN [RUN ...] --nominal RUN [RUN ...]
+        [--episodes 1000] [--seed 12345]
+
+Every controller flies the same episodes (same seed) on the robust policy's environment
+(``configs/train/hover_robust_brax.yaml``): first the whole randomised distribution it
+was trained on, then the nominal loop (no latency, no motor noise, a full battery,
+nominal physics), then each randomised quantity held at one end of its range while all
+the others stay randomised. The nominal policy was trained with the same observation
+(``--set`` overrides that switch the randomisation off, see docs/environments.md) and
+so reads the same vector. Several runs per kind (seeds) give one column each. Prints
+the hover success per condition and a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+PHYSICS = ("mass", "inertia", "motor_tau")
+
+
+def _with(options: dict, section: str, key: str, value) -> dict:
+    """``options`` with ``options[section][key] = value`` (sections nested one deep)."""
+    out = {**options}
+    if section == "battery":
+        power = {**out.get("powertrain", {})}
+        power["battery"] = {**power.get("battery", {}), key: value}
+        out["powertrain"] = power
+    else:
+        out[section] = {**out.get(section, {}), key: value}
+    return out
+
+
+def conditions(options: dict, ranges: dict):
+    """(label, env options, randomization mapping or None) per condition."""
+    act = options["actuator"]
+    charge = options["powertrain"]["battery"]["charge"]
+    nominal = _with(
+        _with(options, "actuator", "latency", [0.0, 0.0]), "actuator", "motor_noise", 0.0
+    )
+    nominal = _with(nominal, "battery", "charge", [1.0, 1.0])
+    out = [("randomised", options, ranges), ("nominal loop", nominal, None)]
+    lo, hi = act["latency"]
+    for v in (lo, hi):
+        out.append(
+            (f"latency {1000 * v:g} ms", _with(options, "actuator", "latency", [v, v]), ranges)
+        )
+    lo, hi = act["motor_noise"]
+    for v in (lo, hi):
+        out.append(
+            (f"motor noise {v:g} rad/s", _with(options, "actuator", "motor_noise", v), ranges)
+        )
+    for v in charge:
+        out.append((f"charge {100 * v:g} %", _with(options, "battery", "charge", [v, v]), ranges))
+    for name in PHYSICS:
+        for v in ranges[name]:
+            edge = {**ranges, name: [v, v]}
+            out.append((f"{name} x{v:g}", options, edge))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--robust", nargs="+", required=True, help="run folders of the robust policy")
+    ap.add_argument("--nominal", nargs="*", default=[], help="run folders of the nominal policy")
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=12345)
+    args = ap.parse_args()
+
+    from quadjax.envs.randomization import load_randomization
+    from quadjax.training import load_policy
+    from quadjax.training.evaluation import baseline_action, evaluate
+
+    robust = [load_policy(r) for r in args.robust]
+    nominal = [load_policy(r) for r in args.nominal]
+    env_cfg = robust[0].meta["config"]["env"]
+    options = env_cfg["options"]
+    rand = load_randomization(env_cfg["randomization"])
+    ranges = {name: [lo, hi] for name, lo, hi in rand.ranges}
+    ranges["edge_probability"] = rand.edge_probability
+    columns = [f"robust s{p.meta['config']['seed']}" for p in robust]
+    columns += [f"nominal s{p.meta['config']['seed']}" for p in nominal] + ["geometric"]
+    rows = []
+    t0 = time.perf_counter()
+    for label, opts, randomization in conditions(options, ranges):
+        env = robust[0].make_env(options=opts, randomization=randomization)
+        row = {}
+        for name, policy in zip(columns, robust + nominal, strict=False):
+            out = evaluate(env, lambda obs, s, p=policy: p(obs), args.episodes, args.seed)
+            row[name] = float(out["success"].mean())
+        geo = evaluate(env, baseline_action(env), args.episodes, args.seed)
+        row["geometric"] = float(geo["success"].mean())
+        rows.append((label, row))
+        print(f"{label:<22} " + "  ".join(f"{k} {v:.3f}" for k, v in row.items()), flush=True)
+    print(f"\n{args.episodes} episodes per cell, {time.perf_counter() - t0:.0f} s")
+    print(f"\n| condition | {' | '.join(columns)} |")
+    print(f"|---|{'---|' * len(columns)}")
+    for label, row in rows:
+        print(f"| {label} | " + " | ".join(f"{row[c]:.3f}" for c in columns) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""Recover actuator latency and motor rise / fall time constants from synthetic logs.
+
+    python benchmarks/bench_sysid_latency.py [--latencies 0 0.01 0.0175 0.025]
+        [--rate 200] [--seconds 2] [--rpm-noise 5]
+
+For each true latency: a Crazyflie with asymmetric motor lag (``crazyflie_x_lag``,
+0.136 s up, 0.120 s down) flies multisine rotor commands around hover, simulated at
+10x the log rate with every command acting ``latency`` s late. The log holds the
+commands as issued, the states with the usual measurement noise
+(``sysid.add_measurement_noise``) and the rotor speeds with Gaussian noise of
+``--rpm-noise`` rad/s. ``sysid.fit_latency`` starts from time constants 40 % / 30 % off
+and searches 0-50 ms. Prints the recovered values, their errors and the time per fit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def lagged_log(true, latency, rate, seconds, rpm_noise, seed=0):
+    """(t, xs with rotor speeds, issued commands) of a flight whose commands act late."""
+    import quadjax as qj
+    from quadjax import sysid
+
+    t = np.arange(int(rate * seconds)) / rate
+    hover = np.asarray(qj.hover_omega(true))
+    us = hover * (1 + 0.08 * sysid.multisine(t, channels=4, f_min=0.3, f_max=3.0, seed=seed))
+    sub = 10
+    fine = 1 / (rate * sub)
+    flown = sysid.delay_commands(np.repeat(us, sub, axis=0), latency, fine)
+    xs = np.asarray(qj.rollout(np.asarray(qj.hover_state(true)), flown, true, fine))
+    xs = sysid.add_measurement_noise(xs[::sub][: len(t)], seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    xs[:, 13:] += rng.normal(0.0, rpm_noise, xs[:, 13:].shape)
+    return t, xs, us
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--latencies", type=float, nargs="+", default=[0.0, 0.01, 0.0175, 0.025])
+    ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--rpm-noise", type=float, default=5.0, help="rad/s")
+    args = ap.parse_args()
+
+    import quadjax as qj
+    from quadjax import sysid
+
+    true = qj.load_params("crazyflie_x_lag")
+    guess = true.replace(motor_tau=true.motor_tau * 1.4, motor_tau_down=true.motor_tau_down * 0.7)
+    print("| true latency | found | tau up (0.136 s) | tau down (0.120 s) | wall |")
+    print("|---|---|---|---|---|")
+    for latency in args.latencies:
+        t, xs, us = lagged_log(true, latency, args.rate, args.seconds, args.rpm_noise)
+        t0 = time.perf_counter()
+        found, fp, _ = sysid.fit_latency(t, xs, us, guess, max_latency=0.05)
+        wall = time.perf_counter() - t0
+        up, down = float(fp.motor_tau), float(fp.motor_tau_down)
+        print(
+            f"| {1000 * latency:.1f} ms | {1000 * found:.2f} ms | {up:.4f} s "
+            f"({100 * (up / 0.136 - 1):+.1f} %) | {down:.4f} s ({100 * (down / 0.120 - 1):+.1f} %)"
+            f" | {wall:.0f} s |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,35 @@
+# Brax PPO, hover, Crazyflie (X): hover_brax's recipe with collective thrust + body rates
+# (CTBR) actions flown by the Crazyflie firmware's rate PID at every physics sub-step, for
+# the action-mode comparison (docs/environments.md, "Action modes compared").
+# python train/ppo_brax.py --config configs/train/hover_ctbr_brax.yaml --out runs/hover_ctbr
+trainer: brax
+task: hover
+seed: 0
+env:
+  params: crazyflie_x
+  randomization: null
+  options:
+    w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
+    action_mode: ctbr
+network:
+  policy_hidden: [32, 32]
+  value_hidden: [64, 64]
+  activation: tanh
+  init_noise_std: 0.5
+ppo:                          # brax.training.agents.ppo.train arguments
+  num_timesteps: 2785280      # 68 updates of 512 envs x 4 x 20 steps
+  episode_length: 200         # training episodes, control steps (2 s; the env's: 5 s)
+  num_envs: 512
+  unroll_length: 20
+  batch_size: 256
+  num_minibatches: 8
+  num_updates_per_batch: 4
+  learning_rate: 0.005
+  entropy_cost: 0.001
+  discounting: 0.99
+  normalize_observations: true
+  num_evals: 2                # one training epoch: a checkpoint at its end (no in-loop
+                              # evaluation unless run_evals: true)
+eval:
+  episodes: 1000
+  seed: 12345
