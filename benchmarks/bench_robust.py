@@ -10,7 +10,9 @@ was trained on, then the nominal loop (no latency, no motor noise, a full batter
 nominal physics), then each randomised quantity held at one end of its range while all
 the others stay randomised. The nominal policy was trained with the same observation
 (``--set`` overrides that switch the randomisation off, see docs/environments.md) and
-so reads the same vector. Several runs per kind (seeds) give one column each. Prints
+so reads the same vector. The geometric controller commands rotor speeds through the
+same physics (latency, noise, battery, motor lag). Several runs per kind (seeds) give
+one column each. Prints
 the hover success per condition and a Markdown table.
 """
 
@@ -72,7 +74,7 @@ def main() -> int:
 
     from quadjax.envs.randomization import load_randomization
     from quadjax.training import load_policy
-    from quadjax.training.evaluation import baseline_action, evaluate
+    from quadjax.training.evaluation import baseline_action, baseline_env, evaluate
 
     robust = [load_policy(r) for r in args.robust]
     nominal = [load_policy(r) for r in args.nominal]
@@ -91,7 +93,10 @@ def main() -> int:
         for name, policy in zip(columns, robust + nominal, strict=False):
             out = evaluate(env, lambda obs, s, p=policy: p(obs), args.episodes, args.seed)
             row[name] = float(out["success"].mean())
-        geo = evaluate(env, baseline_action(env), args.episodes, args.seed)
+        # The geometric controller commands rotor speeds (it cannot drive a CTBR loop):
+        # the same physics, latency, noise and battery with per-rotor actions.
+        geo_env = baseline_env(env)
+        geo = evaluate(geo_env, baseline_action(geo_env), args.episodes, args.seed)
         row["geometric"] = float(geo["success"].mean())
         rows.append((label, row))
         print(f"{label:<22} " + "  ".join(f"{k} {v:.3f}" for k, v in row.items()), flush=True)

@@ -104,3 +104,21 @@ def test_perturbations_must_be_finite_positive_factors():
         with pytest.raises(ValueError, match="perturb"):
             parse_perturbation([item])
     assert parse_perturbation(["mass=1.2", "k_thrust=8e-1"]) == {"mass": 1.2, "k_thrust": 0.8}
+
+
+def test_the_baseline_flies_rotor_speeds_beside_an_onboard_loop_policy():
+    from quadjax.training.evaluation import baseline_env
+
+    env = QuadEnv("hover", action_mode="ctbr", actuator={"latency": [0.01, 0.01]})
+    geo = baseline_env(env)
+    assert geo.config.action_mode == "rotors" and env.config.action_mode == "ctbr"
+    assert geo.config.actuator == env.config.actuator and geo.params is env.params
+    with pytest.raises(ValueError, match="onboard PID loop"):
+        evaluate(env, baseline_action(env), episodes=4, seed=0)
+    s = summarize(evaluate(geo, baseline_action(geo), episodes=32, seed=0), "hover")
+    assert s["success_rate"] >= 0.8
+    # the same starts as the policy's episodes
+    a = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))[1].x
+    b = jax.vmap(geo.reset)(jax.random.split(jax.random.PRNGKey(0), 4))[1].x
+    np.testing.assert_array_equal(a, b)
+    assert baseline_env(QuadEnv("hover")).config.action_mode == "rotors"

@@ -22,6 +22,8 @@ Definitions (all over the episode's own time, metrics stop at a termination):
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import functools
 from typing import Any
 
@@ -37,10 +39,27 @@ __all__ = [
     "HOVER_SUCCESS",
     "TRACK_SUCCESS_RMSE_M",
     "baseline_action",
+    "baseline_env",
     "check_episodes",
     "evaluate",
     "summarize",
 ]
+
+
+def baseline_env(env):
+    """The env the geometric baseline flies beside a policy trained on ``env``.
+
+    ``env`` itself, except in the "ctbr" and "attitude" action modes: the baseline
+    commands rotor speeds and cannot drive an onboard loop, so it flies a copy with
+    per-rotor actions (same physics, latency, noise, battery, sensors and episodes).
+    """
+    from quadjax.envs.task_config import INNER_LOOP_MODES
+
+    if env.config.action_mode not in INNER_LOOP_MODES:
+        return env
+    out = copy.copy(env)
+    out.config = dataclasses.replace(env.config, action_mode="rotors")
+    return out
 
 
 def baseline_action(env, knows_physics: bool = False):

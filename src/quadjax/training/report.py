@@ -21,6 +21,7 @@ from quadjax.training.evaluation import (
     TRACK_SUCCESS_RMSE_M,
     attitude_deg,
     baseline_action,
+    baseline_env,
     check_episodes,
     evaluate,
     summarize,
@@ -171,7 +172,8 @@ def evaluate_run(
     env = policy.make_env(**overrides)
     keep = 4 if (plots or gif) else 0
     learned = evaluate(env, lambda obs, s: policy(obs), episodes, seed, keep=keep)
-    classic = evaluate(env, baseline_action(env), episodes, seed, keep=keep)
+    geo_env = baseline_env(env)  # rotor-speed actions where the policy flies CTBR
+    classic = evaluate(geo_env, baseline_action(geo_env), episodes, seed, keep=keep)
     report = {
         "task": policy.task,
         "trainer": policy.trainer,
@@ -183,7 +185,10 @@ def evaluate_run(
         "surroundings": surroundings or None,
         "randomization": cfg["env"]["randomization"] if not perturb else None,
         **summarize(learned, policy.task),
-        "baseline": {"controller": "geometric", **summarize(classic, policy.task)},
+        "baseline": {
+            "controller": "geometric" if geo_env is env else "geometric (rotor speeds)",
+            **summarize(classic, policy.task),
+        },
         "criteria": {
             "hover_success": HOVER_SUCCESS,
             "track_success_rmse_m": TRACK_SUCCESS_RMSE_M,

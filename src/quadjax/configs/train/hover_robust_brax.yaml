@@ -1,11 +1,14 @@
 # Brax PPO, hover on a randomised sim-to-real loop (docs/environments.md, "Robust hover"):
-# the Crazyflie with asymmetric motor lag (crazyflie_x_lag), and per episode and drone an
-# actuator latency of 0-30 ms, a rotor-speed noise level of 0-30 rad/s, a battery state
-# of charge of 20-100 % (the thrust at full command sags with it), and +-20 % mass,
-# inertia, thrust and drag coefficients and motor time constants (30 % of episodes at the
-# corners of that box). The observation carries the last 3 actions (what is still in
-# flight, as L2F), the battery's state of charge, the position-error integral and the
-# accelerometer.
+# the Crazyflie with asymmetric motor lag (crazyflie_x_lag: 0.136 s up, 0.120 s down), and
+# per episode and drone an actuator latency of 0-30 ms, a rotor-speed noise level of
+# 0-5 rad/s per step, a battery state of charge of 20-100 % (the thrust at full command
+# sags with it), and +-20 % mass, inertia, thrust and drag coefficients and motor time
+# constants (30 % of episodes at the corners of that box). Collective thrust + body rate
+# (CTBR) actions, flown by the Crazyflie firmware's rate PID at every physics sub-step:
+# with this much motor lag thrust-and-torque actions reached 1-4 % success where CTBR
+# reached 22 % in the same 20 M steps. The observation carries the last 16 actions (what
+# is still in flight, as L2F), the battery's state of charge, the position-error integral
+# and the accelerometer. Starts near hover (30 deg tilt, 0.5 m/s, 0.5 rad/s).
 # python train/ppo_brax.py --config configs/train/hover_robust_brax.yaml --out runs/hover_robust
 trainer: brax
 task: hover
@@ -17,11 +20,11 @@ env:
     max_tilt_deg: 30.0        # near-hover starts (after a take-off), not tumbling ones
     vel_range: 0.5            # m/s
     rate_range: 0.5           # rad/s
-    action_mode: thrust_torque
+    action_mode: ctbr         # collective + body rates through the firmware's rate PID
     actuator:
       latency: [0.0, 0.03]    # s
       action_history: 16        # 160 ms: longer than the motors' time constants (L2F: 32)
-      motor_noise: [0.0, 15.0]  # rad/s per control step (hover: 1790 rad/s)
+      motor_noise: [0.0, 5.0]   # rad/s per control step on the rotor state (hover 1790)
     powertrain:
       battery:
         charge: [0.2, 1.0]
