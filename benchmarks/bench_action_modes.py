@@ -8,8 +8,9 @@ Each run folder is a policy trained with one of ``configs/train/hover_rotors_bra
 ``hover_brax.yaml`` (thrust + torque) or ``hover_ctbr_brax.yaml`` (the same recipe and
 budget; only the action mode differs), on any seed. Per run: hover success and position
 RMSE (mean over the episodes that did not crash) on the config's evaluation episodes,
-the training's wall time (``train_summary.json``, from the process start), and the success when every action acts 10, 20, 30 ms late (a
-latency the policy never saw in training). Then a Markdown table: mean and range over
+the training's wall time (``train_summary.json``, from the process start), and the
+success when every action acts 10, 20, 30 ms late (a latency the policy never saw in
+training). Then a Markdown table: mean and range over
 the seeds of each mode.
 """
 
