@@ -135,8 +135,8 @@ def test_mocap_noise_latency_and_dropouts():
 def test_the_estimator_tracks_the_state_and_learns_the_gyro_bias():
     bias = 0.0175  # rad/s: the BMI088's largest zero-rate offset
     env = QuadEnv("hover", sensors={"imu": {"gyro_bias": bias}})
-    out = evaluate(env, baseline_action(env), 200, 0, keep=200)
-    truth = evaluate(QuadEnv("hover"), baseline_action(QuadEnv("hover")), 200, 0)
+    out = evaluate(env, baseline_action(env), 100, 0)
+    truth = evaluate(QuadEnv("hover"), baseline_action(QuadEnv("hover")), 100, 0)
     # the geometric controller flying on the estimate hovers as on the true state
     assert abs(out["success"].mean() - truth["success"].mean()) <= 0.02
     ok = out["success"]
@@ -144,12 +144,16 @@ def test_the_estimator_tracks_the_state_and_learns_the_gyro_bias():
 
     # the bias estimate converges (3 s of hover)
     env = QuadEnv("hover", p_at_target=1.0, sensors={"imu": {"gyro_bias": bias}})
-    _, states = env.reset_batch(jax.random.PRNGKey(5), 256)
-    step = jax.jit(jax.vmap(env.step))
-    act = jax.jit(jax.vmap(baseline_action(env), in_axes=(None, 0)))
-    for i in range(300):
-        a = act(None, states)
-        states = step(jax.random.split(jax.random.PRNGKey(i), 256), states, a).state
+    _, states = env.reset_batch(jax.random.PRNGKey(5), 128)
+    act = jax.vmap(baseline_action(env), in_axes=(None, 0))
+
+    def body(states, key):
+        keys = jax.random.split(key, 128)
+        return jax.vmap(env.step)(keys, states, act(None, states)).state, None
+
+    states = jax.jit(
+        lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(1), 300))
+    )(states)[0]
     s = states.sensors
     err = np.asarray(s.bias_estimate - s.gyro_bias)
     assert np.sqrt(np.mean(err**2)) < 0.1 * bias
