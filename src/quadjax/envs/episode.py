@@ -95,8 +95,9 @@ def new_episode(
         surroundings = new_surroundings(k, config, params, x.dtype)
         k = jax.random.fold_in(key, ACTUATOR_KEY)
         actuator = new_actuator_state(k, config, n_act, x.dtype)
-        k = jax.random.fold_in(key, SENSORS_KEY)
-        sensors = new_sensor_state(k, x, u_hover, params, config)
+        if config.sensors is not None:
+            k = jax.random.fold_in(key, SENSORS_KEY)
+            sensors = new_sensor_state(k, x, u_hover, params, config)
     if config is not None:
         controller = inner_loop_scales(x, params if nominal is None else nominal, config)
     return EnvState(
