@@ -253,6 +253,7 @@ def new_actuator_state(key, config, n_act: int, dtype) -> ActuatorState | None:
         latency = jax.random.uniform(k_lat, (), dtype, lo, hi)
         if act.motor_noise[1] > 0:
             lo, hi = act.motor_noise
+            # folded, not split: the latency and charge draws stay as they were
             noise = jax.random.uniform(jax.random.fold_in(key, 3), (), dtype, lo, hi)
     if battery is not None:
         lo, hi = battery.charge

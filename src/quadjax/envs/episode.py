@@ -178,10 +178,8 @@ def extra_observation(state: EnvState, config) -> list:
     actions before the last one (newest first), the battery's state of charge.
     """
     parts = [state.err_int] if config.integral_obs else []
-    if config.accel_obs and state.sensors is not None:
+    if config.accel_obs:
         parts.append(observed_accel(state, config))
-    elif config.accel_obs:
-        parts.append(specific_force(state.x, state.last_omega, state.params))
     h = _history_length(config)
     if h:
         parts.append(state.actuator.queue[1 : h + 1].reshape(-1))

@@ -40,8 +40,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from quadjax.controllers.tangent import quat_exp
 from quadjax.dynamics import dynamics, specific_force
-from quadjax.rotations import quat_from_euler, quat_mul, quat_normalize, quat_to_rotmat
+from quadjax.rotations import (
+    quat_conjugate,
+    quat_from_euler,
+    quat_mul,
+    quat_normalize,
+    quat_to_rotmat,
+)
 from quadjax.schema import (
     Finite,
     NonNegative,
@@ -64,7 +71,6 @@ __all__ = [
     "new_sensor_state",
     "observed_state",
     "read_imu",
-    "rotation_vector_to_quat",
     "step_sensors",
 ]
 
@@ -195,15 +201,6 @@ class SensorState(NamedTuple):
     """Estimated gyroscope bias (3, body frame, rad/s)."""
 
 
-def rotation_vector_to_quat(theta):
-    """Unit quaternion of the rotation vector ``theta`` (3,) (angle |theta| about it)."""
-    angle2 = jnp.sum(theta * theta)
-    safe = jnp.sqrt(jnp.where(angle2 > 1e-12, angle2, 1.0))
-    half = 0.5 * jnp.where(angle2 > 1e-12, safe, 0.0)
-    scale = jnp.where(angle2 > 1e-12, jnp.sin(half) / safe, 0.5)
-    return jnp.concatenate([jnp.cos(half)[None], scale * theta])
-
-
 def _mount_rotation(imu: ImuConfig, dtype):
     """R (3, 3) of the IMU frame in the body frame: v_body = R v_imu."""
     r, p, y = (a * _DEG for a in imu.orientation_deg)
@@ -245,7 +242,7 @@ def _read_mocap(key, poses, delay, mocap: MocapConfig):
     pose = poses[delay]
     dtype = poses.dtype
     pos = pose[0:3] + mocap.position_noise * jax.random.normal(k_p, (3,), dtype)
-    turn = rotation_vector_to_quat(mocap.attitude_noise * jax.random.normal(k_q, (3,), dtype))
+    turn = quat_exp(mocap.attitude_noise * jax.random.normal(k_q, (3,), dtype))
     return jnp.concatenate([pos, quat_normalize(quat_mul(pose[3:7], turn))])
 
 
@@ -300,7 +297,7 @@ def _estimate(s: SensorState, cfg: SensorConfig, gravity, dt) -> SensorState:
     est = cfg.estimator
     gyro, accel = _body_readings(s, cfg.imu)
     rate = gyro - s.bias_estimate
-    q = quat_normalize(quat_mul(s.quat, rotation_vector_to_quat(rate * dt)))
+    q = quat_normalize(quat_mul(s.quat, quat_exp(rate * dt)))
     acc = quat_to_rotmat(q) @ accel - jnp.asarray([0.0, 0.0, 1.0], accel.dtype) * gravity
     pos = s.position + s.velocity * dt + 0.5 * acc * dt * dt
     vel = s.velocity + acc * dt
@@ -309,9 +306,10 @@ def _estimate(s: SensorState, cfg: SensorConfig, gravity, dt) -> SensorState:
     err = jnp.where(s.fresh, s.mocap[0:3] - pos, 0.0)
     pos = pos + 2.0 * w_n * dt * err
     vel = vel + w_n * w_n * dt * err
-    q_err = quat_mul(jnp.concatenate([q[:1], -q[1:]]), s.mocap[3:7])
+    q_err = quat_mul(quat_conjugate(q), s.mocap[3:7])
+    # small-angle rotation vector of the error (Mahony's vector part, sign-safe)
     theta = jnp.where(s.fresh, 2.0 * jnp.sign(q_err[0] + 1e-12) * q_err[1:], 0.0)
-    q = quat_normalize(quat_mul(q, rotation_vector_to_quat(est.attitude_gain * dt * theta)))
+    q = quat_normalize(quat_mul(q, quat_exp(est.attitude_gain * dt * theta)))
     bias = s.bias_estimate - est.bias_gain * dt * theta
     return s._replace(position=pos, velocity=vel, quat=q, bias_estimate=bias)
 
@@ -368,5 +366,11 @@ def observed_state(state, config):
 
 
 def observed_accel(state, config):
-    """The accelerometer reading in the body frame (with sensors)."""
+    """The accelerometer a policy observes (body frame, m/s^2).
+
+    The IMU's reading with sensors, else the true specific force under the last rotor
+    command.
+    """
+    if state.sensors is None:
+        return specific_force(state.x, state.last_omega, state.params)
     return _body_readings(state.sensors, config.sensors.imu)[1]
