@@ -22,17 +22,10 @@ import numpy as np
 
 def lagged_log(true, latency, rate, seconds, rpm_noise, seed=0):
     """(t, xs with rotor speeds, issued commands) of a flight whose commands act late."""
-    import quadjax as qj
     from quadjax import sysid
 
-    t = np.arange(int(rate * seconds)) / rate
-    hover = np.asarray(qj.hover_omega(true))
-    us = hover * (1 + 0.08 * sysid.multisine(t, channels=4, f_min=0.3, f_max=3.0, seed=seed))
-    sub = 10
-    fine = 1 / (rate * sub)
-    flown = sysid.delay_commands(np.repeat(us, sub, axis=0), latency, fine)
-    xs = np.asarray(qj.rollout(np.asarray(qj.hover_state(true)), flown, true, fine))
-    xs = sysid.add_measurement_noise(xs[::sub][: len(t)], seed=seed)
+    t, xs, us = sysid.simulate_lagged_rotors(true, latency, seconds, rate, seed=seed)
+    xs = sysid.add_measurement_noise(xs, seed=seed)
     rng = np.random.default_rng(seed + 1)
     xs[:, 13:] += rng.normal(0.0, rpm_noise, xs[:, 13:].shape)
     return t, xs, us

@@ -316,15 +316,7 @@ def test_fit_recovers_asymmetric_motor_time_constants_from_rotor_speed_logs():
 def _lagged_log(latency, rate=200.0, seconds=2.0):
     """Commands and the motion they give when each acts ``latency`` s after its log time."""
     true = qj.load_params("crazyflie_x_lag")
-    t = np.arange(int(rate * seconds)) / rate
-    hover = np.asarray(qj.hover_omega(true))
-    phases = np.array([0.0, 1.3, 2.1, 4.0])
-    us = hover * (1 + 0.08 * np.sin(2 * np.pi * 1.7 * t[:, None] + phases))
-    sub = 10  # the physics at 2 kHz: the latency a whole number of its steps
-    flown = sysid.delay_commands(np.repeat(us, sub, axis=0), latency, 1 / (rate * sub))
-    x0 = np.asarray(qj.hover_state(true))
-    xs = np.asarray(qj.rollout(x0, flown, true, 1 / (rate * sub))[::sub][: len(t)])
-    return t, xs, us, true
+    return (*sysid.simulate_lagged_rotors(true, latency, seconds, rate), true)
 
 
 def test_delay_commands_shifts_and_blends():
@@ -347,6 +339,8 @@ def test_fit_latency_picks_the_whole_sample_latency():
     assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.03
     with pytest.raises(ValueError, match="max_latency"):
         sysid.fit_latency(t, xs, us, guess, max_latency=-0.01)
+    with pytest.raises(ValueError, match="latency"):
+        sysid.simulate_lagged_rotors(true, latency=-0.01)
 
 
 @pytest.mark.slow

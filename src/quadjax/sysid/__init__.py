@@ -14,6 +14,7 @@ from quadjax.sysid.excitation import (
     add_measurement_noise,
     multisine,
     simulate_excited_flight,
+    simulate_lagged_rotors,
 )
 from quadjax.sysid.fit import (
     FITTABLE,
@@ -42,4 +43,5 @@ __all__ = [
     "save_flight",
     "savgol_kernels",
     "simulate_excited_flight",
+    "simulate_lagged_rotors",
 ]

@@ -18,10 +18,17 @@ import numpy as np
 from quadjax.controllers import geometric_wrench
 from quadjax.dynamics import hover_omega, hover_state, wrench_to_omega
 from quadjax.params import QuadParams
-from quadjax.schema import Count, NonNegativeInt, Positive, check
-from quadjax.sim import step
+from quadjax.schema import Count, NonNegative, NonNegativeInt, Positive, check
+from quadjax.sim import rollout, step
+from quadjax.sysid.latency import delay_commands
 
-__all__ = ["multisine", "simulate_excited_flight", "add_measurement_noise", "NOISE"]
+__all__ = [
+    "NOISE",
+    "add_measurement_noise",
+    "multisine",
+    "simulate_excited_flight",
+    "simulate_lagged_rotors",
+]
 
 NOISE = {"position": 1e-3, "quaternion": 1e-3, "velocity": 1e-2, "rate": 1e-2}
 """Default measurement noise (standard deviations): m, -, m/s, rad/s."""
@@ -117,6 +124,45 @@ def simulate_excited_flight(
 
     _, (xs, us) = jax.jit(lambda x0, e: jax.lax.scan(body, x0, e))(hover_state(params), exc)
     return t, np.asarray(xs, dtype=np.float64), np.asarray(us, dtype=np.float64)
+
+
+def simulate_lagged_rotors(
+    params: QuadParams,
+    latency: float = 0.0,
+    duration: float = 2.0,
+    rate: float = 200.0,
+    amplitude: float = 0.08,
+    substeps: int = 10,
+    seed: int = 0,
+):
+    """Open-loop multi-sine rotor commands that act ``latency`` s late, logged at ``rate``.
+
+    The log a latency and motor-lag fit reads (:func:`quadjax.sysid.fit_latency`): each
+    rotor's commanded speed is hover x (1 + ``amplitude`` x a multi-sine); the vehicle
+    flies it ``latency`` s after its log time (:func:`~quadjax.sysid.delay_commands`, at
+    the physics rate ``rate * substeps``), through the motor dynamics of ``params``. Open
+    loop, so keep ``duration`` short (the vehicle drifts).
+
+    Returns:
+        ``(t, xs, us)`` as NumPy arrays: times (T,), true states with rotor speeds
+        (T, 13 + n), the commands as logged (T, n).
+
+    Raises:
+        ValueError: a negative latency, or a duration, rate or sub-step count that is not
+            a finite positive number.
+    """
+    check("latency", latency, NonNegative)
+    check("duration", duration, Positive)
+    check("rate", rate, Positive)
+    check("substeps", substeps, Count)
+    t = np.arange(int(round(rate * duration))) / rate
+    hover = np.asarray(hover_omega(params))
+    exc = multisine(t, channels=params.num_rotors, f_min=0.3, f_max=3.0, seed=seed)
+    us = hover * (1 + amplitude * exc)
+    fine = 1 / (rate * substeps)
+    flown = delay_commands(np.repeat(us, substeps, axis=0), latency, fine)
+    xs = np.asarray(rollout(np.asarray(hover_state(params)), flown, params, fine))
+    return t, np.asarray(xs[::substeps][: len(t)], dtype=np.float64), us
 
 
 def add_measurement_noise(xs, seed=0, noise=None):
