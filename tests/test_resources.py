@@ -18,6 +18,8 @@ def test_shipped_configs_are_package_data():
         "hover_wind_brax",
         "track_apg",
         "track_brax",
+        "track_ctbr_brax",
+        "track_rotors_brax",
         "track_sb3",
     ]
     assert {"default", "corners"} <= set(list_configs("randomization"))

@@ -8,7 +8,10 @@
 # with this much motor lag thrust-and-torque actions reached 1-4 % success where CTBR
 # reached 22 % in the same 20 M steps. The observation carries the last 16 actions (what
 # is still in flight, as L2F), the battery's state of charge, the position-error integral
-# and the accelerometer. Starts near hover (30 deg tilt, 0.5 m/s, 0.5 rad/s).
+# and the accelerometer. Starts near hover (30 deg tilt, 0.5 m/s, 0.5 rad/s). Training
+# episodes are the env's whole 5 s: with 2 s ones the policies stopped 3-5 cm short of the
+# target (44-65 % success): the last seconds of a hold, where the success window lies
+# (a settled vehicle, its error integral built up), were never in a training episode.
 # python train/ppo_brax.py --config configs/train/hover_robust_brax.yaml --out runs/hover_robust
 trainer: brax
 task: hover
@@ -40,7 +43,7 @@ network:
   init_noise_std: 0.5
 ppo:
   num_timesteps: 20000000
-  episode_length: 200         # training episodes, control steps (2 s; the env's: 5 s)
+  episode_length: 500         # the env's whole 5 s episodes: at 2 s, 44-65 % success
   num_envs: 512
   unroll_length: 20
   batch_size: 256
