@@ -4,6 +4,8 @@ A free-flying multicopter is unstable, so excitation is added to a stabilising c
 command: a sum of sinusoids on the thrust and each torque axis, on disjoint interleaved
 frequency sets (so the axes stay separable), with Schroeder phases (low crest factor).
 :func:`simulate_excited_flight` flies it in quadjax and logs it like a real drone would.
+:func:`simulate_lagged_rotors` logs open-loop rotor commands that act late, for a latency
+and motor-lag fit.
 """
 
 from __future__ import annotations
@@ -144,8 +146,9 @@ def simulate_lagged_rotors(
     loop, so keep ``duration`` short (the vehicle drifts).
 
     Returns:
-        ``(t, xs, us)`` as NumPy arrays: times (T,), true states with rotor speeds
-        (T, 13 + n), the commands as logged (T, n).
+        ``(t, xs, us)`` as NumPy arrays: times (T,), true states (T, 13, with
+        the rotor speeds appended when ``params.motor_dynamics``: 13 + n), the commands as
+        logged (T, n).
 
     Raises:
         ValueError: a negative latency, or a duration, rate or sub-step count that is not
