@@ -166,7 +166,7 @@ def test_robust_config_randomises_the_whole_sim_to_real_loop():
     from quadjax.training.config import make_env
 
     env = make_env(load_config("hover_robust_brax"))
-    assert env.config.action_mode == "ctbr" and env.params.motor_tau_down is not None
+    assert env.config.action_mode == "attitude" and env.params.motor_tau_down is not None
     # 18 + 4 (last action) + 16 x 4 (history) + 3 (integral) + 3 (accelerometer) + 1 (charge)
     assert env.observation_size == 93
     _, s = env.reset_batch(jax.random.PRNGKey(0), 1000)

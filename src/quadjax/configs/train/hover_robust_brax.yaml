@@ -3,15 +3,13 @@
 # per episode and drone an actuator latency of 0-30 ms, a rotor-speed noise level of
 # 0-5 rad/s per step, a battery state of charge of 20-100 % (the thrust at full command
 # sags with it), and +-20 % mass, inertia, thrust and drag coefficients and motor time
-# constants (30 % of episodes at the corners of that box). Collective thrust + body rate
-# (CTBR) actions, flown by the Crazyflie firmware's rate PID at every physics sub-step:
-# with this much motor lag thrust-and-torque actions reached 1-4 % success where CTBR
-# reached 22 % in the same 20 M steps. The observation carries the last 16 actions (what
-# is still in flight, as L2F), the battery's state of charge, the position-error integral
-# and the accelerometer. Starts near hover (30 deg tilt, 0.5 m/s, 0.5 rad/s). Training
-# episodes are the env's whole 5 s: with 2 s ones the policies stopped 3-5 cm short of the
-# target (44-65 % success): the last seconds of a hold, where the success window lies
-# (a settled vehicle, its error integral built up), were never in a training episode.
+# constants (30 % of episodes at the corners of that box). Roll and pitch angle + yaw rate +
+# collective actions (action_mode: attitude), flown by the Crazyflie firmware's attitude
+# and rate PIDs at every physics sub-step: with this much motor lag thrust-and-torque
+# actions reached 1-4 % success, CTBR 37-94 % over seeds 0-2, attitude 70-97 %. The
+# observation carries the last 16 actions (what is still in flight, as L2F), the battery's
+# state of charge, the position-error integral and the accelerometer. Starts near hover
+# (30 deg tilt, 0.5 m/s, 0.5 rad/s).
 # python train/ppo_brax.py --config configs/train/hover_robust_brax.yaml --out runs/hover_robust
 trainer: brax
 task: hover
@@ -23,7 +21,7 @@ env:
     max_tilt_deg: 30.0        # near-hover starts (after a take-off), not tumbling ones
     vel_range: 0.5            # m/s
     rate_range: 0.5           # rad/s
-    action_mode: ctbr         # collective + body rates through the firmware's rate PID
+    action_mode: attitude     # collective, roll/pitch angles, yaw rate: the firmware's PIDs
     actuator:
       latency: [0.0, 0.03]    # s
       action_history: 16        # 160 ms: longer than the motors' time constants (L2F: 32)
@@ -43,7 +41,7 @@ network:
   init_noise_std: 0.5
 ppo:
   num_timesteps: 20000000
-  episode_length: 500         # the env's whole 5 s episodes: at 2 s, 44-65 % success
+  episode_length: 200         # training episodes, control steps (2 s; the env's: 5 s)
   num_envs: 512
   unroll_length: 20
   batch_size: 256
