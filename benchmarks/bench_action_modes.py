@@ -1,17 +1,17 @@
 """Action modes compared: rotor speeds vs thrust and torque vs CTBR, on success, RMSE,
-time to train and robustness to latency (hover).
+time to train and robustness to latency (hover or tracking).
 
     python benchmarks/bench_action_modes.py --runs RUN [RUN ...] [--episodes 1000]
         [--latencies 0.01 0.02 0.03]
 
 Each run folder is a policy trained with one of ``configs/train/hover_rotors_brax.yaml``,
 ``hover_brax.yaml`` (thrust + torque) or ``hover_ctbr_brax.yaml`` (the same recipe and
-budget; only the action mode differs), on any seed. Per run: hover success and position
-RMSE (mean over the episodes that did not crash) on the config's evaluation episodes,
-the training's wall time (``train_summary.json``, from the process start), and the
-success when every action acts 10, 20, 30 ms late (a latency the policy never saw in
-training). Then a Markdown table: mean and range over
-the seeds of each mode.
+budget; only the action mode differs), or their tracking twins ``track_rotors_brax``,
+``track_brax`` and ``track_ctbr_brax``, on any seed. Per run: the task's success and
+position RMSE (mean over the episodes that did not crash) on the config's evaluation
+episodes, the training's wall time (``train_summary.json``, from the process start), and
+the success when every action acts 10, 20, 30 ms late (a latency the policy never saw in
+training). Then a Markdown table: mean and range over the seeds of each mode.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def main() -> int:
     args = ap.parse_args()
 
     from quadjax.training import load_policy
-    from quadjax.training.evaluation import evaluate
+    from quadjax.training.evaluation import evaluate, summarize
 
     by_mode = defaultdict(list)
     for run in args.runs:
@@ -50,10 +50,8 @@ def main() -> int:
             out = evaluate(env, lambda obs, s, p=policy: p(obs), args.episodes, args.seed)
             row[latency] = float(out["success"].mean())
             if not latency:
-                alive = ~out["crashed"]  # as quadjax-evaluate's rmse_m
-                row["rmse_cm"] = (
-                    100 * float(np.mean(out["rmse"][alive])) if alive.any() else np.nan
-                )
+                rmse = summarize(out, policy.task)["rmse_m"]  # quadjax-evaluate's figure
+                row["rmse_cm"] = np.nan if rmse is None else 100 * rmse
         by_mode[mode].append(row)
         lat = "  ".join(f"{1000 * k:g} ms {row[k]:.3f}" for k in args.latencies)
         print(

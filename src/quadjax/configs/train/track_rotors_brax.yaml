@@ -25,7 +25,7 @@ ppo:
   num_minibatches: 8
   num_updates_per_batch: 4
   learning_rate: 0.001
-  max_grad_norm: 1.0          # per-rotor actions, no clip: 3.0, 8.1 and 14.7 cm on seed 0
+  max_grad_norm: 1.0          # as track_brax
   entropy_cost: 0.001
   discounting: 0.99
   normalize_observations: true
