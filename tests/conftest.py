@@ -36,7 +36,9 @@ def _make_params(frame="+", **kw):
 
 def _run_on_two_host_devices(code: str, marker: str) -> None:
     """Run ``code`` in a fresh Python with 2 forced host devices; it must print ``marker``."""
-    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "PATH": "/usr/bin:/bin"}
+    # (the suite's compile flags from `make test` go along)
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+    env = {"XLA_FLAGS": flags.strip(), "PATH": "/usr/bin:/bin"}
     res = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
     )

@@ -93,7 +93,9 @@ def test_evaluation_in_chunks_matches_one_batch_and_counts_are_bounded(monkeypat
     for key in ("crashed", "success", "final_pos_error", "rmse", "steps"):
         np.testing.assert_allclose(chunked[key], whole[key], rtol=1e-6)
         assert chunked[key].shape == (5,)
-    np.testing.assert_allclose(chunked["traj"], whole["traj"], rtol=1e-6)
+    # The same episodes; float32 rounding may differ between the two batch sizes' programs
+    # (1e-6 rad/s seen; a wrong key or a shifted chunk is off by orders of magnitude more).
+    np.testing.assert_allclose(chunked["traj"], whole["traj"], rtol=1e-4, atol=1e-5)
     for bad in (0, -1, 2.5, True, MAX_EPISODES + 1, 2**31, 2**40):
         with pytest.raises(ValueError, match="episodes"):
             check_episodes(bad)
