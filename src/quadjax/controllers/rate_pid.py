@@ -50,9 +50,9 @@ CRAZYFLIE_FIRMWARE = {
     "arm_length": 0.046,  # m (ARM_LENGTH)
     "thrust2torque": 0.005964552,  # m (THRUST2TORQUE)
     "full_thrust_g": 60.0,  # g of all four motors at 65536 counts (motors.c)
-    "inertia": (1.43e-5, 1.43e-5, 2.89e-5),  # kg m^2 (the crazyflie_x preset's)
 }
-"""The Crazyflie 2.x firmware's PID gains and the constants that convert them to SI."""
+"""The Crazyflie 2.x firmware's PID gains and the constants that convert them to SI (the
+inertia comes from the ``crazyflie_x`` preset, see :func:`firmware_rate_gains`)."""
 
 
 class RateGains(NamedTuple):
@@ -76,13 +76,23 @@ class RateGains(NamedTuple):
     """Cut-off of the derivative's first-order low-pass, Hz (0: unfiltered)."""
 
 
-def firmware_rate_gains(fw: dict = CRAZYFLIE_FIRMWARE) -> RateGains:
-    """The firmware's gains as angular-acceleration gains (see the module docstring)."""
+def firmware_rate_gains(fw: dict = CRAZYFLIE_FIRMWARE, inertia=None) -> RateGains:
+    """The firmware's gains as angular-acceleration gains (see the module docstring).
+
+    Args:
+        fw: the firmware's gains and constants (:data:`CRAZYFLIE_FIRMWARE`).
+        inertia: principal inertia (3,), kg m^2, that the gains are divided by; default
+            the ``crazyflie_x`` preset's (the vehicle the firmware's gains were tuned on).
+    """
+    if inertia is None:  # the preset file's numbers (plain floats: callable while tracing)
+        from quadjax.resources import read_config
+
+        inertia = read_config("params", "crazyflie_x")[0]["inertia"]
     newton_per_count = fw["full_thrust_g"] * 9.81e-3 / 4.0 / 65536.0  # per motor
     # roll/pitch command c: each motor +-c/2 at +-arm/sqrt(2) -> torque sqrt(2) arm c N
     arm_torque = math.sqrt(2.0) * fw["arm_length"] * newton_per_count
     yaw_torque = 4.0 * fw["thrust2torque"] * newton_per_count
-    per_count = np.array([arm_torque, arm_torque, yaw_torque]) / np.asarray(fw["inertia"])
+    per_count = np.array([arm_torque, arm_torque, yaw_torque]) / np.asarray(inertia, float)
     deg = 180.0 / math.pi
     kp = np.asarray(fw["rate_kp"]) * deg * per_count
     ki = np.asarray(fw["rate_ki"]) * deg * per_count
