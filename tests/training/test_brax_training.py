@@ -115,6 +115,7 @@ def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_
     cfg = tiny_config("brax")
     cfg["env"]["randomization"] = "corners"
     cfg["network"]["value_obs"] = "privileged"
+    cfg["ppo"]["normalize_observations_std_eps"] = 0.01  # a floor of 0.1 under the std
     run = tmp_path / "run"
     train_brax(cfg, run, show_progress=False)
     policy = load_policy(run)
@@ -128,6 +129,8 @@ def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_
     ckpt = latest_checkpoint(run)
     norm, pol, value = brax_from_bytes(read_meta(ckpt), read_file(ckpt, "policy.msgpack"))
     assert norm.mean["privileged_state"].shape == (policy.meta["value_obs_size"],)
+    # the floor holds on every feature (some are constant: their std would be 0)
+    assert min(float(np.min(s)) for s in jax.tree.leaves(norm.std)) >= 0.1 * (1 - 1e-6)
     # The critic's first layer reads the privileged observation, the policy's the plain one.
     assert value["params"]["hidden_0"]["kernel"].shape[0] == policy.meta["value_obs_size"]
     assert pol["params"]["hidden_0"]["kernel"].shape[0] == n

@@ -6,7 +6,7 @@
 # constants (30 % of episodes at the corners of that box). Roll and pitch angle + yaw rate +
 # collective actions (action_mode: attitude), flown by the Crazyflie firmware's attitude
 # and rate PIDs at every physics sub-step: with this much motor lag thrust-and-torque
-# actions reached 1-4 % success, CTBR 37-94 % over seeds 0-2, attitude 70-97 %. The
+# actions reached 1-4 % success, CTBR 37-94 % over seeds 0-2, attitude 92-94 %. The
 # observation carries the last 16 actions (what is still in flight, as L2F), the battery's
 # state of charge, the position-error integral and the accelerometer. Starts near hover
 # (30 deg tilt, 0.5 m/s, 0.5 rad/s).
@@ -53,6 +53,10 @@ ppo:
   discounting: 0.99
   reward_scaling: 0.5
   normalize_observations: true
+  # a floor under the normaliser's std, sqrt(1e-4) = 0.01: a near-constant feature (the
+  # charge, the integral early on) is not blown up. Randomised success over seeds 0/1/2:
+  # 0.917/0.923/0.937 with it, 0.917/0.967/0.700 without.
+  normalize_observations_std_eps: 0.0001
   num_evals: 5
 eval:
   episodes: 1000
