@@ -53,9 +53,9 @@ ppo:
   discounting: 0.99
   reward_scaling: 0.5
   normalize_observations: true
-  # a floor under the normaliser's std, sqrt(1e-4) = 0.01: a near-constant feature (the
-  # charge, the integral early on) is not blown up. Randomised success over seeds 0/1/2:
-  # 0.917/0.923/0.937 with it, 0.917/0.967/0.700 without.
+  # a floor under the normaliser's std, sqrt(1e-4) = 0.01, so that a near-constant feature
+  # is not blown up (the charge on the nominal loop: std 6e-4). Randomised success over
+  # seeds 0/1/2: 0.917/0.923/0.937 with it, 0.917/0.967/0.700 without.
   normalize_observations_std_eps: 0.0001
   num_evals: 5
 eval:
