@@ -24,8 +24,9 @@ demo: $(STAMP)
 # (tests/conftest.py), compiled at LLVM backend optimisation level 0 and without XLA's
 # new CPU fusion emitters: the tests' programs are tiny and mostly compiled, not run.
 # Level 0: two compile-bound tests 62 s -> 50 s. Fusion emitters off: three test programs
-# compile in 17 s instead of 38 s. Measured here: 1303 s serial; 802 s with 2 workers;
-# 735 s with the shared cache and level 0 (the suite has grown since: 577 s then).
+# compile in 17 s instead of 38 s (benchmarks/bench_compile_flags.py). Measured here, 349
+# tests: 1303 s serial, 802 s with 2 workers, 577 s with the shared cache and level 0;
+# 455 tests: 735 s, then 443 s with fusion emitters off (docs/reliability.md).
 # The suite passes either way (no fast-math either way). Your XLA_FLAGS are kept.
 TEST_XLA := XLA_FLAGS="$$XLA_FLAGS --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 

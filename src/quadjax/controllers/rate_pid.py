@@ -21,6 +21,7 @@ torque would make the 500 Hz loop unstable (a root at z = -1.6).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -76,6 +77,18 @@ class RateGains(NamedTuple):
     """Cut-off of the derivative's first-order low-pass, Hz (0: unfiltered)."""
 
 
+@functools.cache
+def _crazyflie_inertia() -> tuple[float, ...]:
+    """The ``crazyflie_x`` preset file's principal inertia, kg m^2, read once.
+
+    The onboard loop asks for it at every physics sub-step it traces; plain floats, so it
+    is callable while tracing.
+    """
+    from quadjax.resources import read_config
+
+    return tuple(float(v) for v in read_config("params", "crazyflie_x")[0]["inertia"])
+
+
 def firmware_rate_gains(fw: dict = CRAZYFLIE_FIRMWARE, inertia=None) -> RateGains:
     """The firmware's gains as angular-acceleration gains (see the module docstring).
 
@@ -84,10 +97,8 @@ def firmware_rate_gains(fw: dict = CRAZYFLIE_FIRMWARE, inertia=None) -> RateGain
         inertia: principal inertia (3,), kg m^2, that the gains are divided by; default
             the ``crazyflie_x`` preset's (the vehicle the firmware's gains were tuned on).
     """
-    if inertia is None:  # the preset file's numbers (plain floats: callable while tracing)
-        from quadjax.resources import read_config
-
-        inertia = read_config("params", "crazyflie_x")[0]["inertia"]
+    if inertia is None:
+        inertia = _crazyflie_inertia()
     newton_per_count = fw["full_thrust_g"] * 9.81e-3 / 4.0 / 65536.0  # per motor
     # roll/pitch command c: each motor +-c/2 at +-arm/sqrt(2) -> torque sqrt(2) arm c N
     arm_torque = math.sqrt(2.0) * fw["arm_length"] * newton_per_count
