@@ -44,6 +44,54 @@ def test_training_wrappers_autoreset_draws_new_states():
     )
 
 
+def test_quadjax_autoreset_gives_brax_episodes():
+    """wrap_for_training = Brax's wrap, bit for bit, drawing starts only where one ends.
+
+    The privileged observation's physics factors may differ by float32 rounding (1 ulp:
+    the same division, fused into another program); everything else is identical.
+    """
+    from quadjax.envs.brax_env import AutoResetWrapper, wrap_for_training
+
+    # Starts that leave the 0.3 m box at different steps (crashes) plus time limits.
+    env = envs.get_environment(
+        "quadjax_hover",
+        randomization="default",
+        privileged_obs=True,
+        max_pos_error=0.3,
+        pos_range=0.25,
+        vel_range=2.0,
+    )
+    n = 16
+    theirs = brax_training.wrap(env, episode_length=8)
+    ours = wrap_for_training(env, episode_length=8)
+    assert isinstance(ours, AutoResetWrapper)
+    ours.max_resets = 2  # no start, one batch of starts, several batches
+    keys = jax.random.split(jax.random.PRNGKey(3), n)
+    a, b = jax.jit(theirs.reset)(keys), jax.jit(ours.reset)(keys)
+    step_a, step_b = jax.jit(theirs.step), jax.jit(ours.step)
+    ended = set()
+    for i in range(30):
+        act = jax.random.uniform(jax.random.PRNGKey(100 + i), (n, 4), minval=-1, maxval=1)
+        a, b = step_a(a, act), step_b(b, act)
+        ended.add(min(int(b.done.sum()), 3))
+        for name in ("steps", "truncation", "rng"):
+            np.testing.assert_array_equal(a.info[name], b.info[name])
+        pairs = zip(
+            jax.tree.leaves((a.obs["state"], a.pipeline_state, a.reward, a.done, a.metrics)),
+            jax.tree.leaves((b.obs["state"], b.pipeline_state, b.reward, b.done, b.metrics)),
+            strict=True,
+        )
+        for x, y in pairs:
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_allclose(
+            a.obs["privileged_state"], b.obs["privileged_state"], rtol=0, atol=1e-6
+        )
+    assert ended == {0, 1, 2, 3}  # 3: more than max_resets ended on one step (a loop)
+    assert "first_obs" not in b.info  # no fresh start carried along
+    with pytest.raises(ValueError, match="max_resets: expected >= 1"):
+        AutoResetWrapper(ours.env, max_resets=0)
+
+
 def test_privileged_observation_adds_the_physics_for_the_critic():
     plain = envs.get_environment("quadjax_hover", randomization="corners")
     env = envs.get_environment("quadjax_hover", randomization="corners", privileged_obs=True)
@@ -72,25 +120,40 @@ def test_privileged_observation_adds_the_physics_for_the_critic():
 
 
 def test_ppo_train_smoke():
-    env = envs.get_environment("quadjax_hover")
+    from quadjax.envs.brax_env import wrap_for_training
+
+    env = envs.get_environment("quadjax_hover", max_pos_error=0.3)  # some crashes
     make_net = lambda *a, **k: ppo_networks.make_ppo_networks(  # noqa: E731
         *a, policy_hidden_layer_sizes=(16, 16), value_hidden_layer_sizes=(16, 16), **k
     )
-    make_policy, params, metrics = ppo.train(
-        environment=env,
-        num_timesteps=2000,
-        episode_length=50,
-        num_envs=8,
-        batch_size=8,
-        num_minibatches=2,
-        unroll_length=5,
-        num_updates_per_batch=1,
-        num_evals=2,
-        num_eval_envs=8,
-        network_factory=make_net,
-        seed=0,
-    )
+    runs = [
+        ppo.train(
+            environment=env,
+            num_timesteps=2000,
+            episode_length=30,
+            num_envs=8,
+            batch_size=8,
+            num_minibatches=2,
+            unroll_length=5,
+            num_updates_per_batch=1,
+            num_evals=2,
+            num_eval_envs=8,
+            network_factory=make_net,
+            seed=0,
+            **wrap,
+        )
+        for wrap in ({}, {"wrap_env_fn": wrap_for_training})
+    ]
+    (make_policy, params, metrics), (_, params_ours, metrics_ours) = runs
     assert np.isfinite(float(metrics["eval/episode_reward"]))
+    # quadjax's auto-reset trains the same policy as Brax's: the same episodes, up to the
+    # float32 rounding of a start computed in another program (XLA may fuse its
+    # arithmetic differently; the shipped hover_brax run came out bit-identical)
+    for x, y in zip(jax.tree.leaves(params), jax.tree.leaves(params_ours), strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(
+        metrics["eval/episode_reward"], metrics_ours["eval/episode_reward"], rtol=1e-4
+    )
     policy = make_policy(params, deterministic=True)
     state = env.reset(jax.random.PRNGKey(1))
     action, _ = policy(state.obs, jax.random.PRNGKey(2))

@@ -15,7 +15,10 @@ The env works unchanged with ``ppo.train``'s default wrapping (Vmap, Episode, Au
 Brax's ``AutoResetWrapper`` restores ``info['first_pipeline_state']`` / ``info['first_obs']``
 when an episode ends, so every ``step`` here refreshes those two entries with a NEW
 random initial state and newly sampled physics. Auto-resets therefore draw fresh
-episodes, not a cached first state. Time limits come from ``ppo.train(episode_length=...)``
+episodes, not a cached first state. That draws a start for every drone at every step;
+:func:`wrap_for_training` (``ppo.train(wrap_env_fn=...)``, what quadjax's trainer
+passes) gives the same episodes, drawing starts only for the drones whose episode ended
+(:class:`AutoResetWrapper`). Time limits come from ``ppo.train(episode_length=...)``
 (Brax's ``EpisodeWrapper`` sets ``info['truncation']``); ``done`` here means termination.
 
 With ``privileged_obs=True`` the observation is a dict: ``"state"``, what the policy sees,
@@ -27,17 +30,29 @@ needed only in training, knows the vehicle; the policy still flies from the obse
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 from brax.envs import register_environment
-from brax.envs.base import Env, State
+from brax.envs.base import Env, State, Wrapper
 
 from quadjax.envs.core import QuadEnv
 from quadjax.envs.randomization import drawn_factors
 from quadjax.registry import brax_name, task_names
 from quadjax.schema import check
 
-__all__ = ["QuadjaxBraxEnv", "HoverBraxEnv", "TrackBraxEnv"]
+__all__ = [
+    "AutoResetWrapper",
+    "QuadjaxBraxEnv",
+    "HoverBraxEnv",
+    "TrackBraxEnv",
+    "wrap_for_training",
+]
+
+RESET_KEY = "reset_key"
+"""``info`` entry of the key each drone's next fresh start is drawn with (quadjax's
+:class:`AutoResetWrapper`)."""
 
 
 class QuadjaxBraxEnv(Env):
@@ -107,16 +122,17 @@ class QuadjaxBraxEnv(Env):
         """One control step; refreshes the auto-reset state Brax's wrapper will use."""
         info = dict(state.info)
         refresh = "first_obs" in info  # wrapped by brax's AutoResetWrapper
+        deferred = RESET_KEY in info  # wrapped by quadjax's: it draws the start itself
         # Split keys only for what consumes randomness (splitting costs at 64k drones).
         k_step = k_reset = info["rng"]
-        if refresh or self.quad_env.config.obs_noise > 0:
+        if refresh or deferred or self.quad_env.config.obs_noise > 0:
             info["rng"], k_step, k_reset = jax.random.split(info["rng"], 3)
         out = self.quad_env.step(k_step, state.pipeline_state, action)
         obs, s = out.obs, out.state
         if refresh:
-            obs0, fresh = self.quad_env.reset(k_reset)
-            info["first_obs"] = self._obs(obs0, fresh)
-            info["first_pipeline_state"] = fresh
+            info["first_obs"], info["first_pipeline_state"] = self.fresh_start(k_reset)
+        if deferred:
+            info[RESET_KEY] = k_reset
         return state.replace(
             pipeline_state=s,
             obs=self._obs(obs, s),
@@ -125,6 +141,89 @@ class QuadjaxBraxEnv(Env):
             metrics={**state.metrics, **out.metrics},  # keep keys wrappers added (e.g. reward)
             info=info,
         )
+
+    def fresh_start(self, key):
+        """``(obs, pipeline_state)`` of a new episode drawn with ``key`` (an auto-reset)."""
+        obs, s = self.quad_env.reset(key)
+        return self._obs(obs, s), s
+
+
+class AutoResetWrapper(Wrapper):
+    """Brax's auto-reset over a batch of quadjax drones, drawing only the starts it uses.
+
+    Gives the same episodes as ``brax.envs.wrappers.training.AutoResetWrapper`` (the
+    next episode of a drone starts from the state drawn with the same key), but Brax's
+    wrapper needs the env to draw a fresh start for every drone at every step, and that
+    was most of an env step's cost (the start's random draws, and a second copy of the
+    state carried along). Here the env hands over each drone's key and this wrapper
+    draws starts for the drones whose episode ended, ``max_resets`` at a time in a
+    loop: none on a step where no episode ends, one small batch on most others, and
+    several on a step where many end (the synchronised time limits early in training).
+
+    Args:
+        env: an :class:`~brax.envs.wrappers.training.EpisodeWrapper` over a vmapped
+            :class:`QuadjaxBraxEnv`.
+        max_resets: starts drawn per batch (default: 1/16 of the drones, rounded up).
+    """
+
+    def __init__(self, env, max_resets: int | None = None):
+        super().__init__(env)
+        if max_resets is not None:
+            check("max_resets", max_resets, int)
+            if max_resets < 1:
+                raise ValueError(f"max_resets: expected >= 1, got {max_resets}")
+        self.max_resets = max_resets
+
+    def reset(self, rng: jax.Array) -> State:
+        """Start every drone's episode; the info gains the reset keys' slot."""
+        state = self.env.reset(rng)
+        state.info[RESET_KEY] = state.info["rng"]  # overwritten at every step
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Step every drone; those whose episode ended start their next one."""
+        if "steps" in state.info:  # as Brax's wrapper: the step count restarts
+            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
+            state.info.update(steps=steps)
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = self.env.step(state, action)
+        keys = state.info[RESET_KEY]
+        fresh_start = jax.vmap(self.env.unwrapped.fresh_start)
+        n = state.done.shape[0]
+        k = min(self.max_resets or math.ceil(n / 16), n)
+
+        def more(carry):
+            return jnp.any(carry[0])
+
+        def next_few(carry):  # the first k drones still waiting for a start
+            waiting, pair = carry
+            rows = jnp.nonzero(waiting, size=k, fill_value=n)[0]  # n: no row (dropped)
+            new = fresh_start(keys[jnp.minimum(rows, n - 1)])
+            pair = jax.tree.map(lambda x, y: x.at[rows].set(y, mode="drop"), pair, new)
+            return waiting.at[rows].set(False, mode="drop"), pair
+
+        _, (obs, pipeline_state) = jax.lax.while_loop(
+            more, next_few, (state.done != 0, (state.obs, state.pipeline_state))
+        )
+        return state.replace(pipeline_state=pipeline_state, obs=obs)
+
+
+def wrap_for_training(
+    env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None
+):
+    """Brax's ``envs.training.wrap`` (Vmap, Episode, AutoReset) with :class:`AutoResetWrapper`.
+
+    The signature of ``ppo.train``'s ``wrap_env_fn``. Other envs, and Brax's
+    ``randomization_fn``, get Brax's own wrapping.
+    """
+    from brax.envs.wrappers import training as brax_training
+
+    if randomization_fn is not None or not isinstance(env.unwrapped, QuadjaxBraxEnv):
+        return brax_training.wrap(env, episode_length, action_repeat, randomization_fn)
+    env = brax_training.EpisodeWrapper(
+        brax_training.VmapWrapper(env), episode_length, action_repeat
+    )
+    return AutoResetWrapper(env)
 
 
 class HoverBraxEnv(QuadjaxBraxEnv):
