@@ -18,20 +18,13 @@ product) times the machine at the start.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-
-def numpy_reference() -> float:
-    """Seconds for a fixed NumPy workload (machines of this kind differ by ~1.5x)."""
-    a = np.random.default_rng(0).standard_normal((600, 600))
-    t0 = time.perf_counter()
-    for _ in range(20):
-        a = np.tanh(a @ a.T / 600.0)
-    return time.perf_counter() - t0
 
 
 def main() -> int:
@@ -41,6 +34,9 @@ def main() -> int:
     ap.add_argument("--episode-length", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_apg_gradients import numpy_reference
+
     print(f"NumPy reference: {numpy_reference():.2f} s")
 
     from brax.envs.wrappers import training as brax_training
