@@ -91,7 +91,7 @@ def test_quadjax_autoreset_gives_brax_episodes():
             np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5)
     assert ended == {0, 1, 2, 3}  # 3: more than max_resets ended on one step (a loop)
     assert "first_obs" not in b.info  # no fresh start carried along
-    with pytest.raises(ValueError, match="max_resets: expected >= 1"):
+    with pytest.raises(ValueError, match="max_resets: must be >= 1"):
         AutoResetWrapper(ours.env, max_resets=0)
 
 

@@ -40,7 +40,7 @@ from brax.envs.base import Env, State, Wrapper
 from quadjax.envs.core import QuadEnv
 from quadjax.envs.randomization import drawn_factors
 from quadjax.registry import brax_name, task_names
-from quadjax.schema import check
+from quadjax.schema import Count, check
 
 __all__ = [
     "AutoResetWrapper",
@@ -168,11 +168,7 @@ class AutoResetWrapper(Wrapper):
 
     def __init__(self, env, max_resets: int | None = None):
         super().__init__(env)
-        if max_resets is not None:
-            check("max_resets", max_resets, int)
-            if max_resets < 1:
-                raise ValueError(f"max_resets: expected >= 1, got {max_resets}")
-        self.max_resets = max_resets
+        self.max_resets = None if max_resets is None else check("max_resets", max_resets, Count)
 
     def reset(self, rng: jax.Array) -> State:
         """Start every drone's episode; the info gains the reset keys' slot."""

@@ -138,7 +138,7 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
             policy_params_fn=on_params,
             restore_params=restore,
             # Brax's wrapping with an auto-reset that draws only the starts it uses: the
-            # same episodes, 3x faster env steps (quadjax.envs.brax_env.AutoResetWrapper)
+            # same episodes, about 2x the env steps/s (quadjax.envs.brax_env.AutoResetWrapper)
             wrap_env_fn=brax_env.wrap_for_training,
             **kw,
         )
