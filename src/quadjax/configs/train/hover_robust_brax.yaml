@@ -6,10 +6,10 @@
 # constants (30 % of episodes at the corners of that box). Roll and pitch angle + yaw rate +
 # collective actions (action_mode: attitude), flown by the Crazyflie firmware's attitude
 # and rate PIDs at every physics sub-step: with this much motor lag thrust-and-torque
-# actions reached 1-4 % success, CTBR 37-94 % over seeds 0-2, attitude 92-94 %. The
-# observation carries the last 16 actions (what is still in flight, as L2F), the battery's
-# state of charge, the position-error integral and the accelerometer. Starts near hover
-# (30 deg tilt, 0.5 m/s, 0.5 rad/s).
+# actions reached 1-4 % success, CTBR 37-94 % over seeds 0-2, attitude 92-94 % (95-99 %
+# with the 5 s stage below). The observation carries the last 16 actions (what is still
+# in flight, as L2F), the battery's state of charge, the position-error integral and the
+# accelerometer. Starts near hover (30 deg tilt, 0.5 m/s, 0.5 rad/s).
 # python train/ppo_brax.py --config configs/train/hover_robust_brax.yaml --out runs/hover_robust
 trainer: brax
 task: hover
@@ -61,7 +61,8 @@ ppo:
 eval:
   episodes: 1000
   seed: 12345
-stages:                       # then settle the policy at a lower learning rate
-  - num_timesteps: 35000000   # the run's total at the end of this stage
-    learning_rate: 0.0005
+stages:                       # then settle the policy at a lower learning rate, on whole
+  - num_timesteps: 40000000   # 5 s episodes: the error integral has time to act (the
+    learning_rate: 0.0005     # failures of 2 s episodes were steady 5-8 cm offsets)
+    episode_length: 500
     num_evals: 4
