@@ -12,7 +12,8 @@ the others stay randomised. The nominal policy was trained with the same observa
 (``--set`` overrides that switch the randomisation off, see docs/environments.md) and
 so reads the same vector. The geometric controller commands rotor speeds through the
 same physics (latency, noise, battery, motor lag). Several runs per kind (seeds) give
-one column each. Prints
+one column each; a run folder flies the checkpoint its training chose (``eval.select``,
+``RUN/selected.json``) or else its newest, a checkpoint folder flies itself. Prints
 the hover success per condition and a Markdown table.
 """
 
@@ -85,6 +86,8 @@ def main() -> int:
     ranges["edge_probability"] = rand.edge_probability
     columns = [f"robust s{p.meta['config']['seed']}" for p in robust]
     columns += [f"nominal s{p.meta['config']['seed']}" for p in nominal] + ["geometric"]
+    for name, policy in zip(columns, robust + nominal, strict=False):  # (selected or newest)
+        print(f"{name}: {policy.meta['path']} ({policy.step / 1e6:.1f} M steps)")
     rows = []
     t0 = time.perf_counter()
     for label, opts, randomization in conditions(options, ranges):

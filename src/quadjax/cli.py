@@ -111,6 +111,12 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     print(json.dumps(summary, indent=1))
     if "time_s" in summary:
         print(format_breakdown(summary["time_s"]))
+    if "selected" in summary:
+        sel = summary["selected"]
+        print(
+            f"policy: checkpoint {sel['checkpoint']}, the best {sel['metric']} of "
+            f"{len(sel['candidates'])} on {sel['episodes']} episodes (seed {sel['seed']})"
+        )
     print(f"run folder: {args.out}  (evaluate: quadjax-evaluate {args.out})")
     return 0
 
@@ -139,7 +145,9 @@ def evaluate_main(argv=None, prog: str | None = None) -> int:
         prog=prog or "quadjax-evaluate",
         description="Evaluate a trained run (either trainer) against the classical baseline.",
     )
-    parser.add_argument("run", help="run folder (newest checkpoint) or a checkpoint folder")
+    parser.add_argument(
+        "run", help="run folder (its selected or newest checkpoint) or a checkpoint folder"
+    )
     parser.add_argument("--episodes", type=int, help="episodes (default: config eval.episodes)")
     parser.add_argument("--json", help="report path (default RUN/eval/report.json)")
     parser.add_argument("--seed", type=int, help="episode seed (default: config eval.seed)")

@@ -43,7 +43,7 @@ from quadjax.envs.core import where_rows
 from quadjax.training.checkpoint import read_file, write_checkpoint
 from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
-from quadjax.training.run import start_run
+from quadjax.training.run import finish_run, start_run
 
 __all__ = ["train_apg"]
 
@@ -96,7 +96,8 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
         restore = brax_from_bytes(run.meta, read_file(run.ckpt, "policy.msgpack"), str(run.ckpt))
         done = run.meta["step"]
     if plan.total - done <= 0:
-        return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        out = {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        return {**out, **finish_run(run, None, fresh=False)}
     logger = run.logger(plan.total, done, show_progress)
     try:
         with compile_cache():
@@ -120,7 +121,7 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
                 logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
     finally:
         logger.close()
-    return logger.summary("apg", cfg.task, run.t_start)
+    return logger.summary("apg", cfg.task, run.t_start, finish_run(run, None))
 
 
 class _Plan(NamedTuple):

@@ -29,7 +29,7 @@ import numpy as np
 from quadjax.training.checkpoint import read_file, write_checkpoint
 from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
-from quadjax.training.run import RunStart, resume_state, start_run
+from quadjax.training.run import RunStart, finish_run, resume_state, start_run
 
 __all__ = ["train_brax"]
 
@@ -66,15 +66,17 @@ def train_brax(cfg, run_dir, resume: bool = False, show_progress: bool = True) -
     if privileged:
         meta["value_obs_size"] = env.observation_size["privileged_state"][0]
     plan = _stage_plan(cfg)
+    previous_end = plan[-2][0] if len(plan) > 1 else None  # (checkpoint selection)
     if plan[-1][0] - done <= 0:
-        return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        out = {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        return {**out, **finish_run(run, previous_end, fresh=False)}
     logger = run.logger(plan[-1][0], done, show_progress)
     try:
         with compile_cache():
             _train_stages(run, env, meta, plan, _ppo_kwargs(cfg, env), done, restore, logger)
     finally:
         logger.close()
-    return logger.summary("brax", cfg.task, run.t_start)
+    return logger.summary("brax", cfg.task, run.t_start, finish_run(run, previous_end))
 
 
 def _stage_plan(cfg) -> list[tuple[int, dict]]:

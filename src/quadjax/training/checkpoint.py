@@ -12,6 +12,8 @@ A run folder holds::
         manifest.json              sha256 of every file above, verified on load
       tb/                          TensorBoard event files
       progress.jsonl               one line per evaluation during training
+      selected.json                (with ``eval.select``) the checkpoint chosen by
+                                   evaluation, read instead of the newest
 
 Each checkpoint is written into a temporary folder and renamed into place, so a crash
 mid-write leaves no checkpoint rather than a broken one. Every file holds data only
@@ -42,16 +44,20 @@ __all__ = [
     "FORMAT",
     "CheckpointError",
     "latest_checkpoint",
+    "list_checkpoints",
     "new_run_dir",
     "read_file",
     "read_meta",
     "refuse_pickles",
     "resolve_checkpoint",
+    "selected_checkpoint",
     "write_checkpoint",
 ]
 
 FORMAT = "quadjax-policy-1"
 MANIFEST = "manifest.json"
+SELECTED = "selected.json"
+"""The run folder's record of the checkpoint chosen by evaluation (:mod:`.selection`)."""
 PICKLED = ("vec_normalize.pkl", "sb3_model.zip")
 """Files older quadjax versions wrote with pickled content: refused, never read."""
 
@@ -108,21 +114,67 @@ def latest_checkpoint(run_dir: str | os.PathLike) -> Path:
     Raises:
         CheckpointError: the run has no checkpoint.
     """
+    return list_checkpoints(run_dir)[-1]
+
+
+def list_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
+    """A run's checkpoint folders, oldest first.
+
+    Raises:
+        CheckpointError: the run has no checkpoint.
+    """
     root = Path(run_dir) / "checkpoints"
     steps = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir()) if root.is_dir() else []
     if not steps:
         raise CheckpointError(f"no checkpoint in {str(run_dir)!r} (expected {root}/<step>/)")
-    return steps[-1]
+    return steps
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
-    """A checkpoint folder from a run folder (its newest) or a checkpoint folder itself."""
+    """A checkpoint folder from a run folder or a checkpoint folder itself.
+
+    A run folder gives the checkpoint its ``selected.json`` names (chosen by evaluation,
+    :mod:`quadjax.training.selection`) if that record is as new as the run's newest
+    checkpoint, else the newest checkpoint.
+
+    Raises:
+        CheckpointError: no such folder, no checkpoint, or a corrupt ``selected.json``.
+    """
     path = Path(path)
     if not path.exists():
         raise CheckpointError(f"no such run or checkpoint folder: {str(path)!r}")
     if (path / "meta.json").exists():
         return path
-    return latest_checkpoint(path)
+    newest = latest_checkpoint(path)
+    chosen = selected_checkpoint(path)
+    if chosen is not None and chosen[1] == int(newest.name):
+        return chosen[0]
+    return newest
+
+
+def selected_checkpoint(run_dir: str | os.PathLike) -> tuple[Path, int] | None:
+    """``(checkpoint folder, newest step when chosen)`` from ``RUN/selected.json``, or None.
+
+    Raises:
+        CheckpointError: the record is unreadable or names a checkpoint that is not there.
+    """
+    path = Path(run_dir) / SELECTED
+    if not path.exists():
+        return None
+    try:
+        record = json.loads(path.read_text())
+        ckpt = Path(run_dir) / "checkpoints" / f"{int(record['step']):012d}"
+        newest = int(record["newest_step"])
+    except (OSError, ValueError, TypeError, KeyError) as e:
+        raise CheckpointError(
+            f"{str(path)!r} is corrupt ({e!r}); delete it to use the newest checkpoint"
+        ) from None
+    if not ckpt.is_dir():
+        raise CheckpointError(
+            f"{str(path)!r} names checkpoint {ckpt.name}, which is not in the run; delete the "
+            "record to use the newest checkpoint"
+        )
+    return ckpt, newest
 
 
 def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -> dict[str, Any]:

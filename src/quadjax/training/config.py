@@ -20,6 +20,8 @@ A config has these sections (``configs/train/*.yaml``)::
     eval:
       episodes: 1000         # evaluation episodes (train/evaluate.py's default)
       seed: 12345
+      select: null           # or {episodes: 500, seed: 2024}: the run's policy is the best
+                             # of its last stage's checkpoints on those episodes
 
 ``ppo`` keys are those of ``brax.training.agents.ppo.train.train`` (scalars only) or of
 ``stable_baselines3.PPO`` plus ``num_timesteps``, ``num_envs``, ``num_checkpoints`` and
@@ -111,6 +113,17 @@ class NetworkSection(BaseModel):
     """``privileged``: the critic also reads the episode's physics (Brax only)."""
 
 
+class SelectSection(BaseModel):
+    """Choose the run's policy by evaluation (:mod:`quadjax.training.selection`)."""
+
+    model_config = STRICT
+
+    episodes: Count = 500
+    """Episodes of the training env per candidate checkpoint."""
+    seed: NonNegativeInt = 2024
+    """Their seed: not ``eval.seed``, so the report never scores the episodes it chose on."""
+
+
 class EvalSection(BaseModel):
     """The evaluation after training (``quadjax-evaluate``'s defaults)."""
 
@@ -120,6 +133,18 @@ class EvalSection(BaseModel):
     """Evaluation episodes."""
     seed: NonNegativeInt = 12345
     """Seed of the evaluation episodes."""
+    select: SelectSection | None = None
+    """If set, the run's policy is the best of its last stage's checkpoints on these
+    episodes (``RUN/selected.json``), not the newest."""
+
+    @model_validator(mode="after")
+    def _select_elsewhere(self):
+        if self.select is not None and self.select.seed == self.seed:
+            raise ValueError(
+                f"select.seed: must differ from eval.seed ({self.seed}); choosing the "
+                "policy on the report's own episodes would score it on what it was chosen by"
+            )
+        return self
 
 
 class _TrainConfigBase(BaseModel):

@@ -104,12 +104,13 @@ class RunLogger:
         self.last = record
         return record
 
-    def summary(self, trainer: str, task: str, t_start: float) -> dict:
+    def summary(self, trainer: str, task: str, t_start: float, extra: dict | None = None) -> dict:
         """Write and return ``train_summary.json``: steps, wall time, newest checkpoint.
 
         ``time_s`` is the time breakdown (:class:`~quadjax.training.run.RunClock`):
         ``startup_s``, ``env_compile_s``, ``train_compile_s``, ``train_s``, ``eval_s`` and
-        ``total_s`` from the process start.
+        ``total_s`` from the process start. ``extra`` entries are added (the checkpoint
+        selection's ``selected``).
         """
         from quadjax.training.checkpoint import latest_checkpoint, read_meta
 
@@ -121,6 +122,7 @@ class RunLogger:
             "wall_s": round(time.time() - t_start, 2),
             "checkpoint": str(ckpt),
             "last_metrics": {k: v for k, v in self.last.items() if k != "step"},
+            **(extra or {}),
         }
         if self.clock is not None:
             out["time_s"] = self.clock.breakdown()

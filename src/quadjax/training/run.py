@@ -11,7 +11,7 @@ from quadjax.training.checkpoint import latest_checkpoint, new_run_dir, read_met
 from quadjax.training.config import check_config, load_config, save_config
 from quadjax.training.progress import RunLogger
 
-__all__ = ["RunClock", "format_breakdown", "RunStart", "resume_state", "start_run"]
+__all__ = ["RunClock", "format_breakdown", "RunStart", "finish_run", "resume_state", "start_run"]
 
 
 def resume_state(run_dir: Path, cfg, trainer: str):
@@ -166,3 +166,29 @@ def start_run(cfg, run_dir, resume: bool, trainer: str) -> RunStart:
     if not (run_dir / "config.yaml").exists():  # a resume never rewrites the resolved config
         save_config(cfg, run_dir / "config.yaml")
     return RunStart(cfg, run_dir, ckpt, meta, t_start)
+
+
+def finish_run(
+    run: RunStart, previous_stage_end: int | None, fresh: bool = True
+) -> dict[str, Any]:
+    """After training: choose the run's policy if the config asks (``eval.select``).
+
+    Returns ``{"selected": record}`` (:func:`quadjax.training.selection.select_checkpoint`;
+    ``previous_stage_end``: the configured end of the stage before the last, None without
+    stages) or ``{}``. With ``fresh=False`` (nothing was trained this time) a record that is as new
+    as the newest checkpoint is kept, not recomputed. The time counts as evaluation.
+    """
+    from quadjax.training.checkpoint import latest_checkpoint, selected_checkpoint
+    from quadjax.training.selection import select_checkpoint
+
+    select = run.cfg.eval.select
+    if select is None:
+        return {}
+    if not fresh:
+        chosen = selected_checkpoint(run.run_dir)
+        if chosen is not None and chosen[1] == int(latest_checkpoint(run.run_dir).name):
+            return {}
+    t0 = time.time()
+    record = select_checkpoint(run.run_dir, select.episodes, select.seed, previous_stage_end)
+    run.clock.add_eval(time.time() - t0)
+    return {"selected": record}

@@ -28,7 +28,7 @@ from quadjax.training.checkpoint import (
     refuse_pickles,
     write_checkpoint,
 )
-from quadjax.training.run import RunStart, start_run
+from quadjax.training.run import RunStart, finish_run, start_run
 
 __all__ = ["build_model", "load_state", "state_files", "train_sb3"]
 
@@ -200,7 +200,8 @@ def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     model, venv, raw = build_model(cfg, run.ckpt)
     total, done = cfg.ppo.num_timesteps, int(model.num_timesteps)
     if total - done <= 0:
-        return {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        out = {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
+        return {**out, **finish_run(run, None, fresh=False)}
     meta = run.meta_for(raw.quad_env.observation_size, raw.quad_env.action_size)
     logger = run.logger(total, done, show_progress)
     saver = _Saver(run, model, venv, meta)
@@ -215,7 +216,7 @@ def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     finally:
         logger.close()
     saver(int(model.num_timesteps))
-    return logger.summary("sb3", cfg.task, run.t_start)
+    return logger.summary("sb3", cfg.task, run.t_start, finish_run(run, None))
 
 
 class _Saver:
