@@ -65,6 +65,15 @@ def conditions(options: dict, ranges: dict):
     return out
 
 
+def column_names(kind: str, policies) -> list[str]:
+    """``robust s0``, ...; the checkpoint's step joins a name that would repeat."""
+    names = [f"{kind} s{p.meta['config']['seed']}" for p in policies]
+    return [
+        f"{n} {p.step / 1e6:.1f}M" if names.count(n) > 1 else n
+        for n, p in zip(names, policies, strict=True)
+    ]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robust", nargs="+", required=True, help="run folders of the robust policy")
@@ -84,8 +93,7 @@ def main() -> int:
     rand = load_randomization(env_cfg["randomization"])
     ranges = {name: [lo, hi] for name, lo, hi in rand.ranges}
     ranges["edge_probability"] = rand.edge_probability
-    columns = [f"robust s{p.meta['config']['seed']}" for p in robust]
-    columns += [f"nominal s{p.meta['config']['seed']}" for p in nominal] + ["geometric"]
+    columns = column_names("robust", robust) + column_names("nominal", nominal) + ["geometric"]
     for name, policy in zip(columns, robust + nominal, strict=False):  # (selected or newest)
         print(f"{name}: {policy.meta['path']} ({policy.step / 1e6:.1f} M steps)")
     rows = []
