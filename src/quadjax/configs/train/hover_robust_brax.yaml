@@ -61,8 +61,11 @@ ppo:
 eval:
   episodes: 1000
   seed: 12345
+  select:                     # the run's policy: the best of the 5 s stage's checkpoints
+    episodes: 500             # on 500 randomised episodes of their own (not the report's)
+    seed: 2024
 stages:                       # then settle the policy at a lower learning rate, on whole
   - num_timesteps: 40000000   # 5 s episodes: the error integral has time to act (the
     learning_rate: 0.0005     # failures of 2 s episodes were steady 5-8 cm offsets)
-    episode_length: 500
-    num_evals: 4
+    episode_length: 500       # a checkpoint every 2 M steps: candidates for eval.select
+    num_evals: 11
