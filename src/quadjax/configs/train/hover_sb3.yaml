@@ -28,3 +28,6 @@ ppo:                          # stable_baselines3.PPO arguments (+ budget, envs,
 eval:
   episodes: 1000
   seed: 12345
+  select:                     # the run's policy: the best of its checkpoints on 500
+    episodes: 500             # episodes of their own (not the report's)
+    seed: 2024

@@ -9,6 +9,7 @@ env:
   options:
     trajectory: figure8
     w_pos_fine: 1.0
+    integral_obs: true          # the error integral, as track_brax (steady offsets)
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]
