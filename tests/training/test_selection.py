@@ -1,4 +1,5 @@
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -66,8 +67,6 @@ def test_the_policy_is_the_best_of_the_last_stage_on_its_own_episodes(selected_r
 
 
 def test_a_run_folder_resolves_to_the_chosen_checkpoint_unless_stale(selected_run, tmp_path):
-    import shutil
-
     run, cfg, _ = selected_run
     copy = tmp_path / "run"
     shutil.copytree(run, copy)
@@ -100,8 +99,6 @@ def test_a_run_folder_resolves_to_the_chosen_checkpoint_unless_stale(selected_ru
 
 
 def test_select_checkpoint_without_a_stage_takes_every_checkpoint(selected_run, tmp_path):
-    import shutil
-
     run = tmp_path / "run"
     shutil.copytree(selected_run[0], run)
     record = select_checkpoint(run, episodes=6, seed=3)  # (the fixture's: compiled)

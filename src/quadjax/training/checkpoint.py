@@ -145,15 +145,14 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
         raise CheckpointError(f"no such run or checkpoint folder: {str(path)!r}")
     if (path / "meta.json").exists():
         return path
-    newest = latest_checkpoint(path)
-    chosen = selected_checkpoint(path)
-    if chosen is not None and chosen[1] == int(newest.name):
-        return chosen[0]
-    return newest
+    return selected_checkpoint(path) or latest_checkpoint(path)
 
 
-def selected_checkpoint(run_dir: str | os.PathLike) -> tuple[Path, int] | None:
-    """``(checkpoint folder, newest step when chosen)`` from ``RUN/selected.json``, or None.
+def selected_checkpoint(run_dir: str | os.PathLike) -> Path | None:
+    """The checkpoint ``RUN/selected.json`` names, or None without a current record.
+
+    A record chosen when the run's newest checkpoint was another one (the run trained
+    on since) is not current.
 
     Raises:
         CheckpointError: the record is unreadable or names a checkpoint that is not there.
@@ -174,7 +173,7 @@ def selected_checkpoint(run_dir: str | os.PathLike) -> tuple[Path, int] | None:
             f"{str(path)!r} names checkpoint {ckpt.name}, which is not in the run; delete the "
             "record to use the newest checkpoint"
         )
-    return ckpt, newest
+    return ckpt if newest == int(latest_checkpoint(run_dir).name) else None
 
 
 def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -> dict[str, Any]:

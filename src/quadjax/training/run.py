@@ -178,16 +178,12 @@ def finish_run(
     stages) or ``{}``. With ``fresh=False`` (nothing was trained this time) a record that is as new
     as the newest checkpoint is kept, not recomputed. The time counts as evaluation.
     """
-    from quadjax.training.checkpoint import latest_checkpoint, selected_checkpoint
+    from quadjax.training.checkpoint import selected_checkpoint
     from quadjax.training.selection import select_checkpoint
 
     select = run.cfg.eval.select
-    if select is None:
+    if select is None or (not fresh and selected_checkpoint(run.run_dir) is not None):
         return {}
-    if not fresh:
-        chosen = selected_checkpoint(run.run_dir)
-        if chosen is not None and chosen[1] == int(latest_checkpoint(run.run_dir).name):
-            return {}
     t0 = time.time()
     record = select_checkpoint(run.run_dir, select.episodes, select.seed, previous_stage_end)
     run.clock.add_eval(time.time() - t0)
