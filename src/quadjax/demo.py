@@ -66,19 +66,38 @@ def main(argv=None) -> int:
     print(f"evaluated in {time.time() - t_eval:.1f} s (plots and animation included)")
 
     err = get_task(cfg.task).error_metric
-    print(f"\n{'':12}{'success':>9}{'crash':>8}{err:>20}")
-    for name, r in (("PPO policy", report), ("geometric", report["baseline"])):
-        v = r[err]
-        print(
-            f"{name:12}{r['success_rate']:>9.3f}{r['crash_rate']:>8.3f}"
-            f"{'-' if v is None else f'{v:.4f}':>20}"
-        )
+    print()
+    print(comparison_table(err, (("PPO policy", report), ("geometric", report["baseline"]))))
     print(f"\nreport:     {run / 'report.json'}")
     print(f"plots:      {report['plots'][0]}\n            {report['plots'][1]}")
     print(f"animation:  {report['gif']}")
     print(f"checkpoint: {summary['checkpoint']}")
     print(f"TensorBoard: tensorboard --logdir {run / 'train' / 'tb'}")
     return 0
+
+
+def comparison_table(err: str, rows) -> str:
+    """Report rows side by side: success, crash, the headline error and, for hold tasks,
+    its median and the share of episodes held within 1 cm and 2 cm over the last second.
+
+    ``rows``: ``(name, summary)`` pairs (:func:`~quadjax.training.evaluation.summarize`).
+    """
+
+    def fmt(v, spec):
+        return "-" if v is None else format(v, spec)
+
+    hold = err == "final_pos_error_m"
+    head = f"{'':12}{'success':>9}{'crash':>8}{err:>20}"
+    if hold:
+        head += f"{'median (m)':>12}{'<1cm':>7}{'<2cm':>7}"
+    lines = [head]
+    for name, r in rows:
+        line = f"{name:12}{r['success_rate']:>9.3f}{r['crash_rate']:>8.3f}{fmt(r[err], '.4f'):>20}"
+        if hold:
+            line += f"{fmt(r['final_pos_error_median_m'], '.4f'):>12}"
+            line += f"{r['within_1cm_rate']:>7.3f}{r['within_2cm_rate']:>7.3f}"
+        lines.append(line)
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -75,7 +75,8 @@ def test_resume_and_folder_rules(apg_run, tmp_path, tiny_config):
         ({"critic_minibatches": 3}, "apg.critic_minibatches: must divide"),
         ({"horizon": 0}, "apg.horizon"),
         ({"discounting": 1.5}, "apg.discounting"),
-        ({"lr_schedule": "cosine"}, "apg.lr_schedule"),
+        ({"lr_schedule": "exponential"}, "apg.lr_schedule"),
+        ({"method": "ppo"}, "apg.method"),
         ({"unroll_length": 5}, "apg.unroll_length: unknown key"),
     ],
 )

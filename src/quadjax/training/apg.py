@@ -1,12 +1,22 @@
-"""Analytic policy gradients: a short-horizon actor-critic through the quadjax simulator.
+"""Analytic policy gradients: policies trained through the quadjax simulator's gradient.
 
-``train_apg(cfg, run_dir)`` trains a policy by backpropagating the return of short
-windows of flight through the differentiable environment, bootstrapped at the window's
-end by a learnt value function (SHAC, Xu et al. 2022, "Accelerated Policy Learning with
-Parallel Differentiable Simulation"). Brax's own ``apg.train`` (the same truncated
-windows, no value function) was tried first; it stalls on hover (docs/training.md).
+``train_apg(cfg, run_dir)`` trains a policy by backpropagating short windows of flight
+through the differentiable environment, by one of two methods (``apg.method``):
 
-One iteration, for ``num_envs`` drones from where the last window left them:
+- ``bptt``: a deterministic policy descends a smooth cost, no critic
+  (:mod:`quadjax.training.bptt`); the shipped ``hover_apg`` recipe.
+- ``shac``: a stochastic policy ascends the window's reward, bootstrapped at the window's
+  end by a learnt value function (SHAC, Xu et al. 2022, "Accelerated Policy Learning
+  with Parallel Differentiable Simulation"), described below.
+
+Brax's own ``apg.train`` (truncated windows, no value function, the env's reward) was
+tried first; it stalls on hover (docs/training.md).
+
+On the CPU both compile their training program without XLA's newer CPU fusion emitters
+(:data:`CPU_GRADIENT_OPTIONS`): the reverse pass through the RK4 step then runs about 8x
+faster and compiles about 2x faster (``benchmarks/bench_apg_gradients.py``).
+
+One SHAC iteration, for ``num_envs`` drones from where the last window left them:
 
 1. Actor: roll ``horizon`` control steps with the stochastic policy (reparameterised
    tanh-Gaussian, so the noise has a gradient), and ascend the window's discounted
@@ -30,6 +40,8 @@ the report treat an APG run as a Brax one; the flown action is the mean ``tanh(l
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import time
 from typing import Any, NamedTuple
@@ -45,7 +57,18 @@ from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
 from quadjax.training.run import finish_run, start_run
 
-__all__ = ["train_apg"]
+__all__ = ["CPU_GRADIENT_OPTIONS", "compile_training", "train_apg"]
+
+CPU_GRADIENT_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+"""XLA options the training programs are compiled with on the CPU (not set globally)."""
+
+
+def compile_training(fn, *example, donate: bool = True):
+    """``jax.jit(fn)`` compiled for ``example`` arguments, with :data:`CPU_GRADIENT_OPTIONS`
+    on the CPU (the first argument donated)."""
+    jitted = jax.jit(fn, donate_argnums=0 if donate else ())
+    options = CPU_GRADIENT_OPTIONS if jax.default_backend() == "cpu" else None
+    return jitted.lower(*example).compile(compiler_options=options)
 
 
 class _State(NamedTuple):
@@ -90,6 +113,7 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     meta = run.meta_for(env.observation_size, env.action_size)
     nets = brax_networks(env.observation_size, env.action_size, meta["network"])
     plan = _plan(a)
+    updates = plan.chunks * plan.iterations_per_chunk
     done = 0
     restore = None
     if run.ckpt is not None:
@@ -102,17 +126,24 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     try:
         with compile_cache():
             run.clock.setup()
-            fns = _Functions(env, nets, a, plan)
-            state = jax.jit(fns.init)(jax.random.PRNGKey(cfg.seed + done), restore)
-            chunk = jax.jit(fns.chunk, donate_argnums=0)
+            if a.method == "bptt":
+                from quadjax.training.bptt import BPTTFunctions
+
+                fns = BPTTFunctions(
+                    _training_env(env, a), nets, a, updates, plan.iterations_per_chunk
+                )
+            else:
+                fns = _Functions(env, nets, a, plan)
+            state = fns.start(jax.random.PRNGKey(cfg.seed + done), restore)
             run.clock.training()
+            chunk = compile_training(fns.chunk, state, *fns.chunk_inputs(state))
             while done < plan.total:
                 t_chunk = time.time()
-                state, metrics = chunk(state)
+                state, metrics = chunk(state, *fns.chunk_inputs(state))
                 metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
                 sps = plan.steps_per_chunk / max(1e-9, time.time() - t_chunk)
                 done += plan.steps_per_chunk
-                files = {"policy.msgpack": brax_to_bytes((state.norm, state.policy, state.value))}
+                files = {"policy.msgpack": brax_to_bytes(fns.params(state))}
                 if not all(np.isfinite(v) for v in metrics.values()):
                     raise FloatingPointError(
                         f"apg: training diverged at step {done} (non-finite {metrics})"
@@ -122,6 +153,15 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     finally:
         logger.close()
     return logger.summary("apg", cfg.task, run.t_start, finish_run(run, None))
+
+
+def _training_env(env, a):
+    """The env trained on: ``env`` with ``apg.train_substeps`` physics sub-steps if set."""
+    if a.train_substeps is None or a.train_substeps == env.config.substeps:
+        return env
+    out = copy.copy(env)
+    out.config = dataclasses.replace(env.config, substeps=a.train_substeps)
+    return out
 
 
 class _Plan(NamedTuple):
@@ -192,6 +232,20 @@ class _Functions:
 
     def reset_all(self, key):
         return jax.vmap(self.env.reset)(jax.random.split(key, self.a.num_envs))
+
+    def start(self, key, restore=None) -> _State:
+        """:meth:`init`, compiled."""
+        return jax.jit(self.init)(key, restore)
+
+    def chunk_inputs(self, st: _State):
+        """What :meth:`chunk` takes besides the state: nothing (it draws its own starts)."""
+        del st
+        return ()
+
+    @staticmethod
+    def params(st: _State):
+        """What a checkpoint stores: ``(normaliser, policy, value)``."""
+        return st.norm, st.policy, st.value
 
     # -- one window ----------------------------------------------------------------------
     def rollout(self, policy, st: _State, key, fresh):

@@ -209,43 +209,80 @@ class _OwnCriticChecks(_TrainConfigBase):
         return self
 
 
+Rate = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Weight = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class BPTTCost(BaseModel):
+    """Weights of the cost BPTT descends per control step (:func:`~quadjax.training.bptt.step_cost`)."""
+
+    model_config = STRICT
+
+    pos: Weight = 1.0
+    """Squared position error, 1/m^2."""
+    pos_l1: Weight = 1.0
+    """Position error norm (smoothed over 1 cm), 1/m: removes the last centimetres."""
+    vel: Weight = 0.05
+    """Squared velocity error (world frame), s^2/m^2."""
+    rate: Weight = 0.01
+    """Squared body rates, s^2/rad^2."""
+    tilt: Weight = 0.5
+    """Tilt ``1 - R_zz`` (0 upright, 2 upside down)."""
+    action: Weight = 0.01
+    """Squared action."""
+    action_rate: Weight = 0.05
+    """Squared change of the action from the previous step."""
+
+
 class APGSection(BaseModel):
     """Settings of the analytic-policy-gradient trainer (:mod:`quadjax.training.apg`)."""
 
     model_config = STRICT
 
+    method: Literal["shac", "bptt"] = "shac"
+    """``bptt``: a deterministic policy descends the window's cost, no critic
+    (:mod:`quadjax.training.bptt`); ``shac``: a stochastic policy ascends the window's
+    reward bootstrapped by a learnt value (:mod:`quadjax.training.apg`)."""
     num_timesteps: Count
     """Training budget, env steps (rounded up to whole iterations per checkpoint)."""
     num_envs: Count = 256
     """Drones flown in parallel."""
     horizon: Count = 32
     """Window length, control steps: the gradient's reach back in time."""
-    learning_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 2e-3
+    learning_rate: Rate = 2e-3
     """Actor (policy) learning rate (Adam)."""
-    critic_learning_rate: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 2e-3
-    """Critic (value) learning rate (Adam)."""
-    lr_schedule: Literal["constant", "linear"] = "linear"
-    """Both learning rates constant, or decaying linearly to 0 over the run."""
+    critic_learning_rate: Rate = 2e-3
+    """Critic (value) learning rate (Adam; shac)."""
+    lr_schedule: Literal["constant", "linear", "cosine"] = "linear"
+    """The learning rates constant, or decaying linearly or along a cosine to 0."""
     discounting: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.99
     """Discount factor per control step."""
     gae_lambda: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 0.95
-    """TD(lambda) of the critic's targets."""
-    max_grad_norm: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
-    """Global gradient-norm clip of both networks' updates."""
+    """TD(lambda) of the critic's targets (shac)."""
+    max_grad_norm: Rate = 1.0
+    """Global gradient-norm clip of every update."""
     critic_epochs: Count = 4
-    """Passes of the critic over each window."""
+    """Passes of the critic over each window (shac)."""
     critic_minibatches: Count = 4
-    """Minibatches per pass (``num_envs * horizon`` must divide evenly)."""
+    """Minibatches per pass (``num_envs * horizon`` must divide evenly; shac)."""
     target_critic_alpha: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.2
-    """Polyak factor of the target critic (0: the critic itself)."""
-    reward_scaling: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 1.0
-    """Factor on every reward before learning."""
+    """Polyak factor of the target critic (0: the critic itself; shac)."""
+    reward_scaling: Rate = 1.0
+    """Factor on every reward before learning (shac)."""
+    redraw_steps: Count = 128
+    """A drone takes a fresh start after this many control steps of its episode (bptt);
+    also when it leaves the task's box or its state is not finite."""
+    train_substeps: Count | None = None
+    """Physics sub-steps per control step while training (bptt); null: the task's own.
+    Evaluation always flies the task's own."""
+    cost: BPTTCost = BPTTCost()
+    """The per-step cost (bptt)."""
     num_checkpoints: Count = 5
     """Checkpoints (and progress records) over the run."""
 
     @model_validator(mode="after")
     def _minibatches(self):
-        if (self.num_envs * self.horizon) % self.critic_minibatches:
+        if self.method == "shac" and (self.num_envs * self.horizon) % self.critic_minibatches:
             raise ValueError(
                 f"apg.critic_minibatches: must divide num_envs * horizon "
                 f"({self.num_envs * self.horizon}), got {self.critic_minibatches}"

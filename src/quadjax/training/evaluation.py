@@ -13,7 +13,11 @@ Definitions (all over the episode's own time, metrics stop at a termination):
   and reach: no crash, and over the last 1 s position error < 0.05 m and speed
   < 0.1 m/s at every control step. Tracking: no crash and tracking RMSE <
   ``TRACK_SUCCESS_RMSE_M``.
-- ``final_pos_error_m`` (hold tasks): mean over non-crashed episodes of the final position error.
+- ``final_pos_error_m`` (hold tasks): mean over non-crashed episodes of the final position
+  error; ``final_pos_error_median_m`` its median: a success rate alone can hide a policy
+  that settles 4.8 cm off inside the 5 cm criterion.
+- ``within_1cm_rate`` / ``within_2cm_rate`` (hold tasks): fraction of all episodes that did
+  not crash and stayed within 1 cm / 2 cm of the target over the whole last second.
 - ``rmse_m``: mean over non-crashed episodes of the episode's position RMSE after the
   first second (the initial transient from the random start is excluded).
 - ``control_effort``: mean squared action (per rotor, in action units [-1, 1]) over the
@@ -118,7 +122,8 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
 
     Returns:
         per-episode NumPy arrays: ``crashed``, ``success``, ``final_pos_error``,
-        ``rmse``, ``control_effort``, ``steps``; with ``keep``, ``traj`` (keep, T+1, 13+)
+        ``hold_error`` (the largest position error over the last second), ``rmse``,
+        ``control_effort``, ``steps``; with ``keep``, ``traj`` (keep, T+1, 13+)
         and ``ref_pos`` (keep, T+1, 3).
     """
     check_episodes(episodes)
@@ -170,11 +175,13 @@ def _episode(env, act, key):
         body, (obs, s, jnp.array(True)), keys
     )
     rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
+    window = min(int(round(HOVER_SUCCESS["window_s"] / env.config.control_dt)), T)
     n_flown = jnp.sum(flew)
     summary = {
         "crashed": ~alive,
         "success": env.task.success(alive, err, speed, rmse, env.config),
         "final_pos_error": err[-1],
+        "hold_error": jnp.max(err[-window:]),
         "rmse": rmse,
         "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
         "steps": n_flown,
@@ -184,6 +191,8 @@ def _episode(env, act, key):
     return summary, traj, ref_pos
 
 
+PRECISION_CM = (1, 2)
+"""Radii (cm) of the report's ``within_<r>cm_rate``: held that close over the last second."""
 CHUNK_EPISODES = 2048
 """Episodes flown per compiled call of :func:`evaluate`."""
 MAX_EPISODES = 1_000_000
@@ -223,8 +232,12 @@ def summarize(result: dict[str, Any], task: str) -> dict[str, Any]:
     }
     if get_task(task).error_metric == "final_pos_error_m":
         out["final_pos_error_m"] = _mean_or_none(result["final_pos_error"], ok)
-        if np.any(ok):
-            out["final_pos_error_median_m"] = float(np.median(result["final_pos_error"][ok]))
+        out["final_pos_error_median_m"] = (
+            float(np.median(result["final_pos_error"][ok])) if np.any(ok) else None
+        )
+        for cm in PRECISION_CM:
+            held = ok & (result["hold_error"] < cm / 100)
+            out[f"within_{cm}cm_rate"] = float(np.mean(held))
     out["rmse_m"] = _mean_or_none(result["rmse"], ok)
     return out
 

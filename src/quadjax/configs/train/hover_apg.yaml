@@ -1,5 +1,9 @@
-# Analytic policy gradients (short-horizon actor-critic through the simulator), hover task,
-# Crazyflie (X), nominal physics.
+# Backpropagation through time (apg.method: bptt), hover task, Crazyflie (X), nominal
+# physics: a deterministic 64-64 policy descends a smooth cost through the simulator's
+# gradient (docs/training.md, "Analytic policy gradients"). 400 updates of 64 drones x
+# 64-step windows; a drone takes a fresh start every 128 steps (more recoveries from hard
+# starts per update); one RK4 sub-step per control step in training (evaluation flies the
+# task's two).
 # python train/apg.py --config configs/train/hover_apg.yaml --out runs/hover_apg
 trainer: apg
 task: hover
@@ -9,21 +13,25 @@ env:
   randomization: null
   options:
     w_pos_fine: 1.0
-    action_mode: thrust_torque  # the gradient learns it faster than per-rotor actions
+    action_mode: thrust_torque  # (collective, roll, pitch, yaw)
 network:
-  policy_hidden: [32, 32]
-  value_hidden: [64, 64]
+  policy_hidden: [64, 64]
+  value_hidden: [8]             # unused by BPTT (no critic); the checkpoint keeps Brax's layout
   activation: tanh
   init_noise_std: 0.5
 apg:
-  num_timesteps: 4000000
-  num_envs: 256
-  horizon: 32
-  learning_rate: 0.002
-  critic_learning_rate: 0.002
-  discounting: 0.99
+  method: bptt
+  num_timesteps: 1638400        # 400 updates of 64 drones x 64 steps
+  num_envs: 64
+  horizon: 64
+  learning_rate: 0.01
+  lr_schedule: cosine
+  discounting: 0.98
   max_grad_norm: 1.0
-  num_checkpoints: 5
+  redraw_steps: 128
+  train_substeps: 1
+  cost: {pos: 1.0, pos_l1: 1.0, vel: 0.05, rate: 0.01, tilt: 0.5, action: 0.01, action_rate: 0.05}
+  num_checkpoints: 1
 eval:
   episodes: 1000
   seed: 12345
