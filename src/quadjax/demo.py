@@ -77,8 +77,10 @@ def main(argv=None) -> int:
 
 
 def comparison_table(err: str, rows) -> str:
-    """Report rows side by side: success, crash, the headline error and, for hold tasks,
-    its median and the share of episodes held within 1 cm and 2 cm over the last second.
+    """Report rows side by side: success, crash, the headline error (and more for hold tasks).
+
+    For hold tasks also the error's median and the share of episodes held within 1 cm and
+    2 cm over the last second.
 
     ``rows``: ``(name, summary)`` pairs (:func:`~quadjax.training.evaluation.summarize`).
     """

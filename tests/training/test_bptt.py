@@ -89,9 +89,11 @@ def test_window_gradient_matches_finite_differences(tiny_config, x64):
 
     leaves, tree = jax.tree_util.tree_flatten(st.policy)
     keys = jax.random.split(jax.random.PRNGKey(6), len(leaves))
-    d = tree.unflatten([jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves)])
+    pairs = zip(keys, leaves, strict=True)
+    d = tree.unflatten([jax.random.normal(k, x.shape, x.dtype) for k, x in pairs])
     g = jax.jit(jax.grad(loss))(st.policy)
-    analytic = sum(jnp.vdot(a, b) for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(d)))
+    pairs = zip(jax.tree.leaves(g), jax.tree.leaves(d), strict=True)
+    analytic = sum(jnp.vdot(a, b) for a, b in pairs)
     eps = 1e-6
 
     def shifted(s):

@@ -64,8 +64,10 @@ CPU_GRADIENT_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
 def compile_training(fn, *example, donate: bool = True):
-    """``jax.jit(fn)`` compiled for ``example`` arguments, with :data:`CPU_GRADIENT_OPTIONS`
-    on the CPU (the first argument donated)."""
+    """``jax.jit(fn)`` compiled for ``example`` arguments, the first one donated.
+
+    On the CPU with :data:`CPU_GRADIENT_OPTIONS`.
+    """
     jitted = jax.jit(fn, donate_argnums=0 if donate else ())
     options = CPU_GRADIENT_OPTIONS if jax.default_backend() == "cpu" else None
     return jitted.lower(*example).compile(compiler_options=options)

@@ -120,9 +120,7 @@ class BPTTFunctions:
     def start(self, key, restore=None) -> _State:
         """First state: fresh networks (or ``restore``'s), a batch of starts."""
         k_nets, k_env, key = jax.random.split(key, 3)
-        norm, policy, value = (
-            jax.jit(self._networks)(k_nets) if restore is None else restore
-        )
+        norm, policy, value = jax.jit(self._networks)(k_nets) if restore is None else restore
         obs, env_state = jax.tree_util.tree_map(lambda x: x[0], self._draw(k_env))
         return _State(norm, policy, value, jax.jit(self.tx.init)(policy), obs, env_state, key)
 
@@ -138,8 +136,10 @@ class BPTTFunctions:
 
     @functools.cached_property
     def _draw(self):
-        """Compiled: fresh starts ``(obs, states)`` for every update of a chunk
-        (``(updates_per_chunk, num_envs, ...)``); the only compiled env reset of a run."""
+        """Compiled: fresh starts ``(obs, states)`` for every update of a chunk.
+
+        Shaped ``(updates_per_chunk, num_envs, ...)``; the only compiled env reset of a run.
+        """
         shape = (self.updates_per_chunk, self.a.num_envs)
 
         def draw(key):
@@ -181,9 +181,7 @@ class BPTTFunctions:
             return (obs_new, new, out_now, disc * a.discounting), (disc * cost, obs)
 
         start = (st.obs, st.env, jnp.zeros(n, bool), jnp.float32(1.0))
-        (obs, s, _, _), (costs, seen) = jax.lax.scan(
-            body, start, jax.random.split(key, a.horizon)
-        )
+        (obs, s, _, _), (costs, seen) = jax.lax.scan(body, start, jax.random.split(key, a.horizon))
         return jnp.mean(costs), (seen, obs, s)
 
     def update(self, st: _State, fresh):

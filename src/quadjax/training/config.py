@@ -214,7 +214,7 @@ Weight = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
 class BPTTCost(BaseModel):
-    """Weights of the cost BPTT descends per control step (:func:`~quadjax.training.bptt.step_cost`)."""
+    """Weights of the per-step cost BPTT descends (:func:`~quadjax.training.bptt.step_cost`)."""
 
     model_config = STRICT
 
