@@ -6,6 +6,7 @@
 ``quadjax-train-sb3``    train a config with stable-baselines3 PPO
 ``quadjax-train-apg``    train a config with analytic policy gradients (``hover_apg``)
 ``quadjax-evaluate``     evaluate a run against the geometric controller
+``quadjax-recover``      train a recovery policy for starts around one observed state
 ``quadjax-sysid``        simulate flight logs, fit parameters (``python -m quadjax.sysid``)
 =======================  ==========================================================
 
@@ -22,6 +23,7 @@ import sys
 __all__ = [
     "evaluate_main",
     "exit_cleanly_on_sigterm",
+    "recover_main",
     "train_apg_main",
     "train_brax_main",
     "train_main",
@@ -137,6 +139,52 @@ def train_apg_main(argv=None) -> int:
     """``quadjax-train-apg``: :func:`train_main` for analytic policy gradients."""
     _quiet_xla()
     return train_main("apg", argv)
+
+
+def recover_main(argv=None) -> int:
+    """``quadjax-recover --start "px,...,wz" --out RUN [--params PRESET] [--seed N]``."""
+    _quiet_xla()
+    parser = argparse.ArgumentParser(
+        prog="quadjax-recover",
+        description="Train a recovery policy (BPTT) for starts around one observed state.",
+    )
+    parser.add_argument(
+        "--start",
+        required=True,
+        help="the state: px,py,pz,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz (position relative to the "
+        "hover target in m, quaternion, body-frame velocity in m/s, body rates in rad/s)",
+    )
+    parser.add_argument("--out", required=True, help="run folder (new or empty)")
+    parser.add_argument("--params", default="crazyflie_x", help="vehicle preset or YAML path")
+    parser.add_argument("--seed", type=int, default=0, help="training seed")
+    parser.add_argument("--episodes", type=int, default=1000, help="perturbed starts flown")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from quadjax.training.compilation import use_fast_cpu_compile
+    from quadjax.training.recover import parse_start, train_recovery
+
+    exit_cleanly_on_sigterm()
+    use_fast_cpu_compile()  # before JAX starts its backend
+    try:
+        record = train_recovery(
+            parse_start(args.start),
+            args.out,
+            params=args.params,
+            seed=args.seed,
+            episodes=args.episodes,
+            show_progress=not args.quiet,
+        )
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(record, indent=1))
+    print(
+        f"recovered {record['success_rate']:.1%} of {record['episodes']} perturbed starts; "
+        f"training {record['train_s']:.2f} s after {record['compile_s']:.1f} s of compilation"
+    )
+    print(f"run folder: {args.out}  (evaluate: quadjax-evaluate {args.out})")
+    return 0
 
 
 def evaluate_main(argv=None, prog: str | None = None) -> int:

@@ -113,14 +113,14 @@ def test_a_drone_far_out_is_frozen_without_poisoning_the_gradient(tiny_config):
     st = st._replace(env=st.env._replace(x=x))
     key = jax.random.PRNGKey(2)
 
-    def loss_of_start(x0):
-        return fns.window_loss(st.policy, st._replace(env=st.env._replace(x=x0)), key)
+    def loss_of(x0, policy):
+        return fns.window_loss(policy, st._replace(env=st.env._replace(x=x0)), key)
 
-    (loss, (_, _, last)), g = jax.jit(jax.value_and_grad(loss_of_start, has_aux=True))(x)
+    grad = jax.value_and_grad(loss_of, argnums=(0, 1), has_aux=True)
+    (loss, (_, _, last)), (g, g_policy) = jax.jit(grad)(x, st.policy)
     assert np.isfinite(float(loss)) and np.all(np.isfinite(np.asarray(g)))
     assert float(jnp.abs(g[0]).max()) == 0.0 and float(jnp.abs(g[1:]).max()) > 0.0
     np.testing.assert_array_equal(last.x[0], x[0])  # frozen where it was
-    g_policy = jax.grad(lambda p: fns.window_loss(p, st, key)[0])(st.policy)
     assert all(np.all(np.isfinite(np.asarray(v))) for v in jax.tree.leaves(g_policy))
 
 

@@ -26,8 +26,11 @@ the physics.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import jax
 import jax.numpy as jnp
+from pydantic import AfterValidator, BeforeValidator
 
 from quadjax.dynamics import QUAT, RATE, VEL, hover_omega, hover_state
 from quadjax.envs.actions import action_size, action_to_omega, omega_to_action
@@ -44,7 +47,7 @@ from quadjax.envs.task_config import TaskConfig
 from quadjax.envs.transition import apply_action, finish_step, option_active
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
-from quadjax.schema import Point, Probability, config_dataclass
+from quadjax.schema import Finite, Point, Probability, as_tuple, config_dataclass
 
 __all__ = [
     "HoverConfig",
@@ -55,10 +58,24 @@ __all__ = [
     "observation",
     "observation_size",
     "random_pose",
+    "start_around",
     "reset",
     "step",
     "target_reference",
 ]
+
+
+def _check_start(start):
+    if not any(start[3:7]):
+        raise ValueError("the quaternion (entries 4-7) is zero; give a rotation, e.g. 1,0,0,0")
+    return start
+
+
+StartState = Annotated[
+    tuple[(Finite,) * 13], BeforeValidator(as_tuple), AfterValidator(_check_start)
+]
+"""A seed-model state: position relative to the target (m), quaternion (w, x, y, z; any
+non-zero length, normalised), body-frame velocity (m/s), body rates (rad/s)."""
 
 
 @config_dataclass
@@ -69,6 +86,20 @@ class HoverConfig(TaskConfig):
     """Target position in the world frame, m."""
     p_at_target: Probability = 0.1
     """Probability that an episode starts at the target, at rest."""
+    start: StartState | None = None
+    """Episodes start around this one state (a recovery from one observed state) instead
+    of the default distribution: position offset uniform in ``[-pos_range, pos_range]^3``
+    around it, attitude rotated by an angle uniform in ``[0, max_tilt_deg]`` about a
+    uniformly random axis, body velocity and rates offset uniformly by ``vel_range`` and
+    ``rate_range`` per axis. None: the default distribution."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.start is not None and max(map(abs, self.start[:3])) >= self.max_pos_error:
+            raise ValueError(
+                f"start: the position {list(self.start[:3])} m is at or beyond the "
+                f"termination distance max_pos_error={self.max_pos_error} m from the target"
+            )
 
 
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
@@ -76,6 +107,26 @@ def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     if config is None:
         return 18 + num_rotors
     return 18 + action_size(config, num_rotors) + extra_observation_size(config, num_rotors)
+
+
+def start_around(key, params: QuadParams, target, config):
+    """A state scattered around ``config.start`` (see :attr:`HoverConfig.start`)."""
+    k_pos, k_axis, k_angle, k_vel, k_rate = jax.random.split(key, 5)
+    dtype = params.mass.dtype
+    s = jnp.asarray(config.start, dtype)
+    r = config.pos_range
+    pos = target + s[0:3] + jax.random.uniform(k_pos, (3,), dtype, -r, r)
+    axis = jax.random.normal(k_axis, (3,), dtype)
+    angle = jax.random.uniform(k_angle, (), dtype, 0.0, jnp.deg2rad(config.max_tilt_deg))
+    q0 = s[3:7] / jnp.linalg.norm(s[3:7])
+    quat = quat_mul(quat_from_axis_angle(axis, angle), q0)
+    v, w = config.vel_range, config.rate_range
+    vel = s[7:10] + jax.random.uniform(k_vel, (3,), dtype, -v, v)
+    rates = s[10:13] + jax.random.uniform(k_rate, (3,), dtype, -w, w)
+    x = jnp.concatenate([pos, quat, vel, rates])
+    if params.motor_dynamics:
+        x = jnp.concatenate([x, hover_omega(params)])
+    return x
 
 
 def random_pose(key, params: QuadParams, center, config):
@@ -119,7 +170,10 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     """
     k_at, k_pose, k_obs = jax.random.split(key, 3)
     target = jnp.asarray(config.target, dtype=params.mass.dtype)
-    x = random_pose(k_pose, params, target, config)
+    if config.start is None:
+        x = random_pose(k_pose, params, target, config)
+    else:
+        x = start_around(k_pose, params, target, config)
     at_target = jax.random.uniform(k_at, ()) < config.p_at_target
     x = jnp.where(at_target, hover_state(params, target), x)
     state = new_episode(x, params, target, nominal, config, key)
