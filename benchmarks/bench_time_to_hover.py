@@ -10,7 +10,8 @@ first), the same again with the cache that run filled (warm start). Prints the p
 wall-clock, the run's time breakdown (``train_summary.json``: start-up, env compile,
 train compile, training, evaluation), the final policy's success over ``--episodes``
 evaluation episodes (the existing criterion; the geometric controller's on the same
-episodes beside it), the ratio of the configs' mean cold-start times to the first
+episodes beside it) with its median final position error and the share of episodes held
+within 1 cm over the last second, the ratio of the configs' mean cold-start times to the first
 config's, and a NumPy reference timing at the start and the end of the run (machines of
 this kind differ by ~1.5x).
 """
@@ -57,6 +58,8 @@ def main() -> int:
             row["time_s"] = json.loads((out / "train_summary.json").read_text())["time_s"]
             (mine,), base = checkpoint_rows(out, cfg.task, args.episodes, newest_only=True)
             row.update(success=mine["success_rate"], crash=mine["crash_rate"])
+            row["median_m"] = mine["final_pos_error_median_m"]
+            row["within_1cm"] = mine["within_1cm_rate"]
             row["geometric_success"] = base["success_rate"]
             if config in (args.configs[:1] if args.warm is None else args.warm):
                 warm = root / f"{config}-seed{seed}-warm"
@@ -74,7 +77,8 @@ def main() -> int:
                 f"train compile {t['train_compile_s']:.1f}, training {t['train_s']:.1f}, "
                 f"evaluation {t['eval_s']:.1f})"
                 + (f", warm {row['warm_s']:6.1f} s" if "warm_s" in row else "")
-                + f"; success {row['success']:.3f} (crash {row['crash']:.3f}; geometric "
+                + f"; success {row['success']:.3f} (crash {row['crash']:.3f}, median final "
+                f"error {_cm(row['median_m'])}, within 1 cm {row['within_1cm']:.3f}; geometric "
                 f"{row['geometric_success']:.3f})",
                 flush=True,
             )
@@ -91,6 +95,10 @@ def main() -> int:
     (root / "time_to_hover.json").write_text(json.dumps(results, indent=1))
     print(f"runs and time_to_hover.json in {root}")
     return 0
+
+
+def _cm(metres) -> str:
+    return "-" if metres is None else f"{metres * 100:.2f} cm"
 
 
 if __name__ == "__main__":

@@ -25,7 +25,8 @@ def test_demo_trains_evaluates_and_reports(tmp_path, capsys):
         "--set",
         "env.options.episode_seconds=0.3",
     ]
-    assert demo.main(["--out", str(out), "--episodes", "4", "--quiet", *tiny]) == 0
+    args = ["--config", "hover_brax", "--out", str(out), "--episodes", "4", "--quiet", *tiny]
+    assert demo.main(args) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["episodes"] == 4 and report["baseline"]["episodes"] == 4
     for name in ("report_flights.png", "report_paths.png", "report.gif"):
@@ -33,6 +34,18 @@ def test_demo_trains_evaluates_and_reports(tmp_path, capsys):
     assert (out / "train" / "config.yaml").exists()
     printed = capsys.readouterr().out
     assert "report.json" in printed and "geometric" in printed and "report.gif" in printed
+    assert "Brax PPO" in printed and "<1cm" in printed and "median (m)" in printed
+
+
+def test_demo_trains_the_apg_recipe_by_default(tmp_path, capsys):
+    out = tmp_path / "run"
+    tiny = ["apg.num_timesteps=64", "apg.num_envs=4", "apg.horizon=8", "apg.redraw_steps=8"]
+    tiny += ["env.options.episode_seconds=0.3"]
+    args = ["--out", str(out), "--episodes", "4", "--quiet"]
+    assert demo.main(args + [a for t in tiny for a in ("--set", t)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["trainer"] == "apg" and "within_1cm_rate" in report
+    assert "backpropagation through the simulator" in capsys.readouterr().out
 
 
 def test_demo_never_overwrites_a_run_folder(tmp_path):
@@ -45,8 +58,8 @@ def test_demo_never_overwrites_a_run_folder(tmp_path):
 
 
 def test_demo_bad_override_is_a_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match="ppo.bogus: unknown key"):
-        demo.main(["--out", str(tmp_path / "r"), "--set", "ppo.bogus=1"])
+    with pytest.raises(SystemExit, match="apg.bogus: unknown key"):
+        demo.main(["--out", str(tmp_path / "r"), "--set", "apg.bogus=1"])
     assert not (tmp_path / "r").exists()
 
 

@@ -1,7 +1,8 @@
-"""``make demo``: train a hover policy with Brax PPO on the CPU, evaluate it, show where.
+"""``make demo``: train a hover policy on the CPU, evaluate it, show where.
 
-1. trains ``configs/train/hover_brax.yaml`` (about a minute on a 2-core CPU) into
-   ``RUN/train`` (checkpoints, resolved config, TensorBoard log);
+1. trains ``configs/train/hover_apg.yaml`` (backpropagation through the simulator, the
+   fastest shipped hover recipe: under a minute on a 2-core CPU; ``--config hover_brax``
+   for Brax PPO) into ``RUN/train`` (checkpoints, resolved config, TensorBoard log);
 2. flies the policy and the geometric baseline on the same 1000 evaluation episodes and
    writes ``RUN/report.json``, ``RUN/report_flights.png``, ``RUN/report_paths.png`` and
    ``RUN/report.gif``;
@@ -18,16 +19,25 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["DEMO_CONFIG", "comparison_table", "main"]
+
+DEMO_CONFIG = "hover_apg"
+"""The config ``make demo`` trains: the shipped hover recipe that reaches its target
+soonest from a cold start (docs/training.md, "Time to a hover policy")."""
+TRAINER_NAMES = {
+    "apg": "backpropagation through the simulator (APG)",
+    "brax": "Brax PPO",
+    "sb3": "stable-baselines3 PPO",
+}
 
 
 def main(argv=None) -> int:
     """Command-line entry point of ``python -m quadjax.demo``."""
-    ap = argparse.ArgumentParser(description="Train and evaluate a hover policy (Brax PPO).")
+    ap = argparse.ArgumentParser(description="Train and evaluate a hover policy.")
     ap.add_argument(
         "--config",
         default=None,
-        help="training config: a name or a YAML path (default hover_brax)",
+        help=f"training config: a name or a YAML path (default {DEMO_CONFIG})",
     )
     ap.add_argument("--out", default=None, help="run folder (must not exist)")
     ap.add_argument("--episodes", type=int, default=None, help="evaluation episodes")
@@ -37,7 +47,7 @@ def main(argv=None) -> int:
 
     from quadjax.cli import exit_cleanly_on_sigterm
     from quadjax.registry import get_task
-    from quadjax.training.brax_ppo import train_brax
+    from quadjax.training import trainer
     from quadjax.training.compilation import use_fast_cpu_compile
     from quadjax.training.config import load_config
     from quadjax.training.report import evaluate_run
@@ -51,13 +61,14 @@ def main(argv=None) -> int:
     from quadjax.training.evaluation import check_episodes
 
     try:
-        cfg = load_config(args.config or "hover_brax", args.overrides)
+        cfg = load_config(args.config or DEMO_CONFIG, args.overrides)
         episodes = check_episodes(cfg.eval.episodes if args.episodes is None else args.episodes)
     except (ValueError, FileNotFoundError) as e:  # before anything trains
         raise SystemExit(f"error: {e}") from None
     run.mkdir(parents=True)
-    print(f"training {cfg.task} with Brax PPO: {cfg.ppo.num_timesteps:,} env steps")
-    summary = train_brax(cfg, run / "train", show_progress=not args.quiet)
+    steps = (cfg.apg if cfg.trainer == "apg" else cfg.ppo).num_timesteps
+    print(f"training {cfg.task} with {TRAINER_NAMES[cfg.trainer]}: {steps:,} env steps")
+    summary = trainer(cfg.trainer)(cfg, run / "train", show_progress=not args.quiet)
     print(f"trained in {summary['wall_s']:.1f} s (compilation included)")
     print(f"  {format_breakdown(summary['time_s'])}")
     print(f"evaluating the policy and the geometric controller on {episodes} episodes ...")
@@ -67,7 +78,8 @@ def main(argv=None) -> int:
 
     err = get_task(cfg.task).error_metric
     print()
-    print(comparison_table(err, (("PPO policy", report), ("geometric", report["baseline"]))))
+    rows = (("policy", report), ("geometric", report["baseline"]))
+    print(comparison_table(err, rows))
     print(f"\nreport:     {run / 'report.json'}")
     print(f"plots:      {report['plots'][0]}\n            {report['plots'][1]}")
     print(f"animation:  {report['gif']}")

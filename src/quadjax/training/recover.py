@@ -27,7 +27,7 @@ RECOVERY_NOISE = {"pos_range": 0.05, "max_tilt_deg": 5.0, "vel_range": 0.1, "rat
 
 RECOVERY_APG = {
     "method": "bptt",
-    "num_envs": 16,
+    "num_envs": 32,
     "horizon": 100,
     "learning_rate": 0.01,
     "lr_schedule": "cosine",
@@ -66,7 +66,7 @@ def parse_start(text: str) -> tuple[float, ...]:
 
 
 def recovery_config(
-    start, params: str = "crazyflie_x", seed: int = 0, updates: int = 100
+    start, params: str = "crazyflie_x", seed: int = 0, updates: int = 200
 ) -> dict[str, Any]:
     """The training config of a recovery run (a plain mapping, checked when trained)."""
     apg = {**RECOVERY_APG}
@@ -97,7 +97,7 @@ def train_recovery(
     params: str = "crazyflie_x",
     seed: int = 0,
     episodes: int = 1000,
-    updates: int = 100,
+    updates: int = 200,
     show_progress: bool = False,
 ) -> dict[str, Any]:
     """Train a recovery policy for starts around ``start``; returns ``recovery.json``'s data.
@@ -108,7 +108,7 @@ def train_recovery(
         params: the vehicle preset or YAML path.
         seed: the training seed.
         episodes: perturbed starts the recovery rate is measured on.
-        updates: BPTT updates (each 16 drones x 100 control steps).
+        updates: BPTT updates (each 32 drones x 100 control steps).
         show_progress: draw the progress bar.
 
     Raises:
