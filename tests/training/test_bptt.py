@@ -150,3 +150,25 @@ def test_redraws_replace_drones_that_left_the_box_or_aged(tiny_config):
 def test_bad_bptt_settings_are_named(tiny_config, change, match):
     with pytest.raises(ValueError, match=match):
         check_config(_bptt_config(tiny_config, **change))
+
+
+def test_random_phase_starts_on_the_reference_at_a_random_step(tiny_config):
+    cfg = _bptt_config(tiny_config, random_phase=True, redraw_steps=200)
+    cfg["task"] = "track"
+    cfg["env"]["options"] = {"episode_seconds": 0.2, "pos_range": 0.0, "vel_range": 0.0}
+    cfg = check_config(cfg)
+    env = make_env(cfg)
+    nets = brax_networks(env.observation_size, env.action_size, cfg.network.model_dump())
+    fns = bptt.BPTTFunctions(env, nets, cfg.apg, updates=1, updates_per_chunk=1)
+    obs, s = jax.jit(jax.vmap(fns.fresh_start))(jax.random.split(jax.random.PRNGKey(0), 16))
+    t = np.asarray(s.t)
+    assert t.min() >= 0 and t.max() < 200 and len(set(t.tolist())) > 8
+    pos_r, vel_r, _ = jax.vmap(env.reference)(s, s.t)
+    np.testing.assert_allclose(s.x[:, 0:3], pos_r, atol=1e-5)  # on the reference there
+    from quadjax.rotations import quat_to_rotmat
+
+    v_world = jnp.einsum("nij,nj->ni", jax.vmap(quat_to_rotmat)(s.x[:, 3:7]), s.x[:, 7:10])
+    np.testing.assert_allclose(v_world, vel_r, atol=1e-5)  # moving with it
+    seen = jax.vmap(lambda q: env.task.observation(q, env.config))(s)
+    np.testing.assert_allclose(obs, seen, atol=1e-6)
+    np.testing.assert_allclose(obs[:, 0:3], 0.0, atol=1e-5)  # no position error

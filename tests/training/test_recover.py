@@ -36,7 +36,7 @@ def test_a_recovery_run_is_an_ordinary_run_around_its_start(tmp_path):
     assert saved["train_s"] > 0 and saved["compile_s"] > 0
     policy = load_policy(run)
     env = policy.make_env()
-    assert env.config.start == THROWN
+    assert env.config.start_state == THROWN
     _, states = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 64))
     x = np.asarray(states.x)
     r = RECOVERY_NOISE

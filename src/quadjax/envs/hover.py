@@ -86,7 +86,7 @@ class HoverConfig(TaskConfig):
     """Target position in the world frame, m."""
     p_at_target: Probability = 0.1
     """Probability that an episode starts at the target, at rest."""
-    start: StartState | None = None
+    start_state: StartState | None = None
     """Episodes start around this one state (a recovery from one observed state) instead
     of the default distribution: position offset uniform in ``[-pos_range, pos_range]^3``
     around it, attitude rotated by an angle uniform in ``[0, max_tilt_deg]`` about a
@@ -95,9 +95,10 @@ class HoverConfig(TaskConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.start is not None and max(map(abs, self.start[:3])) >= self.max_pos_error:
+        s = self.start_state
+        if s is not None and max(map(abs, s[:3])) >= self.max_pos_error:
             raise ValueError(
-                f"start: the position {list(self.start[:3])} m is at or beyond the "
+                f"start_state: the position {list(s[:3])} m is at or beyond the "
                 f"termination distance max_pos_error={self.max_pos_error} m from the target"
             )
 
@@ -110,10 +111,10 @@ def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
 
 
 def start_around(key, params: QuadParams, target, config):
-    """A state scattered around ``config.start`` (see :attr:`HoverConfig.start`)."""
+    """A state scattered around ``config.start_state`` (:attr:`HoverConfig.start_state`)."""
     k_pos, k_axis, k_angle, k_vel, k_rate = jax.random.split(key, 5)
     dtype = params.mass.dtype
-    s = jnp.asarray(config.start, dtype)
+    s = jnp.asarray(config.start_state, dtype)
     r = config.pos_range
     pos = target + s[0:3] + jax.random.uniform(k_pos, (3,), dtype, -r, r)
     axis = jax.random.normal(k_axis, (3,), dtype)
@@ -170,7 +171,7 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     """
     k_at, k_pose, k_obs = jax.random.split(key, 3)
     target = jnp.asarray(config.target, dtype=params.mass.dtype)
-    if config.start is None:
+    if config.start_state is None:
         x = random_pose(k_pose, params, target, config)
     else:
         x = start_around(k_pose, params, target, config)
@@ -207,6 +208,7 @@ TASK = Task(
     config_cls=HoverConfig,
     reset=reset,
     step=step,
+    observation=observation,
     observation_size=observation_size,
     reference=target_reference,
     success=hold_success,

@@ -90,6 +90,9 @@ class Task:
     """``reset(key, params, config, nominal=None) -> (obs, EnvState)``."""
     step: Callable
     """``step(key, state, action, config) -> StepResult``."""
+    observation: Callable
+    """``observation(state, config, key=None) -> obs``: what the policy sees of a state
+    (noise added when ``key`` is given)."""
     observation_size: Callable
     """``observation_size(num_rotors, config) -> int``."""
     reference: Callable

@@ -235,6 +235,7 @@ TASK = Task(
     config_cls=TrackConfig,
     reset=reset,
     step=step,
+    observation=observation,
     observation_size=observation_size,
     reference=state_reference,
     success=rmse_success,

@@ -144,9 +144,24 @@ class BPTTFunctions:
 
         def draw(key):
             keys = jax.random.split(key, math.prod(shape)).reshape(shape + (-1,))
-            return jax.vmap(jax.vmap(self.env.reset))(keys)
+            return jax.vmap(jax.vmap(self.fresh_start))(keys)
 
         return jax.jit(draw)
+
+    def fresh_start(self, key):
+        """One drone's fresh start ``(obs, state)``; with ``random_phase`` at a random step."""
+        k_reset, k_phase = jax.random.split(key)
+        obs, s = self.env.reset(k_reset)
+        if not self.a.random_phase:
+            return obs, s
+        env = self.env
+        k = jax.random.randint(k_phase, (), 0, self.a.redraw_steps).astype(s.t.dtype)
+        p0, v0, _ = env.reference(s, s.t)
+        p1, v1, _ = env.reference(s, s.t + k)
+        R = quat_to_rotmat(s.x[QUAT])
+        x = s.x.at[0:3].add(p1 - p0).at[VEL].add(R.T @ (v1 - v0))
+        s = s._replace(x=x, t=s.t + k)
+        return env.task.observation(s, env.config), s
 
     def chunk_inputs(self, st: _State):
         """The fresh starts the next chunk draws from (one per drone and update)."""
@@ -199,6 +214,7 @@ class BPTTFunctions:
         far = jnp.max(jnp.abs(s.x[:, 0:3] - pos_ref), axis=1) > self.env.config.max_pos_error
         broken = ~jnp.all(jnp.isfinite(s.x), axis=1)
         redraw = far | broken | (s.t >= self.a.redraw_steps)
+        # (with random_phase a start at step k lives redraw_steps - k steps)
         obs, s = where_rows(redraw, fresh, (obs, s))
         seen = jax.lax.stop_gradient(seen).reshape(-1, obs.shape[-1])
         norm = running_statistics.update(st.norm, seen)

@@ -272,6 +272,11 @@ class APGSection(BaseModel):
     redraw_steps: Count = 128
     """A drone takes a fresh start after this many control steps of its episode (bptt);
     also when it leaves the task's box or its state is not finite."""
+    random_phase: bool = False
+    """A fresh start (bptt) begins at a random step of its episode, up to
+    ``redraw_steps``, moved onto the reference there (position and velocity shifted by
+    the reference's change): every window sees every part of a trajectory, not only its
+    start. Evaluation starts every episode at its beginning."""
     train_substeps: Count | None = None
     """Physics sub-steps per control step while training (bptt); null: the task's own.
     Evaluation always flies the task's own."""

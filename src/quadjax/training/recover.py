@@ -6,9 +6,10 @@ then flies it on ``episodes`` fresh perturbed starts and writes ``RUN/recovery.j
 The run folder is an ordinary one: :func:`~quadjax.training.load_policy` and
 ``quadjax-evaluate RUN`` work on it, and its evaluation flies starts around the same state.
 
-The noise model (:data:`RECOVERY_NOISE`, the hover task's start options): position
-uniform within +-5 cm per axis, attitude rotated by up to 5 degrees about a uniformly
-random axis, body velocity within +-0.1 m/s and body rates within +-0.3 rad/s per axis.
+The noise model (:data:`RECOVERY_NOISE`: the hover task's spread options around its
+``start_state``): position uniform within +-5 cm per axis, attitude rotated by up to 5
+degrees about a uniformly random axis, body velocity within +-0.1 m/s and body rates
+within +-0.3 rad/s per axis.
 Recovery is the hover task's own success: no crash, and over the last second of the 5 s
 episode within 5 cm of the target and slower than 0.1 m/s.
 """
@@ -79,7 +80,7 @@ def recovery_config(
             "params": params,
             "randomization": None,
             "options": {
-                "start": list(start),
+                "start_state": list(start),
                 "p_at_target": 0.0,
                 "action_mode": "thrust_torque",
                 **RECOVERY_NOISE,
@@ -103,7 +104,8 @@ def train_recovery(
     """Train a recovery policy for starts around ``start``; returns ``recovery.json``'s data.
 
     Args:
-        start: the 13 numbers of the observed state (:attr:`HoverConfig.start`).
+        start: the 13 numbers of the observed state
+            (:attr:`~quadjax.envs.hover.HoverConfig.start_state`).
         run_dir: the run folder (new or empty).
         params: the vehicle preset or YAML path.
         seed: the training seed.
@@ -130,7 +132,7 @@ def train_recovery(
     flown = evaluate(policy.make_env(), lambda o, s: policy(o), episodes, cfg.eval.seed)
     result = summarize(flown, "hover")
     record = {
-        "start": list(cfg.env.options["start"]),
+        "start": list(cfg.env.options["start_state"]),
         "params": params,
         "seed": seed,
         "noise": RECOVERY_NOISE,

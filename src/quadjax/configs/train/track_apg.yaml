@@ -1,5 +1,8 @@
-# Analytic policy gradients (short-horizon actor-critic through the simulator), trajectory
-# tracking of the default figure-eight, Crazyflie (X), nominal physics.
+# Backpropagation through time (apg.method: bptt), trajectory tracking of the default
+# figure-eight, Crazyflie (X), nominal physics (docs/training.md, "Analytic policy
+# gradients"): 64 drones x 64-step windows; every fresh start begins at a random step of
+# its episode, moved onto the reference there (random_phase), so each window sees the
+# whole figure-eight; one RK4 sub-step per control step in training.
 # python train/apg.py --config configs/train/track_apg.yaml --out runs/track_apg
 trainer: apg
 task: track
@@ -13,18 +16,22 @@ env:
     action_mode: thrust_torque
 network:
   policy_hidden: [64, 64]
-  value_hidden: [64, 64]
+  value_hidden: [8]             # unused by BPTT (no critic); the checkpoint keeps Brax's layout
   activation: tanh
   init_noise_std: 0.5
 apg:
-  num_timesteps: 8000000
-  num_envs: 512
-  horizon: 32
-  learning_rate: 0.002
-  critic_learning_rate: 0.002
-  discounting: 0.99
+  method: bptt
+  num_timesteps: 9830400        # 2400 updates of 64 drones x 64 steps
+  num_envs: 64
+  horizon: 64
+  learning_rate: 0.003         # 0.01 collapsed (every episode crashed)
+  lr_schedule: cosine
+  discounting: 0.98
   max_grad_norm: 1.0
-  num_checkpoints: 8
+  redraw_steps: 600
+  random_phase: true
+  train_substeps: 1
+  num_checkpoints: 1
 eval:
   episodes: 1000
   seed: 12345
