@@ -5,6 +5,7 @@ import pytest
 from quadjax import demo
 
 
+@pytest.mark.slow  # (17 s; the default demo, APG, is the fast test below)
 def test_demo_trains_evaluates_and_reports(tmp_path, capsys):
     out = tmp_path / "run"
     tiny = [

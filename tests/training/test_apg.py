@@ -109,6 +109,7 @@ def _as64(tree):
     return jax.tree_util.tree_map(cast, tree)
 
 
+@pytest.mark.slow  # (16 s; BPTT's window gradient is checked fast in test_bptt.py)
 def test_window_gradient_matches_finite_differences(tiny_config, x64):
     # d loss / d policy along a random direction, float64, no episode ends in the window.
     env, fns = _functions(tiny_config, num_envs=2, horizon=4, critic_minibatches=2)

@@ -61,8 +61,10 @@ def step_cost(x, action, prev_action, pos_ref, vel_ref, w) -> jax.Array:
 
     Args:
         x: the drone state after the step (13+,; body-frame velocity at ``x[7:10]``).
-        action: the action just flown; ``prev_action`` the one before it.
-        pos_ref, vel_ref: the task's reference position and velocity (world frame).
+        action: the action just flown.
+        prev_action: the action flown before it.
+        pos_ref: the task's reference position (world frame, m).
+        vel_ref: the task's reference velocity (world frame, m/s).
         w: the weights (:class:`~quadjax.training.config.BPTTCost`).
     """
     R = quat_to_rotmat(x[QUAT])
