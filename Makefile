@@ -3,16 +3,24 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
+LOCK   := requirements/lock.txt
 
-.PHONY: venv demo test test-all lint format bench docs clean
+.PHONY: venv demo test test-all lint format bench docs lock clean
 
 # torch first, pinned: pip takes the local CPU build; anything looser pulls a CUDA build.
-$(STAMP): pyproject.toml
+# Then the project with the verified set of every package as constraints (the lock file).
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[rl,dev]"
+	$(PY) -m pip install --quiet -c $(LOCK) -e ".[rl,dev]"
 	touch $(STAMP)
+
+# Regenerate the lock file from .venv once make test passes with it (after changing
+# pyproject.toml: install the new versions into .venv first).
+lock:
+	{ sed -n '/^#/p' $(LOCK); $(PY) -m pip freeze --exclude-editable; } > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK)
 
 venv: $(STAMP)
 
@@ -22,12 +30,9 @@ demo: $(STAMP)
 
 # Tests: two pytest-xdist workers (one per core) sharing one XLA compilation cache
 # (tests/conftest.py), compiled at LLVM backend optimisation level 0 and without XLA's
-# new CPU fusion emitters: the tests' programs are tiny and mostly compiled, not run.
-# Level 0: two compile-bound tests 62 s -> 50 s. Fusion emitters off: three test programs
-# compile in 17 s instead of 38 s (benchmarks/bench_compile_flags.py). Measured here, 349
-# tests: 1303 s serial, 802 s with 2 workers, 577 s with the shared cache and level 0;
-# 455 tests: 735 s, then 443 s with fusion emitters off (docs/reliability.md).
-# The suite passes either way (no fast-math either way). Your XLA_FLAGS are kept.
+# new CPU fusion emitters: the tests' programs are tiny and mostly compiled, not run
+# (timings in docs/reliability.md and benchmarks/bench_compile_flags.py). The suite
+# passes either way (no fast-math either way). Your XLA_FLAGS are kept.
 TEST_XLA := XLA_FLAGS="$$XLA_FLAGS --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 
 test: $(STAMP)
