@@ -13,8 +13,8 @@ Brax's own ``apg.train`` (truncated windows, no value function, the env's reward
 tried first; it stalls on hover (docs/training.md).
 
 On the CPU both compile their training program without XLA's newer CPU fusion emitters
-(:data:`CPU_GRADIENT_OPTIONS`): the reverse pass through the RK4 step then runs about 8x
-faster and compiles about 2x faster (``benchmarks/bench_apg_gradients.py``).
+(:data:`CPU_GRADIENT_OPTIONS`): the reverse pass through the RK4 step then runs about 9x
+faster and compiles about 3x faster (``benchmarks/bench_gradient_emitters.py``).
 
 One SHAC iteration, for ``num_envs`` drones from where the last window left them:
 
