@@ -1,4 +1,4 @@
-"""Continuous-time multicopter model of ``shared/model-spec.md`` (source eqs. 1.36-1.40).
+"""Continuous-time multicopter model of docs/model.md (source eqs. 1.36-1.40).
 
 State x = [p (3), q (4, w-x-y-z), v (3), w (3)] (+ rotor speeds (n) with motor dynamics):
 p is the centre-of-mass position in the world frame B0 (m), q rotates body -> world, v
@@ -18,7 +18,7 @@ r_i = d (cos a_i, sin a_i, 0), and C = diag(body_drag). Rotor speeds are clipped
 error 5) is included when motor dynamics is on and vanishes otherwise (w_i constant over
 a step).
 
-Beyond the seed (``shared/model-spec.md``, "Extension"), each behind a static switch of
+Beyond the seed (docs/model.md, "Beyond the seed"), each behind a static switch of
 the parameters or a keyword, so that when off the equations above run unchanged, bit for
 bit and at the same cost: wind (world frame, m/s; it enters through the body airspeed
 v_a = v - R^T w_wind, on which the linear body drag then acts), the aerodynamic terms

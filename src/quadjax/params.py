@@ -4,7 +4,7 @@ Every numeric field is an array leaf, so ``jax.grad`` with respect to parameters
 ``jax.vmap`` over a batch of parameter sets (domain randomisation) both work. The only
 static (non-leaf) field is ``motor_dynamics``, which changes the state layout.
 
-Units are SI throughout. Frames follow ``shared/model-spec.md``: body frame B1 with z
+Units are SI throughout. Frames follow docs/model.md: body frame B1 with z
 along the thrust axis, rotor i at ``arm_length * (cos a_i, sin a_i, 0)`` in B1.
 """
 
