@@ -46,7 +46,7 @@ def test_demo_trains_the_apg_recipe_by_default(tmp_path, capsys):
     assert demo.main(args + [a for t in tiny for a in ("--set", t)]) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["trainer"] == "apg" and "within_1cm_rate" in report
-    assert "backpropagation through the simulator" in capsys.readouterr().out
+    assert "analytic policy gradients through the simulator" in capsys.readouterr().out
 
 
 def test_demo_never_overwrites_a_run_folder(tmp_path):

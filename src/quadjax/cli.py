@@ -24,6 +24,7 @@ __all__ = [
     "evaluate_main",
     "exit_cleanly_on_sigterm",
     "recover_main",
+    "TRAINER_NAMES",
     "train_apg_main",
     "train_brax_main",
     "train_main",
@@ -50,11 +51,12 @@ def _quiet_xla() -> None:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 
-_TRAINER_NAMES = {
+TRAINER_NAMES = {
     "brax": "Brax PPO",
     "sb3": "stable-baselines3 PPO",
-    "apg": "analytic policy gradients (short-horizon actor-critic)",
+    "apg": "analytic policy gradients through the simulator (BPTT or SHAC)",
 }
+"""What each ``trainer`` of a config is, in words (the scripts' help, the demo)."""
 
 
 def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
@@ -64,7 +66,7 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog=prog or f"quadjax-train-{trainer}",
-        description=f"Train a quadjax policy with {_TRAINER_NAMES[trainer]}.",
+        description=f"Train a quadjax policy with {TRAINER_NAMES[trainer]}.",
     )
     parser.add_argument(
         "--config", required=True, help="training config: a name (hover_brax, ...) or a YAML path"

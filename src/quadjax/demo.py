@@ -24,11 +24,6 @@ __all__ = ["DEMO_CONFIG", "comparison_table", "main"]
 DEMO_CONFIG = "hover_apg"
 """The config ``make demo`` trains: the shipped hover recipe that reaches its target
 soonest from a cold start (docs/training.md, "Time to a hover policy")."""
-TRAINER_NAMES = {
-    "apg": "backpropagation through the simulator (APG)",
-    "brax": "Brax PPO",
-    "sb3": "stable-baselines3 PPO",
-}
 
 
 def main(argv=None) -> int:
@@ -45,7 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
-    from quadjax.cli import exit_cleanly_on_sigterm
+    from quadjax.cli import TRAINER_NAMES, exit_cleanly_on_sigterm
     from quadjax.registry import get_task
     from quadjax.training import trainer
     from quadjax.training.compilation import use_fast_cpu_compile
