@@ -188,3 +188,15 @@ def test_no_stop_gradient_in_the_physics():
     files = [root / f for f in ("dynamics.py", "integrators.py", "sim.py", "rotations.py")]
     files += sorted((root / "envs").glob("*.py"))
     assert [f.name for f in files if "stop_gradient" in f.read_text()] == []
+
+
+@pytest.mark.parametrize("schedule", ["constant", "linear", "cosine"])
+def test_both_methods_share_the_learning_rate_schedule(tiny_config, schedule):
+    # SHAC and BPTT read apg.lr_schedule through one function: 1e-2 at the start, and at
+    # the end 0 (decaying) or 1e-2 (constant).
+    cfg = check_config(tiny_config("apg", lr_schedule=schedule, learning_rate=1e-2))
+    rate = apg.learning_rate(cfg.apg, 1e-2, 100)
+    at = (lambda n: float(rate(n))) if callable(rate) else (lambda n: float(rate))
+    assert at(0) == pytest.approx(1e-2)
+    assert at(100) == pytest.approx(1e-2 if schedule == "constant" else 0.0, abs=1e-9)
+    assert (at(50) < 1e-2) == (schedule != "constant")

@@ -124,7 +124,12 @@ def start_around(key, params: QuadParams, target, config):
     v, w = config.vel_range, config.rate_range
     vel = s[7:10] + jax.random.uniform(k_vel, (3,), dtype, -v, v)
     rates = s[10:13] + jax.random.uniform(k_rate, (3,), dtype, -w, w)
-    x = jnp.concatenate([pos, quat, vel, rates])
+    return _pose(pos, quat, vel, rates, params)
+
+
+def _pose(pos, quat, v_body, rates, params: QuadParams):
+    """The state vector of a pose (rotors at hover speed with motor dynamics)."""
+    x = jnp.concatenate([pos, quat, v_body, rates])
     if params.motor_dynamics:
         x = jnp.concatenate([x, hover_omega(params)])
     return x
@@ -145,10 +150,7 @@ def random_pose(key, params: QuadParams, center, config):
     v_world = jax.random.uniform(k_vel, (3,), dtype, -config.vel_range, config.vel_range)
     v_body = quat_to_rotmat(quat).T @ v_world
     rates = jax.random.uniform(k_rate, (3,), dtype, -config.rate_range, config.rate_range)
-    x = jnp.concatenate([pos, quat, v_body, rates])
-    if params.motor_dynamics:
-        x = jnp.concatenate([x, hover_omega(params)])
-    return x
+    return _pose(pos, quat, v_body, rates, params)
 
 
 def observation(state: EnvState, config: HoverConfig, key=None):

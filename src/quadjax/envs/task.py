@@ -24,6 +24,7 @@ __all__ = [
     "Task",
     "drawable_path",
     "hold_success",
+    "hold_window",
     "reference_path",
     "rmse_success",
     "TRACK_SUCCESS_RMSE_M",
@@ -61,10 +62,15 @@ TRACK_SUCCESS_RMSE_M = 0.1
 """Tracking criterion: position RMSE after the first second below this, m."""
 
 
+def hold_window(config) -> int:
+    """Control steps of :data:`HOVER_SUCCESS`'s closing window (its ``window_s``)."""
+    return int(round(HOVER_SUCCESS["window_s"] / config.control_dt))
+
+
 def hold_success(alive, pos_error, speed, rmse, config):
     """Success of a hold task: no crash, and within :data:`HOVER_SUCCESS` at the end."""
     del rmse
-    window = int(round(HOVER_SUCCESS["window_s"] / config.control_dt))
+    window = hold_window(config)
     ok = jnp.all(pos_error[-window:] < HOVER_SUCCESS["pos_error_m"])
     return alive & ok & jnp.all(speed[-window:] < HOVER_SUCCESS["speed_m_s"])
 

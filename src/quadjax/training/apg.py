@@ -63,6 +63,15 @@ CPU_GRADIENT_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """XLA options the training programs are compiled with on the CPU (not set globally)."""
 
 
+def learning_rate(a, lr: float, updates: int):
+    """``lr`` under the ``apg.lr_schedule`` of section ``a`` over ``updates`` updates."""
+    if a.lr_schedule == "cosine":
+        return optax.cosine_decay_schedule(lr, updates)
+    if a.lr_schedule == "linear":
+        return optax.linear_schedule(lr, 0.0, updates)
+    return lr
+
+
 def compile_training(fn, *example, donate: bool = True):
     """``jax.jit(fn)`` compiled for ``example`` arguments, the first one donated.
 
@@ -197,7 +206,7 @@ class _Functions:
         total = plan.chunks * plan.iterations_per_chunk
 
         def optimizer(lr):
-            rate = optax.linear_schedule(lr, 0.0, total) if a.lr_schedule == "linear" else lr
+            rate = learning_rate(a, lr, total)
             return optax.chain(
                 optax.zero_nans(),
                 optax.clip_by_global_norm(a.max_grad_norm),

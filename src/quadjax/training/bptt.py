@@ -107,16 +107,12 @@ class BPTTFunctions:
     def __init__(self, env, nets, a, updates: int, updates_per_chunk: int):
         self.env, self.nets, self.a = env, nets, a
         self.updates_per_chunk = updates_per_chunk
-        if a.lr_schedule == "cosine":
-            rate = optax.cosine_decay_schedule(a.learning_rate, updates)
-        elif a.lr_schedule == "linear":
-            rate = optax.linear_schedule(a.learning_rate, 0.0, updates)
-        else:
-            rate = a.learning_rate
+        from quadjax.training.apg import learning_rate
+
         self.tx = optax.chain(
             optax.zero_nans(),
             optax.clip_by_global_norm(a.max_grad_norm),
-            optax.adam(rate),
+            optax.adam(learning_rate(a, a.learning_rate, updates)),
         )
 
     def start(self, key, restore=None) -> _State:

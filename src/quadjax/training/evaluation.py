@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.dynamics import QUAT, VEL
-from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M
+from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M, hold_window
 from quadjax.schema import Count, check
 
 __all__ = [
@@ -175,7 +175,7 @@ def _episode(env, act, key):
         body, (obs, s, jnp.array(True)), keys
     )
     rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
-    window = min(int(round(HOVER_SUCCESS["window_s"] / env.config.control_dt)), T)
+    window = hold_window(env.config)
     n_flown = jnp.sum(flew)
     summary = {
         "crashed": ~alive,
