@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 LOCK   := requirements/lock.txt
 
-.PHONY: venv demo test test-all lint format bench docs lock clean
+.PHONY: venv demo test test-all test-newest test-extras lint format bench docs lock clean
 
 # torch first, pinned: pip takes the local CPU build; anything looser pulls a CUDA build.
 # Then the project with the verified set of every package as constraints (the lock file).
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -c $(LOCK) -e ".[rl,dev]"
+	$(PY) -m pip install --quiet -c $(LOCK) -e ".[all,dev]"
 	touch $(STAMP)
 
 # Regenerate the lock file from .venv once make test passes with it (after changing
@@ -41,6 +41,33 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(TEST_XLA) $(PY) -m pytest -q -n 2 --dist worksteal -m "slow or not slow"
 
+# The second leg: the newest versions pyproject.toml's ranges allow (no lock file), with
+# the newest JAX the index serves. Brax caps JAX below 0.10, so the brax extra stays out,
+# and with it the tests marked `brax`; the core, env, adapter, SB3 and sysid tests run.
+NEWEST        := .venv-newest
+NEWEST_STAMP  := $(NEWEST)/.installed-stamp
+NEWEST_TESTS  := tests --ignore=tests/training/test_apg.py --ignore=tests/training/test_bptt.py \
+	--ignore=tests/training/test_recover.py --ignore=tests/training/test_brax_training.py \
+	--ignore=tests/training/test_selection.py --ignore=tests/test_demo.py \
+	--ignore=tests/test_installed_wheel.py --ignore=tests/envs/test_brax_env.py
+
+$(NEWEST_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(NEWEST)
+	$(NEWEST)/bin/python -m pip install --quiet --upgrade pip
+	$(NEWEST)/bin/python -m pip install --quiet torch==2.13.0
+	$(NEWEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager \
+		-e ".[sb3,gymnasium,gymnax,viz,dev]"
+	$(NEWEST)/bin/python -m pip list --format=freeze | grep -iE '^(jax|jaxlib|flax|gymnax|gymnasium|numpy|optax|pydantic|stable.baselines3)=='
+	touch $(NEWEST_STAMP)
+
+test-newest: $(NEWEST_STAMP)
+	$(TEST_XLA) $(NEWEST)/bin/python -m pytest -q -n 2 --dist worksteal -p no:cacheprovider \
+		-m "not slow and not brax" $(NEWEST_TESTS)
+
+# Each extra installed alone into a fresh venv, its adapter stepped (tests/test_extras.py).
+test-extras: $(STAMP)
+	$(PY) -m pytest -q -n 2 -p no:cacheprovider -m extras tests/test_extras.py
+
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks notebooks
 	$(PY) -m ruff format --check src tests benchmarks notebooks
@@ -58,4 +85,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_core.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache build
+	rm -rf $(VENV) $(NEWEST) .pytest_cache .ruff_cache build

@@ -10,13 +10,12 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import quadjax as qj
 from quadjax.envs.randomization import load_randomization
-from quadjax.resources import read_config_text
+from quadjax.resources import dump_yaml, load_yaml, read_config_text
 from quadjax.sysid import load_flight
 from quadjax.training.config import load_config
 
@@ -38,7 +37,7 @@ scalars = st.one_of(
 
 
 def _yaml_text(value) -> str:
-    text = yaml.safe_dump(value, default_flow_style=True).strip()
+    text = dump_yaml(value, flow=True).strip()
     return text.removesuffix("...").strip()
 
 
@@ -81,10 +80,10 @@ PRESET_KEYS = ["mass", "inertia", "arm_length", "k_thrust", "k_drag", "rotor_ine
 @FUZZ
 @given(key=st.sampled_from(PRESET_KEYS), value=scalars)
 def test_preset_files_give_params_or_a_named_error(tmp_path_factory, key, value):
-    data = yaml.safe_load(read_config_text("params", "crazyflie_x")[0])
+    data = load_yaml(read_config_text("params", "crazyflie_x")[0])
     data[key] = value
     path = tmp_path_factory.mktemp("p") / "p.yaml"
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(dump_yaml(data))
     try:
         p = qj.load_params(path)
     except ValueError:
@@ -119,7 +118,7 @@ def test_arbitrary_yaml_text_gives_a_named_error(tmp_path_factory, text):
 )
 def test_randomization_files_give_ranges_or_a_named_error(tmp_path_factory, ranges):
     path = tmp_path_factory.mktemp("r") / "r.yaml"
-    path.write_text(yaml.safe_dump(ranges))
+    path.write_text(dump_yaml(ranges))
     try:
         r = load_randomization(path)
     except ValueError:

@@ -4,10 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import yaml
 
 import quadjax as qj
-from quadjax.resources import read_config_text
+from quadjax.resources import dump_yaml, load_yaml, read_config_text
 
 
 def test_create_float32_default_and_leaves(make_params):
@@ -85,7 +84,7 @@ def test_presets_load_and_cite_sources(name):
     p = qj.load_params(name)
     p.validate()
     text = read_config_text("params", name)[0]
-    data = yaml.safe_load(text)
+    data = load_yaml(text)
     assert data["units"] == "SI" and len(data["source"]) > 20
     # Each preset can hover with margin below its top rotor speed.
     assert np.all(np.asarray(qj.hover_omega(p)) < 0.9 * float(p.omega_max))
@@ -99,12 +98,12 @@ def test_preset_rotor_counts():
 
 def _write(tmp_path, data, name="p.yaml"):
     path = tmp_path / name
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(dump_yaml(data))
     return path
 
 
 def _preset_dict():
-    return yaml.safe_load(read_config_text("params", "crazyflie_x")[0])
+    return load_yaml(read_config_text("params", "crazyflie_x")[0])
 
 
 def test_yaml_unknown_key(tmp_path):

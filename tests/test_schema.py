@@ -5,8 +5,10 @@ import json
 import jsonschema
 import pytest
 
+from quadjax.cli import schema_main as main
 from quadjax.resources import list_configs, read_config
-from quadjax.schema import ConfigError, json_schemas, main
+from quadjax.schema import ConfigError
+from quadjax.schema_export import json_schemas
 
 
 @pytest.fixture(scope="module")

@@ -1,13 +1,15 @@
 """Command-line entry points, installed as console scripts (``[project.scripts]``).
 
 =======================  ==========================================================
-``quadjax-demo``         train a hover policy with Brax PPO and evaluate it
-``quadjax-train-brax``   train a config with Brax PPO (``--config hover_brax``)
-``quadjax-train-sb3``    train a config with stable-baselines3 PPO
-``quadjax-train-apg``    train a config with analytic policy gradients (``hover_apg``)
+``quadjax-demo``         train a hover policy through the simulator's gradients, evaluate it
+``quadjax-train``        train a config with the trainer it names (``--config hover_apg``)
+``quadjax-train-brax``   the same, for a config of Brax PPO only (``hover_brax``)
+``quadjax-train-sb3``    the same, for stable-baselines3 PPO only
+``quadjax-train-apg``    the same, for gradients through the simulator only (BPTT, SHAC)
 ``quadjax-evaluate``     evaluate a run against the geometric controller
 ``quadjax-recover``      train a recovery policy for starts around one observed state
 ``quadjax-sysid``        simulate flight logs, fit parameters (``python -m quadjax.sysid``)
+``quadjax-schema``       write the JSON Schema of every configuration file kind
 =======================  ==========================================================
 
 The scripts in the repository's ``train/`` folder call the same functions.
@@ -19,11 +21,14 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 
 __all__ = [
     "evaluate_main",
     "exit_cleanly_on_sigterm",
     "recover_main",
+    "schema_main",
+    "train_any_main",
     "TRAINER_NAMES",
     "train_apg_main",
     "train_brax_main",
@@ -59,14 +64,17 @@ TRAINER_NAMES = {
 """What each ``trainer`` of a config is, in words (the scripts' help, the demo)."""
 
 
-def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
-    """``quadjax-train-<trainer> --config C --out RUN_DIR [--resume] [--set K=V ...]``.
+def train_main(trainer: str | None = None, argv=None, prog: str | None = None) -> int:
+    """``quadjax-train --config C --out RUN_DIR [--resume] [--set K=V ...]``.
 
-    ``--config`` takes a shipped config's name (``hover_brax``) or a YAML path.
+    ``--config`` takes a shipped config's name (``hover_brax``) or a YAML path; the
+    config's ``trainer`` picks the trainer. With ``trainer`` given (the per-trainer
+    aliases ``quadjax-train-brax`` and so on), a config of another trainer is refused.
     """
+    what = TRAINER_NAMES[trainer] if trainer else "the trainer its config names"
     parser = argparse.ArgumentParser(
-        prog=prog or f"quadjax-train-{trainer}",
-        description=f"Train a quadjax policy with {TRAINER_NAMES[trainer]}.",
+        prog=prog or ("quadjax-train" if trainer is None else f"quadjax-train-{trainer}"),
+        description=f"Train a quadjax policy with {what}.",
     )
     parser.add_argument(
         "--config", required=True, help="training config: a name (hover_brax, ...) or a YAML path"
@@ -81,12 +89,14 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
         metavar="KEY=VALUE",
         help="override a config entry, e.g. --set ppo.num_timesteps=2000000 (repeatable)",
     )
-    section = "apg" if trainer == "apg" else "ppo"
-    parser.add_argument("--steps", type=int, help=f"shortcut for --set {section}.num_timesteps=N")
+    parser.add_argument(
+        "--steps", type=int, help="shortcut for --set ppo.num_timesteps=N (apg: apg.num_timesteps)"
+    )
     parser.add_argument("--seed", type=int, help="shortcut for --set seed=N")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
+    from quadjax.optional import MissingExtraError
     from quadjax.training.checkpoint import CheckpointError
     from quadjax.training.compilation import use_fast_cpu_compile
     from quadjax.training.config import load_config
@@ -95,21 +105,30 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
     exit_cleanly_on_sigterm()
     use_fast_cpu_compile()  # before JAX starts its backend
     overrides = list(args.overrides)
-    if args.steps is not None:
-        overrides.append(f"{section}.num_timesteps={args.steps}")
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     try:
         cfg = load_config(args.config, overrides)
-        if cfg.trainer != trainer:
+        if trainer is not None and cfg.trainer != trainer:
             raise ValueError(
                 f"{args.config}: trainer is {cfg.trainer!r}; use quadjax-train-{cfg.trainer}"
+                " (or quadjax-train, which follows the config)"
             )
+        if args.steps is not None:
+            section = "apg" if cfg.trainer == "apg" else "ppo"
+            overrides.append(f"{section}.num_timesteps={args.steps}")
+            cfg = load_config(args.config, overrides)
         from quadjax.training import trainer as trainer_for
 
-        train = trainer_for(trainer)
+        train = trainer_for(cfg.trainer)
         summary = train(cfg, args.out, resume=args.resume, show_progress=not args.quiet)
-    except (ValueError, FileExistsError, FileNotFoundError, CheckpointError) as e:
+    except (
+        ValueError,
+        FileExistsError,
+        FileNotFoundError,
+        CheckpointError,
+        MissingExtraError,
+    ) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps(summary, indent=1))
@@ -122,6 +141,47 @@ def train_main(trainer: str, argv=None, prog: str | None = None) -> int:
             f"{len(sel['candidates'])} on {sel['episodes']} episodes (seed {sel['seed']})"
         )
     print(f"run folder: {args.out}  (evaluate: quadjax-evaluate {args.out})")
+    return 0
+
+
+def train_any_main(argv=None) -> int:
+    """``quadjax-train``: :func:`train_main`, the trainer named by the config."""
+    _quiet_xla()
+    return train_main(None, argv)
+
+
+def schema_main(argv: list[str] | None = None) -> int:
+    """``quadjax-schema --out DIR [--force]``: write every JSON Schema file into DIR.
+
+    Files are written atomically; an existing one is replaced only with ``--force``, and a
+    symbolic link is never written through.
+    """
+    from quadjax.files import write_text
+    from quadjax.schema_export import json_schemas
+
+    parser = argparse.ArgumentParser(prog="quadjax-schema", description=schema_main.__doc__)
+    parser.add_argument("--out", required=True, help="folder to write into")
+    parser.add_argument("--force", action="store_true", help="replace existing files")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    schemas = {name: json.dumps(s, indent=2) + "\n" for name, s in json_schemas().items()}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in schemas:
+            target = out / name
+            if target.is_symlink():
+                raise ValueError(f"{str(target)!r} is a symbolic link; not written through")
+            if target.exists() and not args.force:
+                raise ValueError(f"{str(target)!r} exists; --force replaces it")
+        for name, text in schemas.items():
+            write_text(out / name, text)
+            print(out / name)
+    except OSError as e:
+        print(f"error: {e.filename or args.out}: {e.strerror}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -626,12 +626,8 @@ def save_params(params: QuadParams, path: str | os.PathLike, source: str, **meta
 
     The file is written to a temporary name and renamed, so a crash leaves no half file.
     """
-    import yaml
+    from quadjax.files import write_text
+    from quadjax.resources import dump_yaml
 
-    path = Path(path)
     data: dict[str, Any] = {"source": source, "units": "SI", **meta, **params_to_dict(params)}
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        yaml.safe_dump(data, fh, sort_keys=False)
-    os.replace(tmp, path)
-    return path
+    return write_text(path, dump_yaml(data))

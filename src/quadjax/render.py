@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadjax.optional import require
 from quadjax.params import QuadParams
 
 __all__ = ["render_frame", "save_gif"]
@@ -66,6 +67,7 @@ def _draw(ax, xs, params, ref, trails=None, scale=None):
 
 def render_frame(xs, params: QuadParams, ref=None, size=(480, 480)) -> np.ndarray:
     """RGB image (H, W, 3) uint8 of drones ``xs`` (N, 13+) and reference points (M, 3)."""
+    require("matplotlib", "rendering")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,10 +96,13 @@ def save_gif(
     Frames are subsampled to ``fps``; the file is written under a temporary name and
     renamed, so an interrupted run leaves no half-written GIF.
     """
+    require("matplotlib", "rendering")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    require("PIL", "rendering")
     from PIL import Image
 
     traj = np.asarray(traj, dtype=np.float64)

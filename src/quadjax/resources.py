@@ -152,6 +152,24 @@ def load_yaml(text: str, label: str = "YAML"):
         raise ValueError(f"{label}: not valid YAML ({err})") from None
 
 
+def dump_yaml(data, flow: bool = False) -> str:
+    """YAML text of plain data (mappings, lists, numbers, strings).
+
+    :func:`load_yaml` reads it back to the same values. Block style unless ``flow``
+    (one line, as a ``--set`` value takes it); keys keep their order.
+    """
+    import io
+
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe", pure=True)
+    yaml.default_flow_style = flow
+    yaml.sort_base_mapping_type_on_output = False
+    out = io.StringIO()
+    yaml.dump(data, out)
+    return out.getvalue()
+
+
 def read_config(kind: str, name_or_path: str | os.PathLike) -> tuple[object, str]:
     """``(data, label)``: a config file parsed (:func:`load_yaml`); ``label`` names it.
 

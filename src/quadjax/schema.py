@@ -10,18 +10,15 @@ integer; an integer is a number) and forbid unknown keys.
 
 Errors are :class:`ConfigError` (a ``ValueError``) with one line per problem, each
 naming its key in dotted form: ``ppo.learning_rate: must be > 0, got -1``.
-:func:`json_schemas` exports the JSON Schema of every file kind for editors
-(``quadjax-schema --out DIR``; see the docs' Configuration page).
+:func:`quadjax.schema_export.json_schemas` exports the JSON Schema of every file kind for
+editors (``quadjax-schema --out DIR``; see the docs' Configuration page).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
-import json
 import re
-from pathlib import Path
 from typing import Annotated, Any, Union
 
 import numpy as np
@@ -54,7 +51,6 @@ __all__ = [
     "config_dataclass",
     "format_errors",
     "one_of",
-    "json_schemas",
     "section",
     "validate",
 ]
@@ -233,39 +229,6 @@ def check(name: str, value: Any, kind):
     if isinstance(value, np.generic):
         value = value.item()
     return validate(kind, value, name)
-
-
-def json_schemas() -> dict[str, dict]:
-    """JSON Schema of every configuration file kind, by file name (for editors)."""
-    from quadjax.envs.randomization import RandomizationSpec
-    from quadjax.params import PresetFile
-    from quadjax.registry import get_task, task_names
-    from quadjax.training.config import train_config_schema
-
-    out = {
-        "params.schema.json": PresetFile.model_json_schema(),
-        "randomization.schema.json": RandomizationSpec.model_json_schema(),
-        "train.schema.json": train_config_schema(),
-    }
-    for name in task_names():
-        out[f"task-{name}.schema.json"] = TypeAdapter(get_task(name).config_cls).json_schema()
-    return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``quadjax-schema --out DIR``: write every JSON Schema file into DIR."""
-    parser = argparse.ArgumentParser(prog="quadjax-schema", description=main.__doc__)
-    parser.add_argument("--out", required=True, type=Path, help="folder to write into")
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name, schema in json_schemas().items():
-        (args.out / name).write_text(json.dumps(schema, indent=2) + "\n")
-        print(args.out / name)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
 
 
 def section(cls):

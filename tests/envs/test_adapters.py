@@ -55,6 +55,7 @@ def test_gymnasium_single_and_vector(task):
         assert ("final_obs" in info) == (mode == "SameStep")
 
 
+@pytest.mark.brax
 @pytest.mark.parametrize("task", NEW)
 def test_brax_sb3_and_gymnax(task):
     from brax import envs
@@ -86,6 +87,7 @@ def _roundtrips(obj):
     return pickle.loads(pickle.dumps(obj)), copy.deepcopy(obj)
 
 
+@pytest.mark.brax
 def test_every_adapter_pickles_and_deepcopies():
     from brax import envs
 

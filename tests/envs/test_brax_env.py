@@ -4,15 +4,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from brax import envs
+from brax.envs.wrappers import training as brax_training
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import train as ppo
 
-pytest.importorskip("brax")
+import quadjax.envs.brax_env  # noqa: F401
 
-from brax import envs  # noqa: E402
-from brax.envs.wrappers import training as brax_training  # noqa: E402
-from brax.training.agents.ppo import networks as ppo_networks  # noqa: E402
-from brax.training.agents.ppo import train as ppo  # noqa: E402
-
-import quadjax.envs.brax_env  # noqa: E402, F401
+pytestmark = pytest.mark.brax
 
 
 @pytest.mark.parametrize("name,obs_size", [("quadjax_hover", 22), ("quadjax_track", 31)])

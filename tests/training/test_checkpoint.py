@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 
+from quadjax.files import writable_folder, write_json
 from quadjax.training.checkpoint import (
     CheckpointError,
     read_file,
@@ -10,7 +11,6 @@ from quadjax.training.checkpoint import (
     write_checkpoint,
 )
 from quadjax.training.progress import RunLogger
-from quadjax.training.report import writable_folder, write_json
 
 META = {
     "trainer": "brax",

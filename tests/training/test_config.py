@@ -144,19 +144,66 @@ def test_trainer_lookup_by_name():
         trainer("ppo")
 
 
-def test_a_brax_config_does_not_import_torch():
-    # The ppo schema is built for the config's trainer only (SB3 would import torch: 1.5 s).
+def test_configs_load_without_importing_any_framework():
+    # The ppo keys are listed by quadjax: checking a config imports neither trainer.
     import subprocess
     import sys
 
     code = (
-        "import sys; from quadjax.training.config import load_config; "
-        "load_config('hover_brax'); load_config('hover_apg'); "
-        "print('IMPORTED', 'torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+        "import sys; from quadjax.training.config import load_config, train_config_schema; "
+        "[load_config(n) for n in ('hover_brax', 'hover_sb3', 'hover_apg')]; "
+        "train_config_schema(); "
+        "print('IMPORTED', sorted(m for m in ('torch', 'stable_baselines3', 'brax') "
+        "if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     line = [x for x in out.stdout.splitlines() if x.startswith("IMPORTED")]
-    assert line == ["IMPORTED False False"], out.stdout[-1000:] + out.stderr[-2000:]
+    assert line == ["IMPORTED []"], out.stdout[-1000:] + out.stderr[-2000:]
+
+
+@pytest.mark.brax
+def test_listed_brax_keys_are_arguments_of_the_installed_ppo_train_with_its_defaults():
+    import inspect
+
+    from brax.training.agents.ppo import train as brax_ppo
+
+    from quadjax.training.brax_ppo import BRAX_OWNED
+    from quadjax.training.config import BRAX_PPO_KEYS
+
+    sig = inspect.signature(brax_ppo.train).parameters
+    assert {k: sig[k].default for k in BRAX_PPO_KEYS} == BRAX_PPO_KEYS
+    assert not BRAX_OWNED & set(BRAX_PPO_KEYS) and BRAX_OWNED <= set(sig)
+
+
+def test_listed_sb3_keys_are_arguments_of_the_installed_ppo_with_its_defaults():
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    from quadjax.training.config import SB3_PPO_KEYS
+    from quadjax.training.sb3_ppo import SB3_OWNED
+
+    sig = inspect.signature(PPO.__init__).parameters
+    assert {k: sig[k].default for k in SB3_PPO_KEYS} == SB3_PPO_KEYS
+    assert not SB3_OWNED & set(SB3_PPO_KEYS) and SB3_OWNED <= set(sig)
+
+
+def test_passthrough_reaches_the_trainer_and_bad_keys_are_named():
+    from stable_baselines3 import PPO
+
+    from quadjax.training.config import ppo_arguments
+    from quadjax.training.sb3_ppo import SB3_OWNED
+
+    cfg = load_config("hover_sb3", ["ppo.passthrough={stats_window_size: 7}"])
+    assert ppo_arguments(cfg.ppo, PPO.__init__, SB3_OWNED)["stats_window_size"] == 7
+    for bad, match in (
+        ("{gamma: 0.9}", "passthrough.gamma: a checked key; set it as ppo.gamma"),
+        ("{env: 1}", "passthrough.env: not an argument"),
+        ("{no_such_arg: 1}", "passthrough.no_such_arg: not an argument"),
+    ):
+        cfg = load_config("hover_sb3", [f"ppo.passthrough={bad}"])
+        with pytest.raises(ValueError, match=match):
+            ppo_arguments(cfg.ppo, PPO.__init__, SB3_OWNED)
 
 
 def test_robust_config_randomises_the_whole_sim_to_real_loop():

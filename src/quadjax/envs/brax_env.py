@@ -34,13 +34,16 @@ import math
 
 import jax
 import jax.numpy as jnp
-from brax.envs import register_environment
-from brax.envs.base import Env, State, Wrapper
 
 from quadjax.envs.core import QuadEnv
 from quadjax.envs.randomization import drawn_factors
+from quadjax.optional import require
 from quadjax.registry import brax_name, task_names
 from quadjax.schema import Count, check
+
+_base = require("brax.envs.base", "quadjax.envs.brax_env")
+Env, State, Wrapper = _base.Env, _base.State, _base.Wrapper
+register_environment = require("brax.envs").register_environment
 
 __all__ = [
     "AutoResetWrapper",

@@ -33,12 +33,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
-from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
 
 from quadjax.envs.core import (
     BatchFunctions,
@@ -48,7 +45,13 @@ from quadjax.envs.core import (
     checked_actions,
 )
 from quadjax.envs.task import reference_path
+from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
+
+gym = require("gymnasium", "quadjax.envs.gym_env")
+spaces = require("gymnasium.spaces")
+_vector = require("gymnasium.vector")
+AutoresetMode, VectorEnv = _vector.AutoresetMode, _vector.VectorEnv
 
 __all__ = ["QuadjaxGymEnv", "QuadjaxVectorEnv", "env_spaces"]
 

@@ -35,13 +35,16 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from flax import struct
-from gymnax.environments import environment, spaces
 
 from quadjax.envs.core import QuadEnv, reset_where
 from quadjax.envs.randomization import sample_params
+from quadjax.optional import require
 from quadjax.params import QuadParams
 from quadjax.registry import gym_id
+
+environment = require("gymnax.environments.environment", "quadjax.envs.gymnax_env")
+spaces = require("gymnax.environments.spaces", "quadjax.envs.gymnax_env")
+struct = require("flax.struct", "quadjax.envs.gymnax_env")
 
 __all__ = ["STATIC_OPTIONS", "EnvParams", "QuadjaxGymnaxEnv", "make", "numeric_options"]
 

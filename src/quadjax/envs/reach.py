@@ -19,8 +19,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+import quadjax.envs.hover as hover
 from quadjax.dynamics import VEL
-from quadjax.envs import hover
 from quadjax.envs.episode import EnvState, integrate_error, new_episode
 from quadjax.envs.hover import observation, random_pose
 from quadjax.envs.task import StepResult

@@ -22,11 +22,14 @@ from typing import Any
 
 import jax
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv
 
 from quadjax.envs.core import BatchFunctions, QuadEnv, check_num_envs, checked_actions
-from quadjax.envs.gym_env import env_spaces
+from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
+
+VecEnv = require("stable_baselines3.common.vec_env", "quadjax.envs.sb3_env").VecEnv
+
+from quadjax.envs.gym_env import env_spaces  # noqa: E402  (SB3's message first)
 
 __all__ = ["QuadjaxVecEnv"]
 

@@ -69,7 +69,7 @@ def _simulate(args) -> int:
 
 def _run_fit(args):
     """Check the outputs can be written (before the fit, not after it), then fit."""
-    from quadjax.training.report import writable_folder
+    from quadjax.files import writable_folder
 
     for path in (args.out, args.report):
         if path is not None:
@@ -91,7 +91,7 @@ _SUMMARY = (
 
 def _write_fit(args, params, report) -> int:
     """Print the summary; write the preset (and report) if the fit is usable."""
-    from quadjax.training.report import write_json
+    from quadjax.files import write_json
 
     print(json.dumps({k: getattr(report, k) for k in _SUMMARY}, indent=2))
     if not report.usable:

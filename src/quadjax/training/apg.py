@@ -52,6 +52,8 @@ import numpy as np
 import optax
 
 from quadjax.envs.core import where_rows
+from quadjax.optional import require
+from quadjax.training.bptt import BPTTFunctions, learning_rate
 from quadjax.training.checkpoint import read_file, write_checkpoint
 from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
@@ -61,15 +63,6 @@ __all__ = ["CPU_GRADIENT_OPTIONS", "compile_training", "train_apg"]
 
 CPU_GRADIENT_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """XLA options the training programs are compiled with on the CPU (not set globally)."""
-
-
-def learning_rate(a, lr: float, updates: int):
-    """``lr`` under the ``apg.lr_schedule`` of section ``a`` over ``updates`` updates."""
-    if a.lr_schedule == "cosine":
-        return optax.cosine_decay_schedule(lr, updates)
-    if a.lr_schedule == "linear":
-        return optax.linear_schedule(lr, 0.0, updates)
-    return lr
 
 
 def compile_training(fn, *example, donate: bool = True):
@@ -138,8 +131,6 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
         with compile_cache():
             run.clock.setup()
             if a.method == "bptt":
-                from quadjax.training.bptt import BPTTFunctions
-
                 fns = BPTTFunctions(
                     _training_env(env, a), nets, a, updates, plan.iterations_per_chunk
                 )
@@ -218,6 +209,7 @@ class _Functions:
 
     # -- set-up ------------------------------------------------------------------------
     def init(self, key, restore=None) -> _State:
+        require("brax", "the APG trainer")
         from brax.training.acme import running_statistics, specs
 
         k_pol, k_val, k_env, key = jax.random.split(key, 4)
@@ -361,6 +353,7 @@ class _Functions:
 
     # -- one iteration, one chunk ----------------------------------------------------------
     def iteration(self, st: _State, _):
+        require("brax", "the APG trainer")
         from brax.training.acme import running_statistics
 
         key, k_fresh, k_roll, k_critic = jax.random.split(st.key, 4)

@@ -41,6 +41,7 @@ import optax
 
 from quadjax.dynamics import QUAT, RATE, VEL
 from quadjax.envs.core import where_rows
+from quadjax.optional import require
 from quadjax.rotations import quat_to_rotmat
 
 __all__ = ["BPTTFunctions", "step_cost"]
@@ -93,6 +94,15 @@ class _State(NamedTuple):
     key: jax.Array
 
 
+def learning_rate(a, lr: float, updates: int):
+    """``lr`` under the ``apg.lr_schedule`` of section ``a`` over ``updates`` updates."""
+    if a.lr_schedule == "cosine":
+        return optax.cosine_decay_schedule(lr, updates)
+    if a.lr_schedule == "linear":
+        return optax.linear_schedule(lr, 0.0, updates)
+    return lr
+
+
 class BPTTFunctions:
     """The pure functions of one BPTT run (env, networks and settings bound).
 
@@ -107,8 +117,6 @@ class BPTTFunctions:
     def __init__(self, env, nets, a, updates: int, updates_per_chunk: int):
         self.env, self.nets, self.a = env, nets, a
         self.updates_per_chunk = updates_per_chunk
-        from quadjax.training.apg import learning_rate
-
         self.tx = optax.chain(
             optax.zero_nans(),
             optax.clip_by_global_norm(a.max_grad_norm),
@@ -123,6 +131,7 @@ class BPTTFunctions:
         return _State(norm, policy, value, jax.jit(self.tx.init)(policy), obs, env_state, key)
 
     def _networks(self, key):
+        require("brax", "the BPTT trainer")
         from brax.training.acme import running_statistics, specs
 
         k_pol, k_val = jax.random.split(key)
@@ -199,6 +208,7 @@ class BPTTFunctions:
 
     def update(self, st: _State, fresh):
         """One window: gradient step, redraws (from ``fresh``), observation statistics."""
+        require("brax", "the BPTT trainer")
         from brax.training.acme import running_statistics
 
         key, k_win = jax.random.split(st.key)

@@ -26,9 +26,10 @@ from typing import Any
 import jax
 import numpy as np
 
+from quadjax.optional import require
 from quadjax.training.checkpoint import read_file, write_checkpoint
 from quadjax.training.compilation import compile_cache
-from quadjax.training.config import make_env
+from quadjax.training.config import make_env, ppo_arguments
 from quadjax.training.run import RunStart, finish_run, resume_state, start_run
 
 __all__ = ["train_brax"]
@@ -88,9 +89,20 @@ def _stage_plan(cfg) -> list[tuple[int, dict]]:
     return plan
 
 
+BRAX_OWNED = {
+    "environment", "eval_env", "network_factory", "progress_fn", "policy_params_fn",
+    "randomization_fn", "wrap_env_fn", "save_checkpoint_path", "restore_checkpoint_path",
+    "restore_params", "restore_value_fn", "seed", "vision", "augment_pixels",
+}  # fmt: skip
+"""``ppo.train`` arguments quadjax's trainer sets itself (never from a config)."""
+
+
 def _ppo_kwargs(cfg, env) -> dict[str, Any]:
     """``ppo.train`` arguments of the config (those it sets), with quadjax's defaults."""
-    kw = cfg.ppo.model_dump(exclude_unset=True)
+    require("brax", "the Brax PPO trainer")
+    from brax.training.agents.ppo import train as brax_ppo
+
+    kw = ppo_arguments(cfg.ppo, brax_ppo.train, BRAX_OWNED)
     kw.pop("num_timesteps")
     kw.setdefault("episode_length", env.episode_length)
     kw.setdefault("normalize_observations", True)
@@ -104,6 +116,7 @@ def _ppo_kwargs(cfg, env) -> dict[str, Any]:
 
 def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger) -> None:
     """Run ``ppo.train`` once per stage, each from the previous one's newest checkpoint."""
+    require("brax", "the Brax PPO trainer")
     from brax.training.agents.ppo import train as brax_ppo
 
     import quadjax.envs.brax_env as brax_env
@@ -170,6 +183,8 @@ class _NoEvalEnv:
 
     def reset(self, rng):
         import jax.numpy as jnp
+
+        require("brax", "the Brax PPO trainer")
         from brax.envs.base import State
 
         zero = jnp.zeros(())

@@ -44,7 +44,6 @@ import functools
 import inspect
 import os
 import typing
-from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, Field, create_model, field_serializer, model_validator
@@ -296,18 +295,36 @@ class APGSection(BaseModel):
 
 
 # ---------------------------------------------------------------------------- PPO sections
-# Brax ppo.train arguments a YAML file may set: its scalar options. The rest (environment,
-# network_factory, callbacks, checkpoint paths) belong to quadjax's trainer.
-_BRAX_OWNED = {
-    "environment", "eval_env", "network_factory", "progress_fn", "policy_params_fn",
-    "randomization_fn", "wrap_env_fn", "save_checkpoint_path", "restore_checkpoint_path",
-    "restore_params", "restore_value_fn", "seed", "vision", "augment_pixels",
+# The PPO keys a config file may set, listed here (not read from the installed trainer):
+# a dependency upgrade cannot change what a file may say. tests/training/test_config.py
+# checks each name and default against the installed Brax and SB3 signatures. Any other
+# scalar argument goes through ``ppo.passthrough``, handed to the trainer as it is.
+BRAX_PPO_KEYS: dict[str, Any] = {
+    "max_devices_per_host": None, "wrap_env": True, "num_envs": 1, "episode_length": None,
+    "action_repeat": 1, "learning_rate": 1e-4, "entropy_cost": 1e-4, "discounting": 0.9,
+    "unroll_length": 10, "batch_size": 32, "num_minibatches": 16,
+    "num_updates_per_batch": 2, "num_resets_per_eval": 0, "normalize_observations": False,
+    "normalize_observations_std_eps": 0.0, "normalize_observations_mode": "welford",
+    "normalize_until_count": None, "reward_scaling": 1.0, "clipping_epsilon": 0.3,
+    "clipping_epsilon_value": None, "gae_lambda": 0.95, "max_grad_norm": None,
+    "normalize_advantage": True, "vf_loss_coefficient": 0.5, "bootstrap_on_timeout": False,
+    "use_distributional_critic": False, "desired_kl": 0.01, "learning_rate_schedule": None,
+    "learning_rate_schedule_min_lr": 1e-5, "learning_rate_schedule_max_lr": 1e-2,
+    "use_pmap_on_reset": True, "num_evals": 1, "num_eval_envs": 128,
+    "deterministic_eval": False, "log_training_metrics": False,
+    "training_metrics_steps": None, "run_evals": True,
 }  # fmt: skip
-# stable-baselines3 PPO arguments a YAML file may set, besides num_timesteps / num_envs.
-_SB3_KEYS = (
-    "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
-    "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "target_kl", "normalize_advantage",
-)  # fmt: skip
+"""``brax.training.agents.ppo.train`` arguments (with Brax 0.14's defaults) a file may set."""
+SB3_PPO_KEYS: dict[str, Any] = {
+    "learning_rate": 3e-4, "n_steps": 2048, "batch_size": 64, "n_epochs": 10, "gamma": 0.99,
+    "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5,
+    "max_grad_norm": 0.5, "target_kl": None, "normalize_advantage": True,
+}  # fmt: skip
+"""``stable_baselines3.PPO`` arguments (with SB3 2.9's defaults) a file may set."""
+_OPTIONAL_INTS = {
+    "max_devices_per_host", "episode_length", "normalize_until_count", "training_metrics_steps",
+}  # fmt: skip
+"""Keys whose default is None and whose value is an integer (other None defaults: floats)."""
 _SB3_OWN = {
     "num_envs": (Count, 1),
     "num_checkpoints": (Count, 5),
@@ -335,16 +352,45 @@ _BOUNDS = {
     "desired_kl": {"gt": 0},
 }
 """PPO numbers with a range; every other number is >= 0."""
+_LR_SCHEDULES = ("NONE", "ADAPTIVE_KL")
+"""Brax's ``LRSchedule`` names."""
+PassThrough = dict[str, bool | int | float | str | None]
+"""Further scalar trainer arguments, unchecked by quadjax (the trainer checks them)."""
 
 
-def _number_type(key: str, default: Any, annotation: Any):
-    """The schema type of one PPO argument, from its default (and annotation, if None)."""
+def ppo_arguments(section, trainer_fn, owned=()) -> dict[str, Any]:
+    """The ``ppo`` keys a config sets, then its ``passthrough`` ones, as trainer arguments.
+
+    Args:
+        section: the config's ``ppo`` section.
+        trainer_fn: the function the arguments go to (its signature names the valid ones).
+        owned: arguments quadjax passes itself.
+
+    Raises:
+        ConfigError: a passthrough key that the trainer does not take, that quadjax sets
+            itself, or that the ``ppo`` section lists (set it there).
+    """
+    kw = section.model_dump(exclude_unset=True)
+    extra = kw.pop("passthrough", {})
+    taken = set(inspect.signature(trainer_fn).parameters)
+    for key in extra:
+        if key in kw or key in type(section).model_fields:
+            raise ConfigError(f"ppo.passthrough.{key}: a checked key; set it as ppo.{key}")
+        if key in owned or key not in taken:
+            raise ConfigError(
+                f"ppo.passthrough.{key}: not an argument {trainer_fn.__qualname__} takes "
+                "from a config"
+            )
+    return {**kw, **extra}
+
+
+def _number_type(key: str, default: Any):
+    """The schema type of one PPO argument, from its default."""
     if isinstance(default, bool):
         return bool
     kind = type(default)
-    if default is None:  # Optional[int] / Optional[float] (a float if unannotated)
-        args = set(typing.get_args(annotation)) - {type(None)}
-        kind = int if args == {int} else float
+    if default is None:  # Optional[int] / Optional[float]
+        kind = int if key in _OPTIONAL_INTS else float
     if kind is int:
         out = Annotated[int, Field(ge=1 if key in _COUNTS else 0)]
     elif kind is float:
@@ -355,41 +401,30 @@ def _number_type(key: str, default: Any, annotation: Any):
 
 
 def _brax_fields() -> dict[str, tuple]:
-    from brax.training.agents.ppo import train as brax_ppo
-    from brax.training.agents.ppo.optimizer import LRSchedule
-
     fields = {"num_timesteps": (Count, ...)}
-    for name, p in inspect.signature(brax_ppo.train).parameters.items():
-        if name in _BRAX_OWNED or p.default is inspect.Parameter.empty:
-            continue
-        if name == "learning_rate_schedule":  # one of a few names (an enum)
-            fields[name] = (Literal[tuple(e.value for e in LRSchedule)] | None, p.default)
-        elif p.default is None or isinstance(p.default, bool | int | float | str):
-            fields[name] = (_number_type(name, p.default, p.annotation), p.default)
+    for name, default in BRAX_PPO_KEYS.items():
+        if name == "learning_rate_schedule":
+            fields[name] = (Literal[_LR_SCHEDULES] | None, default)
+        else:
+            fields[name] = (_number_type(name, default), default)
     return fields
 
 
 def _sb3_fields() -> dict[str, tuple]:
-    from stable_baselines3 import PPO
-
-    sig = inspect.signature(PPO.__init__).parameters
     fields = {"num_timesteps": (Count, ...), **_SB3_OWN}
-    for key in _SB3_KEYS:
-        fields[key] = (_number_type(key, sig[key].default, sig[key].annotation), sig[key].default)
+    for key, default in SB3_PPO_KEYS.items():
+        fields[key] = (_number_type(key, default), default)
     return fields
 
 
 @functools.cache
 def _model(trainer: str) -> type[BaseModel]:
-    """One trainer's config model, built on first use.
-
-    It reads the trainer's own signature (Brax's ``ppo.train``, SB3's ``PPO``), so the
-    ``ppo`` schema follows the installed version; only the trainer asked for is imported
-    (a Brax config does not import torch).
-    """
+    """One trainer's config model, built on first use (no framework is imported)."""
     if trainer == "brax":
         brax = _brax_fields()
-        brax_ppo = create_model("BraxPPO", __config__=STRICT, **brax)
+        brax_ppo = create_model(
+            "BraxPPO", __config__=STRICT, passthrough=(PassThrough, {}), **brax
+        )
         stage = create_model(
             "BraxStage",
             __config__=STRICT,
@@ -409,7 +444,9 @@ def _model(trainer: str) -> type[BaseModel]:
             trainer=(Literal["apg"], ...),
             apg=(APGSection, ...),
         )
-    sb3_ppo = create_model("SB3PPO", __config__=STRICT, **_sb3_fields())
+    sb3_ppo = create_model(
+        "SB3PPO", __config__=STRICT, passthrough=(PassThrough, {}), **_sb3_fields()
+    )
     return create_model(
         "SB3TrainConfig",
         __base__=_OwnCriticChecks,
@@ -527,10 +564,8 @@ def load_config(path: str | os.PathLike, overrides: list[str] = ()):
 
 def save_config(cfg, path: str | os.PathLike) -> None:
     """Write a config as YAML, atomically (a plain mapping is checked first)."""
-    import yaml
+    from quadjax.files import write_text
+    from quadjax.resources import dump_yaml
 
-    path = Path(path)
     data = (cfg if isinstance(cfg, BaseModel) else check_config(cfg)).raw()
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(data, sort_keys=False))
-    os.replace(tmp, path)
+    write_text(path, dump_yaml(data))

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quadjax.optional import require
 from quadjax.training.checkpoint import (
     CheckpointError,
     read_file,
@@ -80,6 +81,7 @@ def brax_networks(obs_size, action_size: int, network: dict):
     shapes ``{"state": (n,), "privileged_state": (m,)}``: the value network then reads the
     privileged entry, the policy the state (an asymmetric actor-critic).
     """
+    require("brax", "a Brax-layout policy")
     from brax.training.acme import running_statistics
     from brax.training.agents.ppo import networks as ppo_networks
 
@@ -110,6 +112,7 @@ def _brax_obs_size(meta: dict):
 
 
 def _brax_template(meta: dict):
+    require("brax", "a Brax-layout policy")
     from brax.training.acme import running_statistics, specs
 
     size = _brax_obs_size(meta)
@@ -132,6 +135,7 @@ def _brax_template(meta: dict):
 
 def brax_to_bytes(params) -> bytes:
     """Serialise Brax PPO params ``(normalizer, policy, value)``."""
+    require("flax", "a Brax-layout policy")
     from flax import serialization
 
     return serialization.to_bytes(jax.device_get(params))
@@ -139,6 +143,7 @@ def brax_to_bytes(params) -> bytes:
 
 def brax_from_bytes(meta: dict, data: bytes, where: str = "checkpoint"):
     """Brax PPO params from :func:`brax_to_bytes` output, checked against ``meta``."""
+    require("flax", "a Brax-layout policy")
     from flax import serialization
 
     _, template = _brax_template(meta)
@@ -154,6 +159,7 @@ def brax_from_bytes(meta: dict, data: bytes, where: str = "checkpoint"):
 
 
 def _brax_policy(meta: dict, data: bytes, where: str):
+    require("brax", "a Brax-layout policy")
     from brax.training.agents.ppo import networks as ppo_networks
 
     nets, _ = _brax_template(meta)
@@ -176,6 +182,7 @@ def sb3_to_bytes(model, vec_normalize=None) -> bytes:
     With ``vec_normalize`` (a ``VecNormalize``), its observation statistics go along, so
     the exported function normalises observations exactly as in training.
     """
+    require("flax", "a Brax-layout policy")
     from flax import serialization
 
     pol = model.policy
@@ -200,6 +207,7 @@ def sb3_to_bytes(model, vec_normalize=None) -> bytes:
 
 
 def _sb3_policy(meta: dict, data: bytes, where: str):
+    require("flax", "a Brax-layout policy")
     from flax import serialization
 
     try:

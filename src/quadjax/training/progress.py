@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadjax.optional import require
+
 __all__ = ["RETURN_KEYS", "RunLogger"]
 
 # Where each trainer reports an episode return, and how the progress bar labels it: Brax's
@@ -51,7 +53,10 @@ class RunLogger:
     def __init__(
         self, run_dir: Path, total_steps: int, initial_steps: int = 0, show=True, clock=None
     ):
+        require("tensorboard", "training logs")
         from tensorboard.summary import Writer
+
+        require("tqdm", "training logs")
         from tqdm.auto import tqdm
 
         self.run_dir = Path(run_dir)

@@ -117,11 +117,11 @@ def train_recovery(
         ConfigError: a bad start (e.g. beyond the termination distance) or vehicle.
         FileExistsError: ``run_dir`` holds files.
     """
+    from quadjax.files import write_json
     from quadjax.training import load_policy
     from quadjax.training.apg import train_apg
     from quadjax.training.config import check_config
     from quadjax.training.evaluation import check_episodes, evaluate, summarize
-    from quadjax.training.report import write_json
 
     episodes = check_episodes(episodes)
     cfg = check_config(recovery_config(start, params, seed, updates))

@@ -5,16 +5,16 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from quadjax.envs.task import drawable_path
+from quadjax.files import writable_folder, write_json
+from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
 from quadjax.training.evaluation import (
     HOVER_SUCCESS,
@@ -57,36 +57,6 @@ def fixed_physics(perturb: dict[str, float]) -> dict[str, list[float]]:
     off-nominal vehicle; parameters not named keep the preset's value.
     """
     return {name: [factor, factor] for name, factor in perturb.items()}
-
-
-def writable_folder(folder: Path) -> Path:
-    """Create ``folder`` if needed and check it takes files, before any work starts.
-
-    Raises:
-        ValueError: it cannot be created or written, naming it.
-    """
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".quadjax-write-test-"):
-            pass
-    except OSError as e:
-        raise ValueError(f"output folder {str(folder)!r} is not writable ({e.strerror})") from None
-    return folder
-
-
-def write_json(path: Path, data: dict) -> None:
-    """Write JSON atomically (a temporary file renamed into place, removed on failure).
-
-    Non-finite numbers are refused (strict JSON: ``ValueError``).
-    """
-    text = json.dumps(data, indent=1, allow_nan=False)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 PUSH_EVAL = {"rate": 1.0, "duration": 0.1, "until": 2.5}
@@ -235,6 +205,7 @@ def _check_outputs(json_path: Path, plots: bool, gif: bool, force: bool) -> None
 
 def plot_flights(learned: dict, classic: dict, env, stem) -> None:
     """Position and attitude vs time, and 3-D paths with the reference, for both."""
+    require("matplotlib", "training plots")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -281,6 +252,7 @@ def plot_flights(learned: dict, classic: dict, env, stem) -> None:
 
 
 def _save(fig, path) -> None:
+    require("matplotlib", "training plots")
     import matplotlib.pyplot as plt
 
     tmp = f"{path}.tmp.png"

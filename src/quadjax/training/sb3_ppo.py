@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from quadjax.optional import require
 from quadjax.training.checkpoint import (
     CheckpointError,
     read_file,
@@ -34,6 +35,7 @@ __all__ = ["build_model", "load_state", "state_files", "train_sb3"]
 
 
 def _torch_activation(name):
+    require("torch", "the SB3 PPO trainer")
     from torch import nn
 
     return {"tanh": nn.Tanh, "relu": nn.ReLU, "silu": nn.SiLU, "elu": nn.ELU}[name]
@@ -84,6 +86,7 @@ def load_state(model, venv, ckpt) -> None:
         CheckpointError: missing, corrupt or mismatched files, or pickled ones from
             older versions (refused, never read).
     """
+    require("torch", "the SB3 PPO trainer")
     import torch
 
     refuse_pickles(ckpt)
@@ -130,11 +133,13 @@ def build_model(cfg, ckpt=None):
     quadjax vector env.
     """
     from pydantic import BaseModel
+
+    require("stable_baselines3", "the SB3 PPO trainer")
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
-    from quadjax.training.config import check_config
+    from quadjax.training.config import check_config, ppo_arguments
 
     if not isinstance(cfg, BaseModel):  # the plain config a checkpoint records
         cfg = check_config(cfg)
@@ -169,13 +174,19 @@ def build_model(cfg, ckpt=None):
         seed=cfg.seed,
         device="cpu",
         verbose=0,
-        **ppo.model_dump(exclude_unset=True, exclude=set(_OWN_KEYS)),
+        **{
+            k: v
+            for k, v in ppo_arguments(ppo, PPO.__init__, SB3_OWNED).items()
+            if k not in _OWN_KEYS
+        },
     )
     if ckpt is not None:
         load_state(model, venv if _wrapped(cfg) else None, ckpt)
     return model, venv, raw
 
 
+SB3_OWNED = {"self", "policy", "env", "policy_kwargs", "verbose", "seed", "device"}
+"""``stable_baselines3.PPO`` arguments quadjax's trainer sets itself."""
 _OWN_KEYS = (
     "num_timesteps",
     "num_envs",
@@ -192,6 +203,7 @@ def _wrapped(cfg) -> bool:
 
 def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) -> dict[str, Any]:
     """Train with SB3 PPO; returns a summary (steps, wall time, last logged metrics)."""
+    require("stable_baselines3", "the SB3 PPO trainer")
     from stable_baselines3.common.logger import Logger
 
     run = start_run(cfg, run_dir, resume, "sb3")
@@ -238,6 +250,7 @@ class _Saver:
 
 def _callback(logger, save, done: int, every: int, run: RunStart):
     """The SB3 callback: log each rollout's statistics, checkpoint every ``every`` steps."""
+    require("stable_baselines3", "the SB3 PPO trainer")
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Callback(BaseCallback):

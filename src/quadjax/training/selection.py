@@ -64,10 +64,10 @@ def select_checkpoint(
         stage started from (``stage_start_step``, 0 without stages), the ``metric``, the
         episodes and seed, each candidate's numbers and ``seconds`` spent.
     """
+    from quadjax.files import write_json
     from quadjax.registry import get_task
     from quadjax.training.evaluation import evaluate, summarize
     from quadjax.training.policy import load_policy
-    from quadjax.training.report import write_json
 
     t0 = time.time()
     run_dir = Path(run_dir)

@@ -1,0 +1,58 @@
+"""Writing files so that nothing half-written is ever left under the final name.
+
+One low module for the file helpers every layer uses (presets, configs, reports, sysid).
+"""
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["writable_folder", "write_json", "write_text"]
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    The text goes to a uniquely named temporary file beside ``path``, which is then renamed
+    into place: a crash or a full disk leaves the previous file (or none), never a part
+    of one, and two writers never share a temporary file. The temporary file is removed
+    on any failure.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json(path: str | os.PathLike, data: dict) -> Path:
+    """Write ``data`` as JSON atomically (:func:`write_text`).
+
+    Non-finite numbers are refused (strict JSON: ``ValueError``), before anything is
+    written.
+    """
+    return write_text(path, json.dumps(data, indent=1, allow_nan=False))
+
+
+def writable_folder(folder: str | os.PathLike) -> Path:
+    """Create ``folder`` if needed and check it takes files, before any work starts.
+
+    Raises:
+        ValueError: it cannot be created or written, naming it.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".quadjax-write-test-"):
+            pass
+    except OSError as e:
+        raise ValueError(f"output folder {str(folder)!r} is not writable ({e.strerror})") from None
+    return folder
