@@ -278,3 +278,21 @@ def test_specific_force_at_hover_and_in_free_fall(x64):
     # Commands above the motor limit read as the limit (saturation).
     f_max = qj.specific_force(x, jnp.full(4, 1e6), p)[2]
     np.testing.assert_allclose(f_max, 4 * p.k_thrust * p.omega_max**2 / p.mass, rtol=1e-12)
+
+
+def test_state_layout_slices_name_the_entries_the_dynamics_use():
+    p = qj.load_params("crazyflie_x")
+    x = qj.hover_state(p, position=(1.0, 2.0, 3.0))
+    assert x.shape[-1] == qj.STATE_SIZE
+    np.testing.assert_allclose(x[qj.POS], [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(x[qj.QUAT], [1.0, 0.0, 0.0, 0.0])
+    # Yawed 90 degrees, 1 m/s forward in the body frame: the drone moves along world +y.
+    x = x.at[qj.QUAT].set(qj.quat_from_euler(0.0, 0.0, jnp.pi / 2))
+    x = x.at[qj.VEL_BODY].set(jnp.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(qj.world_velocity(x), [0.0, 1.0, 0.0], atol=1e-6)
+    x1 = qj.step(x, qj.hover_omega(p) * jnp.ones(4), p, 0.01)
+    np.testing.assert_allclose(x1[qj.POS] - x[qj.POS], [0.0, 0.01, 0.0], atol=1e-5)
+    x = x.at[qj.RATE].set(jnp.array([0.0, 0.0, 1.0]))  # yawing at 1 rad/s
+    x1 = qj.step(x, qj.hover_omega(p) * jnp.ones(4), p, 0.01)
+    yaw = qj.euler_from_quat(x1[qj.QUAT])[2] - qj.euler_from_quat(x[qj.QUAT])[2]
+    np.testing.assert_allclose(yaw, 0.01, rtol=1e-3)

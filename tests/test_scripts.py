@@ -13,9 +13,13 @@ SCRIPTS = sorted(
     for p in (ROOT / d).glob("*.py")
     if not p.name.startswith("_")
 )
+# Scripts that name Brax may import it (make test-newest leaves them out).
+PARAMS = [
+    pytest.param(p, marks=pytest.mark.brax) if "brax" in p.read_text() else p for p in SCRIPTS
+]
 
 
-@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: f"{p.parent.name}/{p.name}")
+@pytest.mark.parametrize("script", PARAMS, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_script_help(script):
     res = subprocess.run(
         [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120

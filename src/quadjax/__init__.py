@@ -1,11 +1,18 @@
 """quadjax: a JAX-native, differentiable, batched multicopter simulator for learning.
 
-The core (this namespace) needs only JAX, NumPy and PyYAML; environments and training
-adapters import their frameworks lazily. quadjax never changes ``jax.config``: it runs in
+The core (this namespace) needs only JAX, NumPy, optax, pydantic and ruamel.yaml; the
+environments' framework adapters and the trainers import their frameworks lazily, each
+from its extra (:mod:`quadjax.optional`). quadjax never changes ``jax.config``: it runs in
 float32 by default and in float64 when you enable ``jax_enable_x64`` yourself.
 """
 
 from quadjax.dynamics import (
+    MOTOR,
+    POS,
+    QUAT,
+    RATE,
+    STATE_SIZE,
+    VEL_BODY,
     allocation_matrix,
     dynamics,
     hover_omega,
@@ -31,6 +38,12 @@ __version__ = "0.2.0"
 __all__ = [
     "FRAMES",
     "METHODS",
+    "MOTOR",
+    "POS",
+    "QUAT",
+    "RATE",
+    "STATE_SIZE",
+    "VEL_BODY",
     "QuadParams",
     "allocation_matrix",
     "dynamics",

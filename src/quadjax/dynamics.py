@@ -57,12 +57,30 @@ __all__ = [
     "world_velocity",
     "specific_force",
     "check_inputs",
+    "POS",
+    "QUAT",
+    "VEL_BODY",
+    "RATE",
+    "MOTOR",
+    "STATE_SIZE",
 ]
 
-# Index layout of the state vector.
+# The state vector's layout, x[..., 0:13] (docs/model.md): read it through these.
+POS = slice(0, 3)
+"""Position of the centre of mass in the world frame (z up), m."""
 QUAT = slice(3, 7)
-VEL = slice(7, 10)
+"""Attitude, the unit quaternion (w, x, y, z) turning body vectors into world vectors."""
+VEL_BODY = slice(7, 10)
+"""Velocity of the centre of mass **in the body frame**, m/s; world frame:
+:func:`world_velocity`."""
+VEL = VEL_BODY
+"""The same slice as :data:`VEL_BODY` (its earlier name)."""
 RATE = slice(10, 13)
+"""Angular rate in the body frame, rad/s."""
+MOTOR = slice(13, None)
+"""Rotor speeds, rad/s: present only with motor dynamics (a 13 + n state)."""
+STATE_SIZE = 13
+"""Entries of the rigid-body state (without rotor speeds)."""
 
 
 GROUND_EFFECT_MIN_HEIGHT = 0.5

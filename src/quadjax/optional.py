@@ -41,7 +41,7 @@ def require(module: str, purpose: str = "this feature"):
         purpose: what needs it, for the message (``"the Brax adapter"``).
     """
     top = module.split(".")[0]
-    if module in sys.modules:
+    if sys.modules.get(module) is not None:
         return sys.modules[module]
     extra = EXTRAS.get(top, "all")
     try:

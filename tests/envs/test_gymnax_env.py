@@ -62,6 +62,19 @@ def test_autoreset_truncation_and_final_observation(hover):
     assert bool(info["truncated"]) and not bool(info["terminated"])
 
 
+@pytest.mark.parametrize("task", ["hover", "track", "reach"])
+def test_is_terminated_is_the_rule_step_env_applies(task):
+    env, params = make(task)
+    _, s = env.reset(jax.random.PRNGKey(0), params)
+    assert not bool(env.is_terminated(s, params))
+    far = s._replace(x=s.x.at[0].add(3 * env.quad_env.config.max_pos_error))
+    assert bool(env.is_terminated(far, params))
+    assert bool(env.is_terminated(s._replace(x=s.x.at[5].set(jnp.nan)), params))
+    for start in (s, far):
+        _, new, _, term, _ = env.step_env(jax.random.PRNGKey(1), start, jnp.zeros(4), params)
+        assert bool(term) == bool(env.is_terminated(new, params))
+
+
 def test_raw_and_typed_keys_agree(hover):
     env, params = hover
     a = jnp.zeros((3, 4))

@@ -101,6 +101,7 @@ def test_sb3_resume_keeps_counting_and_the_config(sb3_run, tmp_path, tiny_config
     assert (copy / "config.yaml").read_text() == saved  # a resume never rewrites it
 
 
+@pytest.mark.brax
 def test_cross_trainer_checkpoints_are_refused(sb3_run, tmp_path, tiny_config):
     from quadjax.training.brax_ppo import train_brax
 

@@ -4,11 +4,11 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("brax")
+from quadjax.training.brax_ppo import train_brax
+from quadjax.training.config import load_config
+from quadjax.training.report import evaluate_run
 
-from quadjax.training.brax_ppo import train_brax  # noqa: E402
-from quadjax.training.config import load_config  # noqa: E402
-from quadjax.training.report import evaluate_run  # noqa: E402
+pytestmark = pytest.mark.brax
 
 CONFIGS = Path(__file__).parents[2] / "configs" / "train"
 

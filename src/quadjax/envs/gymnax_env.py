@@ -200,8 +200,14 @@ class QuadjaxGymnaxEnv(environment.Environment):
         return state.t >= params.max_steps_in_episode
 
     def is_terminated(self, state, params: EnvParams) -> jax.Array:
-        """Not available apart from a step (termination is decided by the step itself)."""
-        raise NotImplementedError("quadjax decides termination inside step_env")
+        """Whether ``state`` ends its episode: the task's own rule, or a non-finite state.
+
+        The same rule ``step_env`` applies to the state it returns.
+        """
+        config = _traced_config(self.quad_env.config, params.options)
+        task = self.quad_env.task
+        err, _ = task.errors(state, config)
+        return task.terminated(err, config) | ~jnp.all(jnp.isfinite(state.x))
 
     def action_space(self, params: EnvParams | None = None) -> spaces.Box:
         """Actions in [-1, 1] per entry (float32)."""

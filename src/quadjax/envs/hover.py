@@ -38,13 +38,12 @@ from quadjax.envs.episode import (
     EnvState,
     extra_observation,
     extra_observation_size,
-    integrate_error,
     new_episode,
 )
 from quadjax.envs.sensors import observed_state
 from quadjax.envs.task import StepResult, Task, hold_success
 from quadjax.envs.task_config import TaskConfig
-from quadjax.envs.transition import apply_action, finish_step, option_active
+from quadjax.envs.transition import option_active, task_step
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
 from quadjax.schema import Finite, Point, Probability, as_tuple, config_dataclass
@@ -183,19 +182,23 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     return observation(state, config, k_obs), state
 
 
+def errors(state: EnvState, config: HoverConfig):
+    """Position error from the target (world frame, m) and speed (m/s)."""
+    return state.x[0:3] - state.ref, jnp.linalg.norm(state.x[VEL])
+
+
+def terminated(err, config: HoverConfig):
+    """Out of the box: any position-error component beyond ``max_pos_error``."""
+    return jnp.any(jnp.abs(err) > config.max_pos_error)
+
+
 def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`).
 
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.
     """
-    a, new, finite = apply_action(state, action, config, key)
-    err = new.x[0:3] - state.ref
-    new = integrate_error(new, err, config)
-    terminated = jnp.any(jnp.abs(err) > config.max_pos_error)
-    speed = jnp.linalg.norm(new.x[VEL])
-    obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated, err, speed, obs, config)
+    return task_step(errors, terminated, observation, key, state, action, config)
 
 
 def target_reference(state: EnvState, t_steps, config):
@@ -210,6 +213,8 @@ TASK = Task(
     config_cls=HoverConfig,
     reset=reset,
     step=step,
+    errors=errors,
+    terminated=terminated,
     observation=observation,
     observation_size=observation_size,
     reference=target_reference,

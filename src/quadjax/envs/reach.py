@@ -20,12 +20,11 @@ import jax
 import jax.numpy as jnp
 
 import quadjax.envs.hover as hover
-from quadjax.dynamics import VEL
-from quadjax.envs.episode import EnvState, integrate_error, new_episode
+from quadjax.envs.episode import EnvState, new_episode
 from quadjax.envs.hover import observation, random_pose
 from quadjax.envs.task import StepResult
 from quadjax.envs.task_config import Degrees180, TaskConfig
-from quadjax.envs.transition import apply_action, finish_step
+from quadjax.envs.transition import task_step
 from quadjax.params import QuadParams
 from quadjax.schema import NonNegative, Point, Positive, config_dataclass
 
@@ -69,19 +68,23 @@ def reset(key, params: QuadParams, config: ReachConfig = ReachConfig(), nominal=
     return observation(state, config, k_obs), state
 
 
+def terminated(err, config: ReachConfig):
+    """Farther than ``max_pos_error`` from the goal."""
+    return jnp.linalg.norm(err) > config.max_pos_error
+
+
 def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    a, new, finite = apply_action(state, action, config, key)
-    err = new.x[0:3] - state.ref
-    new = integrate_error(new, err, config)
-    terminated = jnp.linalg.norm(err) > config.max_pos_error
-    speed = jnp.linalg.norm(new.x[VEL])
-    obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated, err, speed, obs, config)
+    return task_step(hover.errors, terminated, observation, key, state, action, config)
 
 
 TASK = dataclasses.replace(
-    hover.TASK, name="reach", config_cls=ReachConfig, reset=reset, step=step
+    hover.TASK,
+    name="reach",
+    config_cls=ReachConfig,
+    reset=reset,
+    step=step,
+    terminated=terminated,
 )
 """Hover's observation, reference, success criterion and headline error; its own reset,
 step and config."""

@@ -95,7 +95,14 @@ class Task:
     reset: Callable
     """``reset(key, params, config, nominal=None) -> (obs, EnvState)``."""
     step: Callable
-    """``step(key, state, action, config) -> StepResult``."""
+    """``step(key, state, action, config) -> StepResult``: the shared skeleton
+    (:func:`~quadjax.envs.transition.task_step`) over this task's functions."""
+    errors: Callable
+    """``errors(state, config) -> (err, vel_error)``: the position error vector (3,) from
+    the reference at the state's step (world frame, m) and the velocity error (m/s)."""
+    terminated: Callable
+    """``terminated(err, config) -> bool``: the task's own end of an episode (a non-finite
+    state ends one in every task)."""
     observation: Callable
     """``observation(state, config, key=None) -> obs``: what the policy sees of a state
     (noise added when ``key`` is given)."""

@@ -34,14 +34,13 @@ from quadjax.envs.episode import (
     EnvState,
     extra_observation,
     extra_observation_size,
-    integrate_error,
     new_episode,
 )
 from quadjax.envs.hover import random_pose
 from quadjax.envs.sensors import observed_state
 from quadjax.envs.task import StepResult, Task, rmse_success
 from quadjax.envs.task_config import Degrees180, TaskConfig
-from quadjax.envs.transition import apply_action, finish_step, option_active
+from quadjax.envs.transition import option_active, task_step
 from quadjax.params import QuadParams
 from quadjax.rotations import quat_to_rotmat
 from quadjax.schema import Count, NonNegative, Point, Positive, as_tuple, config_dataclass
@@ -211,18 +210,21 @@ def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=
     return observation(state, config, k_obs), state
 
 
+def errors(state: EnvState, config: TrackConfig):
+    """Position error from the reference now (world frame, m) and velocity error (m/s)."""
+    x = state.x
+    pos_r, vel_r, _ = reference(state.ref, state.t * config.control_dt)
+    return x[0:3] - pos_r, jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
+
+
+def terminated(err, config: TrackConfig):
+    """Farther than ``max_pos_error`` from the reference."""
+    return jnp.linalg.norm(err) > config.max_pos_error
+
+
 def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    a, new, finite = apply_action(state, action, config, key)
-    x = new.x
-    pos_r, vel_r, _ = reference(state.ref, new.t * config.control_dt)
-    err = x[0:3] - pos_r
-    new = integrate_error(new, err, config)
-    pos_error = jnp.linalg.norm(err)
-    vel_error = jnp.linalg.norm(quat_to_rotmat(x[QUAT]) @ x[VEL] - vel_r)
-    terminated = pos_error > config.max_pos_error
-    obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated, err, vel_error, obs, config)
+    return task_step(errors, terminated, observation, key, state, action, config)
 
 
 def state_reference(state: EnvState, t_steps, config: TrackConfig):
@@ -235,6 +237,8 @@ TASK = Task(
     config_cls=TrackConfig,
     reset=reset,
     step=step,
+    errors=errors,
+    terminated=terminated,
     observation=observation,
     observation_size=observation_size,
     reference=state_reference,

@@ -20,6 +20,7 @@ from quadjax.envs.episode import (
     EnvState,
     action_hover,
     estimate_hover_scale,
+    integrate_error,
 )
 from quadjax.envs.mixer import sanitize_action
 from quadjax.envs.sensors import step_sensors
@@ -28,7 +29,22 @@ from quadjax.envs.task import StepResult
 from quadjax.envs.task_config import INNER_LOOP_MODES, TaskConfig
 from quadjax.sim import step as sim_step
 
-__all__ = ["apply_action", "finish_step", "option_active"]
+__all__ = ["apply_action", "finish_step", "option_active", "task_step"]
+
+
+def task_step(errors, terminated, observation, key, state: EnvState, action, config):
+    """One control step of a task: the skeleton every task's ``step`` is.
+
+    The task supplies only what is its own: ``errors(state, config) -> (position error
+    vector (3,) m, velocity error m/s)`` against its reference, ``terminated(err, config)``
+    and ``observation(state, config, key)``; the plant (:func:`apply_action`) and the
+    shared end (:func:`finish_step`) are the same for all.
+    """
+    a, new, finite = apply_action(state, action, config, key)
+    err, vel_error = errors(new, config)
+    new = integrate_error(new, err, config)
+    obs = observation(new, config, key)
+    return finish_step(new, a, finite, terminated(err, config), err, vel_error, obs, config)
 
 
 def apply_action(state: EnvState, action, config: TaskConfig, key=None):
