@@ -56,6 +56,7 @@ __all__ = [
     "params_to_dict",
     "quat_from_euler",
     "quat_to_rotmat",
+    "register_task",
     "rollout",
     "rollout_sharded",
     "save_params",
@@ -70,5 +71,6 @@ __all__ = [
 # Gymnasium ids (string entry points; the adapter loads at the first gym.make), so both
 # gym.make("quadjax/Hover-v0") and gym.make("quadjax:quadjax/Hover-v0") work after this.
 from quadjax.registry import register_gymnasium_if_installed as _register_gymnasium  # noqa: E402
+from quadjax.registry import register_task  # noqa: E402
 
 _register_gymnasium()

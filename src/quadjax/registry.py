@@ -1,10 +1,10 @@
-"""The task registry: one line per task, and the framework ids derived from it.
+"""The task registry: the shipped tasks, tasks registered by users, and their ids.
 
-Each task is a module that defines ``TASK`` (a :class:`quadjax.envs.task.Task`); this
-table names the module, so the registry imports nothing until a task is used. Adding a
-task is its module plus one line here: the Gymnasium ids (``quadjax/<Name>-v0``), the
-Brax names (``quadjax_<name>``), the gymnax class, the SB3 env, evaluation and the
-training configs all follow from it.
+Each shipped task is a module that defines ``TASK`` (a :class:`quadjax.envs.task.Task`);
+:data:`TASK_MODULES` names the module, so the registry imports nothing until a task is
+used. A task defined elsewhere joins with :func:`register_task`. Either way the Gymnasium
+ids (``quadjax/<Name>-v0``), the Brax names (``quadjax_<name>``), the gymnax and SB3
+envs, evaluation and the training configs all follow from the name.
 
 ``import quadjax`` calls :func:`register_gymnasium` when Gymnasium is installed, with
 string entry points only: the adapter module loads at the first ``gym.make``.
@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import re
+import sys
 
 __all__ = [
     "TASK_MODULES",
@@ -21,6 +23,7 @@ __all__ = [
     "get_task",
     "gym_id",
     "register_gymnasium",
+    "register_task",
     "task_names",
 ]
 
@@ -29,12 +32,15 @@ TASK_MODULES: dict[str, str] = {
     "track": "quadjax.envs.track",
     "reach": "quadjax.envs.reach",
 }
-"""Task name -> module that defines ``TASK``."""
+"""Shipped task name -> module that defines ``TASK``."""
+
+_REGISTERED: dict = {}
+"""Tasks registered with :func:`register_task`, by name."""
 
 
 def task_names() -> list[str]:
-    """The registered task names."""
-    return list(TASK_MODULES)
+    """The registered task names: the shipped ones, then those of :func:`register_task`."""
+    return [*TASK_MODULES, *_REGISTERED]
 
 
 def get_task(name: str):
@@ -43,9 +49,52 @@ def get_task(name: str):
     Raises:
         ValueError: an unknown name (the message lists the registered tasks).
     """
+    if isinstance(name, str) and name in _REGISTERED:
+        return _REGISTERED[name]
     if not isinstance(name, str) or name not in TASK_MODULES:
-        raise ValueError(f"task: unknown task {name!r}; expected one of {sorted(TASK_MODULES)}")
+        raise ValueError(f"task: unknown task {name!r}; expected one of {sorted(task_names())}")
     return importlib.import_module(TASK_MODULES[name]).TASK
+
+
+def register_task(task, replace: bool = False) -> None:
+    """Make a task defined outside quadjax a task of every adapter, by its name.
+
+    After ``register_task(TASK)``, ``QuadEnv(name)``, ``gym.make("quadjax/<Name>-v0")``,
+    the Gymnasium vector, SB3 and gymnax envs, ``brax.envs.get_environment("quadjax_<name>")``,
+    evaluation and training configs (``task: <name>``) all fly it. A task's step is usually
+    :func:`quadjax.envs.transition.task_step` over its own functions.
+
+    Register it in every process that uses it (a pickled env refers to its task by name).
+
+    Args:
+        task: a :class:`~quadjax.envs.task.Task`.
+        replace: replace a task registered under the same name before (the shipped
+            tasks cannot be replaced).
+
+    Raises:
+        ValueError: not a Task, a name that is not lowercase letters, digits and ``_``
+            (starting with a letter), a shipped task's name, or a name taken without
+            ``replace``.
+    """
+    from quadjax.envs.task import Task
+
+    if not isinstance(task, Task):
+        raise ValueError(f"register_task: expected a quadjax.envs.task.Task, got {task!r}")
+    name = task.name
+    if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):
+        raise ValueError(
+            f"register_task: task name {name!r} must be lowercase letters, digits and '_', "
+            "starting with a letter (it becomes quadjax/<Name>-v0 and quadjax_<name>)"
+        )
+    if name in TASK_MODULES:
+        raise ValueError(f"register_task: {name!r} is a shipped task; choose another name")
+    if name in _REGISTERED and not replace:
+        raise ValueError(f"register_task: {name!r} is registered already (replace=True)")
+    _REGISTERED[name] = task
+    register_gymnasium_if_installed()
+    brax_env = sys.modules.get("quadjax.envs.brax_env")
+    if brax_env is not None:  # loaded: it registered the tasks it knew at import
+        brax_env.register_brax(name)
 
 
 def gym_id(name: str) -> str:
@@ -62,7 +111,7 @@ def register_gymnasium() -> None:
     """Register every task's Gymnasium id (string entry points: nothing heavy imported)."""
     from gymnasium.envs.registration import register, registry
 
-    for name in TASK_MODULES:
+    for name in task_names():
         env_id = gym_id(name)
         if env_id not in registry:
             register(

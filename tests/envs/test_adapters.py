@@ -11,15 +11,15 @@ import pytest
 
 import quadjax  # noqa: F401  (registers the Gymnasium ids)
 from quadjax.envs import QuadEnv, StepResult
-from quadjax.registry import brax_name, get_task, gym_id, task_names
+from quadjax.registry import TASK_MODULES, brax_name, get_task, gym_id, task_names
 
-TASKS = task_names()
+TASKS = list(TASK_MODULES)  # the shipped tasks (a test file may register its own)
 NEW = ["reach"]  # hover and track have their own adapter tests; the third task runs here
 SHORT = {"episode_seconds": 0.03}  # 3 control steps: every test sees an auto-reset
 
 
 def test_registry_lists_three_tasks_and_derives_ids():
-    assert TASKS == ["hover", "track", "reach"]
+    assert TASKS == ["hover", "track", "reach"] == task_names()[:3]
     assert gym_id("reach") == "quadjax/Reach-v0" and brax_name("reach") == "quadjax_reach"
     with pytest.raises(ValueError, match="unknown task 'fly'.*reach"):
         QuadEnv("fly")

@@ -119,3 +119,33 @@ def test_rotor_speed_gradient_is_finite_where_rotors_are_off(mode, action):
     on = np.asarray(w) > float(P.omega_min.max()) + 1e-3
     # the rotors still turning depend on the action (all off: nothing does)
     assert np.all(np.abs(np.asarray(jac))[on].sum(axis=1) > 0)
+
+
+@pytest.mark.parametrize(
+    "task, options",
+    [
+        ("hover", {}),
+        ("hover", {"integral_obs": True, "accel_obs": True}),
+        ("track", {"lookahead": [10, 20]}),
+        ("reach", {}),
+    ],
+)
+def test_obs_layout_names_every_entry_of_the_observation(task, options):
+    from quadjax.dynamics import POS, world_velocity
+
+    env = QuadEnv(task, **options)
+    lay = env.obs_layout
+    covered = sorted((s.start, s.stop) for s in lay.values())
+    assert covered[0][0] == 0 and covered[-1][1] == env.observation_size
+    assert all(a[1] == b[0] for a, b in zip(covered, covered[1:], strict=False))
+    _, s = env.reset(jax.random.PRNGKey(2))
+    a = jnp.full(env.action_size, 0.2)
+    out = env.step(jax.random.PRNGKey(3), s, a)
+    obs, x = out.obs, out.state.x
+    pos_r, vel_r, _ = env.reference(out.state, out.state.t)
+    np.testing.assert_allclose(obs[lay["pos_error"]], x[POS] - pos_r, atol=1e-6)
+    vel = lay["vel_error"] if task == "track" else lay["vel"]
+    np.testing.assert_allclose(obs[vel], world_velocity(x) - vel_r, atol=1e-5)
+    np.testing.assert_allclose(obs[lay["last_action"]], a, atol=1e-6)
+    if "accel" in lay:
+        assert "err_int" in lay and lay["err_int"].stop == lay["accel"].start

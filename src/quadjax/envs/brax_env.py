@@ -111,7 +111,10 @@ class QuadjaxBraxEnv(Env):
         k_reset, k_next = jax.random.split(rng)
         obs, s = self.quad_env.reset(k_reset)
         zero = jnp.zeros((), dtype=obs.dtype)
-        metrics = {"pos_error": jnp.linalg.norm(s.x[0:3] - self.quad_env.reference(s, s.t)[0])}
+        metrics = {
+            "pos_error": jnp.linalg.norm(s.x[0:3] - self.quad_env.reference(s, s.t)[0]),
+            "is_success": zero,
+        }
         return State(
             pipeline_state=s,
             obs=self._obs(obs, s),
@@ -141,7 +144,14 @@ class QuadjaxBraxEnv(Env):
             obs=self._obs(obs, s),
             reward=out.reward.astype(obs.dtype),
             done=out.terminated.astype(obs.dtype),
-            metrics={**state.metrics, **out.metrics},  # keep keys wrappers added (e.g. reward)
+            # Keep the keys wrappers added (e.g. reward). Brax sums metrics over an episode,
+            # so is_success (1 at a successful episode's last step) sums to its success;
+            # Brax keeps the episode's return and length itself.
+            metrics={
+                **state.metrics,
+                "pos_error": out.metrics["pos_error"],
+                "is_success": out.metrics["is_success"].astype(obs.dtype),
+            },
             info=info,
         )
 
@@ -247,5 +257,10 @@ def _make(task: str):
     return make
 
 
+def register_brax(task: str) -> None:
+    """Register ``task`` as Brax environment ``quadjax_<task>`` (done for every task)."""
+    register_environment(brax_name(task), _make(task))
+
+
 for _task in task_names():
-    register_environment(brax_name(_task), _make(_task))
+    register_brax(_task)

@@ -16,10 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.envs.actions import action_size
+from quadjax.envs.episode import layout
 from quadjax.envs.randomization import Randomization, load_randomization, sample_params
 from quadjax.envs.task import StepResult, Task
 from quadjax.params import QuadParams, load_params
-from quadjax.registry import TASK_MODULES, get_task
+from quadjax.registry import get_task, task_names
 from quadjax.schema import Count, check
 
 __all__ = [
@@ -40,15 +41,15 @@ class _Tasks(Mapping):
     """Read-only view of the task registry: name -> :class:`~quadjax.envs.task.Task`."""
 
     def __getitem__(self, name):
-        if name not in TASK_MODULES:
+        if name not in task_names():
             raise KeyError(name)
         return get_task(name)
 
     def __iter__(self):
-        return iter(TASK_MODULES)
+        return iter(task_names())
 
     def __len__(self):
-        return len(TASK_MODULES)
+        return len(task_names())
 
 
 TASKS = _Tasks()
@@ -153,6 +154,15 @@ class QuadEnv:
     def action_size(self) -> int:
         """Length of the action vector: n, or 4 in the "thrust_torque" action mode."""
         return action_size(self.config, self.num_rotors)
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Named slices of the observation vector, e.g. ``obs[env.obs_layout["vel"]]``.
+
+        Names and frames: the task's ``observation_parts`` (hover: ``pos_error``,
+        ``rotation``, ``vel`` (world frame), ``rate``, ``last_action``, extras).
+        """
+        return layout(self.task.observation_parts(self.num_rotors, self.config))
 
     @property
     def observation_size(self) -> int:

@@ -19,13 +19,35 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EnvState",
+    "EpisodeStats",
     "action_hover",
     "estimate_hover_scale",
     "extra_observation",
+    "extra_observation_parts",
     "extra_observation_size",
+    "layout",
     "integrate_error",
     "new_episode",
 ]
+
+
+class EpisodeStats(NamedTuple):
+    """What the episode's statistics and its success need, carried step by step."""
+
+    ret: jax.Array
+    """Sum of the episode's rewards so far."""
+    hold: jax.Array
+    """Control steps (int32), ending now, with position error and speed within the hold
+    bounds (:data:`~quadjax.envs.task.HOVER_SUCCESS`); 0 after any step outside them."""
+    sq_err: jax.Array
+    """Sum of squared position errors (m^2) over the steps after the first second (the
+    tracking RMSE's samples)."""
+
+
+def new_stats(dtype) -> EpisodeStats:
+    """The statistics of an episode at step 0."""
+    zero = jnp.zeros((), dtype)
+    return EpisodeStats(ret=zero, hold=jnp.zeros((), jnp.int32), sq_err=zero)
 
 
 class EnvState(NamedTuple):
@@ -69,6 +91,9 @@ class EnvState(NamedTuple):
     sensors: Any = None
     """IMU, motion capture and the estimate a policy observes through
     (:class:`~quadjax.envs.sensors.SensorState`), or None (the true state is observed)."""
+    stats: Any = None
+    """The episode's running statistics (:class:`EpisodeStats`): return, hold and
+    tracking error, so its success is known at its last step."""
 
 
 SURROUNDINGS_KEY = 0x5EED
@@ -114,6 +139,7 @@ def new_episode(
         actuator=actuator,
         controller=controller,
         sensors=sensors,
+        stats=new_stats(x.dtype),
     )
 
 
@@ -160,15 +186,35 @@ def _history_length(config) -> int:
     return 0 if act is None else act.action_history
 
 
-def extra_observation_size(config, num_rotors: int = 4) -> int:
-    """Length of the optional observation tail.
+def extra_observation_parts(config, num_rotors: int = 4) -> list[tuple[str, int]]:
+    """``(name, length)`` of each entry of the optional observation tail, in order.
 
-    3 per ``integral_obs`` / ``accel_obs``, the action history (H actions), and 1 for
-    the battery's state of charge.
+    ``err_int`` and ``accel`` (3 each, with ``integral_obs`` / ``accel_obs``), the
+    ``action_history`` (H earlier actions, newest first) and the battery's ``charge``.
     """
-    size = 3 * (int(config.integral_obs) + int(config.accel_obs))
-    size += _history_length(config) * action_size(config, num_rotors)
-    return size + int(battery_of(config) is not None)
+    parts = [("err_int", 3)] if config.integral_obs else []
+    if config.accel_obs:
+        parts.append(("accel", 3))
+    h = _history_length(config)
+    if h:
+        parts.append(("action_history", h * action_size(config, num_rotors)))
+    if battery_of(config) is not None:
+        parts.append(("charge", 1))
+    return parts
+
+
+def extra_observation_size(config, num_rotors: int = 4) -> int:
+    """Length of the optional observation tail (:func:`extra_observation_parts`)."""
+    return sum(n for _, n in extra_observation_parts(config, num_rotors))
+
+
+def layout(parts: list[tuple[str, int]]) -> dict[str, slice]:
+    """Named slices of a vector made of ``parts`` (``(name, length)``, in order)."""
+    out, start = {}, 0
+    for name, n in parts:
+        out[name] = slice(start, start + n)
+        start += n
+    return out
 
 
 def extra_observation(state: EnvState, config) -> list:

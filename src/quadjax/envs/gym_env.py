@@ -113,7 +113,7 @@ class QuadjaxGymEnv(CompiledFunctions, gym.Env):
         obs, reward, term, trunc, metrics = jax.device_get(
             (out.obs, out.reward, out.terminated, out.truncated, out.metrics)
         )
-        info = {k: float(v) for k, v in metrics.items()}
+        info = {k: np.asarray(v).item() for k, v in metrics.items()}
         return np.array(obs, np.float32), float(reward), bool(term), bool(trunc), info
 
     def render(self):

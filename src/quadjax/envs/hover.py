@@ -37,11 +37,11 @@ from quadjax.envs.actions import action_size, action_to_omega, omega_to_action
 from quadjax.envs.episode import (
     EnvState,
     extra_observation,
-    extra_observation_size,
+    extra_observation_parts,
     new_episode,
 )
 from quadjax.envs.sensors import observed_state
-from quadjax.envs.task import StepResult, Task, hold_success
+from quadjax.envs.task import StepResult, Task, hold_success, hold_success_at_end
 from quadjax.envs.task_config import TaskConfig
 from quadjax.envs.transition import option_active, task_step
 from quadjax.params import QuadParams
@@ -102,11 +102,22 @@ class HoverConfig(TaskConfig):
             )
 
 
+def observation_parts(num_rotors: int, config: HoverConfig | None = None):
+    """``(name, length)`` of each entry of the observation, in order.
+
+    ``pos_error`` (world, m, from the target), ``rotation`` (body-to-world matrix, row
+    major), ``vel`` (world frame, m/s), ``rate`` (body, rad/s), ``last_action``, then the
+    optional tail (:func:`~quadjax.envs.episode.extra_observation_parts`).
+    """
+    config = HoverConfig() if config is None else config
+    n_act = action_size(config, num_rotors)
+    head = [("pos_error", 3), ("rotation", 9), ("vel", 3), ("rate", 3), ("last_action", n_act)]
+    return head + extra_observation_parts(config, num_rotors)
+
+
 def observation_size(num_rotors: int, config: HoverConfig | None = None) -> int:
     """Length of the hover observation vector."""
-    if config is None:
-        return 18 + num_rotors
-    return 18 + action_size(config, num_rotors) + extra_observation_size(config, num_rotors)
+    return sum(n for _, n in observation_parts(num_rotors, config))
 
 
 def start_around(key, params: QuadParams, target, config):
@@ -198,7 +209,7 @@ def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()) -> S
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.
     """
-    return task_step(errors, terminated, observation, key, state, action, config)
+    return task_step(TASK, key, state, action, config)
 
 
 def target_reference(state: EnvState, t_steps, config):
@@ -217,7 +228,9 @@ TASK = Task(
     terminated=terminated,
     observation=observation,
     observation_size=observation_size,
+    observation_parts=observation_parts,
     reference=target_reference,
     success=hold_success,
+    success_at_end=hold_success_at_end,
     error_metric="final_pos_error_m",
 )

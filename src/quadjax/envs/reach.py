@@ -75,7 +75,7 @@ def terminated(err, config: ReachConfig):
 
 def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    return task_step(hover.errors, terminated, observation, key, state, action, config)
+    return task_step(TASK, key, state, action, config)
 
 
 TASK = dataclasses.replace(

@@ -11,8 +11,10 @@ and one back (observations, rewards, flags, terminal observations). Auto-reset h
 the same step, as SB3 expects: where an episode ended, ``obs`` is already the new episode's
 first observation, ``infos[i]["terminal_observation"]`` is the ended episode's last one,
 and ``infos[i]["TimeLimit.truncated"]`` says whether it ended on the time limit (so PPO
-bootstraps from the value of the terminal observation). Wrap it in SB3's ``VecMonitor``
-for the episode statistics (``infos[i]["episode"]``), as the trainer does.
+bootstraps from the value of the terminal observation). At an episode's end
+``infos[i]["is_success"]`` is the task's success rule (what SB3's logger and
+``evaluate_policy`` read) and ``infos[i]["episode"]`` holds its return ``r`` and length
+``l`` in control steps (Monitor's keys, without wall time; ``VecMonitor`` adds it).
 For the single-env checker use ``quadjax.envs.gym_env.QuadjaxGymEnv``.
 """
 
@@ -72,9 +74,11 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
         """Step every drone; returns ``(obs, rewards, dones, infos)``."""
         self._key, out = self._step_all(self._key, self._state, self._actions)
         self._state = out.state
-        obs, rew, term, trunc, final_obs = jax.device_get(
-            (out.obs, out.reward, out.terminated, out.truncated, out.final_obs)
-        )
+        m = out.metrics
+        obs, rew, term, trunc, final_obs, success, ret, length = jax.device_get(
+            (out.obs, out.reward, out.terminated, out.truncated, out.final_obs,
+             m["is_success"], m["episode_return"], m["episode_length"])
+        )  # fmt: skip
         rew = np.array(rew, np.float32)
         dones = term | trunc
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -82,6 +86,8 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
             infos[i] = {
                 "terminal_observation": np.asarray(final_obs[i], np.float32),
                 "TimeLimit.truncated": bool(trunc[i] and not term[i]),
+                "is_success": bool(success[i]),
+                "episode": {"r": float(ret[i]), "l": int(length[i])},
             }
         return np.array(obs, np.float32), rew, dones, infos
 

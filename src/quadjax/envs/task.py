@@ -24,7 +24,10 @@ __all__ = [
     "Task",
     "drawable_path",
     "hold_success",
+    "hold_success_at_end",
     "hold_window",
+    "rmse_skip",
+    "rmse_success_at_end",
     "reference_path",
     "rmse_success",
     "TRACK_SUCCESS_RMSE_M",
@@ -75,6 +78,23 @@ def hold_success(alive, pos_error, speed, rmse, config):
     return alive & ok & jnp.all(speed[-window:] < HOVER_SUCCESS["speed_m_s"])
 
 
+def rmse_skip(config) -> int:
+    """Control steps left out of the tracking RMSE at the start: the first second."""
+    return min(int(round(1.0 / config.control_dt)), config.episode_steps - 1)
+
+
+def hold_success_at_end(stats, t, config):
+    """:func:`hold_success` from the running statistics, at an episode's last step."""
+    del t
+    return stats.hold >= hold_window(config)
+
+
+def rmse_success_at_end(stats, t, config):
+    """:func:`rmse_success` from the running statistics, at an episode's last step."""
+    n = jnp.maximum(t - rmse_skip(config), 1)
+    return jnp.sqrt(stats.sq_err / n) < TRACK_SUCCESS_RMSE_M
+
+
 def rmse_success(alive, pos_error, speed, rmse, config):
     """Success of a tracking task: no crash and RMSE below :data:`TRACK_SUCCESS_RMSE_M`."""
     del pos_error, speed, config
@@ -108,12 +128,19 @@ class Task:
     (noise added when ``key`` is given)."""
     observation_size: Callable
     """``observation_size(num_rotors, config) -> int``."""
+    observation_parts: Callable
+    """``observation_parts(num_rotors, config) -> [(name, length), ...]``: the
+    observation's entries in order (:attr:`QuadEnv.obs_layout` names their slices)."""
     reference: Callable
     """``reference(state, t_steps, config) -> (pos, vel, acc)``, world frame, at control
     step ``t_steps`` of the state's episode."""
     success: Callable
     """``success(alive, pos_error, speed, rmse, config) -> bool`` of one evaluated episode
     (``pos_error`` and ``speed`` per control step)."""
+    success_at_end: Callable
+    """``success_at_end(stats, t, config) -> bool``: the same rule from the running
+    :class:`~quadjax.envs.episode.EpisodeStats` at step ``t``, the episode's last (what
+    adapters report as ``is_success``)."""
     error_metric: str
     """The report's headline error: ``"final_pos_error_m"`` or ``"rmse_m"``."""
 

@@ -33,12 +33,12 @@ from quadjax.envs.actions import action_size
 from quadjax.envs.episode import (
     EnvState,
     extra_observation,
-    extra_observation_size,
+    extra_observation_parts,
     new_episode,
 )
 from quadjax.envs.hover import random_pose
 from quadjax.envs.sensors import observed_state
-from quadjax.envs.task import StepResult, Task, rmse_success
+from quadjax.envs.task import StepResult, Task, rmse_success, rmse_success_at_end
 from quadjax.envs.task_config import Degrees180, TaskConfig
 from quadjax.envs.transition import option_active, task_step
 from quadjax.params import QuadParams
@@ -155,11 +155,25 @@ def reference(ref: Reference, t):
     return pos, vel, acc
 
 
-def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
-    """Length of the tracking observation vector."""
+def observation_parts(num_rotors: int, config: TrackConfig | None = None):
+    """``(name, length)`` of each entry of the observation, in order.
+
+    ``pos_error`` (world, m, from the reference now), ``rotation`` (body-to-world
+    matrix, row major), ``vel_error`` (world frame, m/s), ``rate`` (body, rad/s),
+    ``last_action``, ``ahead_<i>`` (the reference ``lookahead[i]`` steps ahead, relative
+    to the drone, world, m), then the optional tail
+    (:func:`~quadjax.envs.episode.extra_observation_parts`).
+    """
     config = TrackConfig() if config is None else config
     n_act = action_size(config, num_rotors)
-    return 18 + n_act + 3 * len(config.lookahead) + extra_observation_size(config, num_rotors)
+    head = [("pos_error", 3), ("rotation", 9), ("vel_error", 3), ("rate", 3)]
+    head += [("last_action", n_act)] + [(f"ahead_{i}", 3) for i in range(len(config.lookahead))]
+    return head + extra_observation_parts(config, num_rotors)
+
+
+def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
+    """Length of the tracking observation vector."""
+    return sum(n for _, n in observation_parts(num_rotors, config))
 
 
 def observation(state: EnvState, config: TrackConfig, key=None):
@@ -224,7 +238,7 @@ def terminated(err, config: TrackConfig):
 
 def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()) -> StepResult:
     """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
-    return task_step(errors, terminated, observation, key, state, action, config)
+    return task_step(TASK, key, state, action, config)
 
 
 def state_reference(state: EnvState, t_steps, config: TrackConfig):
@@ -241,7 +255,9 @@ TASK = Task(
     terminated=terminated,
     observation=observation,
     observation_size=observation_size,
+    observation_parts=observation_parts,
     reference=state_reference,
     success=rmse_success,
+    success_at_end=rmse_success_at_end,
     error_metric="rmse_m",
 )

@@ -18,6 +18,7 @@ from quadjax.envs.episode import (
     SENSORS_KEY,
     SURROUNDINGS_KEY,
     EnvState,
+    EpisodeStats,
     action_hover,
     estimate_hover_scale,
     integrate_error,
@@ -25,26 +26,30 @@ from quadjax.envs.episode import (
 from quadjax.envs.mixer import sanitize_action
 from quadjax.envs.sensors import step_sensors
 from quadjax.envs.surroundings import step_surroundings, surroundings_forcing
-from quadjax.envs.task import StepResult
+from quadjax.envs.task import HOVER_SUCCESS, StepResult, rmse_skip
 from quadjax.envs.task_config import INNER_LOOP_MODES, TaskConfig
 from quadjax.sim import step as sim_step
 
 __all__ = ["apply_action", "finish_step", "option_active", "task_step"]
 
 
-def task_step(errors, terminated, observation, key, state: EnvState, action, config):
+def task_step(task, key, state: EnvState, action, config):
     """One control step of a task: the skeleton every task's ``step`` is.
 
-    The task supplies only what is its own: ``errors(state, config) -> (position error
-    vector (3,) m, velocity error m/s)`` against its reference, ``terminated(err, config)``
-    and ``observation(state, config, key)``; the plant (:func:`apply_action`) and the
-    shared end (:func:`finish_step`) are the same for all.
+    The task (a :class:`~quadjax.envs.task.Task`) supplies only what is its own:
+    ``errors(state, config) -> (position error vector (3,) m, velocity error m/s)``
+    against its reference, ``terminated(err, config)``, ``observation(state, config,
+    key)`` and ``success_at_end``; the plant (:func:`apply_action`) and the shared end
+    (:func:`finish_step`) are the same for all.
     """
     a, new, finite = apply_action(state, action, config, key)
-    err, vel_error = errors(new, config)
+    err, vel_error = task.errors(new, config)
     new = integrate_error(new, err, config)
-    obs = observation(new, config, key)
-    return finish_step(new, a, finite, terminated(err, config), err, vel_error, obs, config)
+    obs = task.observation(new, config, key)
+    out = finish_step(new, a, finite, task.terminated(err, config), err, vel_error, obs, config)
+    done = out.terminated | out.truncated
+    success = done & ~out.terminated & task.success_at_end(out.state.stats, out.state.t, config)
+    return out._replace(metrics={**out.metrics, "is_success": success})
 
 
 def apply_action(state: EnvState, action, config: TaskConfig, key=None):
@@ -221,5 +226,22 @@ def finish_step(new: EnvState, a, finite, terminated, position_error, vel_error,
     reward = jnp.where(terminated, -config.crash_penalty, bonus - cost)
     reward = jnp.where(jnp.isfinite(reward), reward, -config.crash_penalty)
     obs = jnp.where(finite, obs, 0.0)
-    metrics = {"pos_error": jnp.where(finite, distance, config.max_pos_error)}
+    new = new._replace(stats=_update_stats(new, reward, distance, vel_error, finite, config))
+    metrics = {
+        "pos_error": jnp.where(finite, distance, config.max_pos_error),
+        "episode_return": new.stats.ret,
+        "episode_length": new.t,
+    }
     return StepResult(obs, new, reward, terminated, truncated, obs, metrics)
+
+
+def _update_stats(new: EnvState, reward, distance, vel_error, finite, config) -> EpisodeStats:
+    """The running statistics after this step (``vel_error`` is the speed in hold tasks)."""
+    st = new.stats
+    within = (distance < HOVER_SUCCESS["pos_error_m"]) & (vel_error < HOVER_SUCCESS["speed_m_s"])
+    sampled = (new.t > rmse_skip(config)) & finite
+    return EpisodeStats(
+        ret=st.ret + reward.astype(st.ret.dtype),
+        hold=jnp.where(within & finite, st.hold + 1, 0).astype(jnp.int32),
+        sq_err=st.sq_err + jnp.where(sampled, distance**2, 0.0).astype(st.sq_err.dtype),
+    )

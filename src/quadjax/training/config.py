@@ -46,9 +46,17 @@ import os
 import typing
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, Field, create_model, field_serializer, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    Field,
+    WithJsonSchema,
+    create_model,
+    field_serializer,
+    model_validator,
+)
 
-from quadjax.registry import TASK_MODULES, get_task
+from quadjax.registry import get_task, task_names
 from quadjax.schema import (
     STRICT,
     ConfigError,
@@ -76,7 +84,16 @@ ACTIVATIONS = typing.get_args(Activation)
 ValueObs = Literal["observation", "privileged"]
 """What the value network reads: the policy's observation, or that plus the episode's
 physics factors (an asymmetric actor-critic; Brax only)."""
-TaskName = Literal[tuple(TASK_MODULES)]
+
+
+def _registered_task(name: str) -> str:
+    if name not in task_names():
+        raise ValueError(f"unknown task {name!r}; expected one of {task_names()}")
+    return name
+
+
+TaskName = Annotated[str, AfterValidator(_registered_task), WithJsonSchema({"type": "string"})]
+"""A registered task (shipped, or added with :func:`quadjax.register_task`)."""
 LayerSizes = Annotated[list[Count], Field(min_length=1)]
 
 
