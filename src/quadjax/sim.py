@@ -230,7 +230,7 @@ def rollout(
         dt: step length, s.
         method: "euler", "semi_implicit_euler" or "rk4".
         trajectory: if False, return only the final state (..., 13): same computation
-            without writing T states to memory (about 1.5x faster for large batches).
+            without writing T states to memory (faster for large batches).
         wind: air velocity, world frame, m/s: per step ``(T, *batch, 3)`` (the full
             batch shape after time) or constant ``(..., 3)``; None: still air.
         ext_force: force at the centre of mass, world frame, N; shapes as ``wind``.

@@ -8,7 +8,7 @@ import pytest
 from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper
 
 from quadjax.envs import QuadEnv
-from quadjax.envs.gymnax_env import EnvParams, QuadjaxGymnaxEnv, make
+from quadjax.envs.gymnax_env import EnvParams, QuadjaxGymnaxEnv, make, stack_env_params
 from quadjax.params import load_params
 
 
@@ -109,7 +109,7 @@ def test_new_vehicle_and_weights_do_not_retrace_and_vmap_randomises(hover):
         step(jax.random.PRNGKey(1), s, jnp.zeros(4), p)
     assert len(traces) == 1
     # domain randomisation as a vmap over stacked EnvParams: heavier drones sink faster
-    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), params, heavy)
+    stacked = stack_env_params([params, heavy])
     keys = jax.random.split(jax.random.PRNGKey(2), 2)
     obs, states = jax.vmap(env.reset, in_axes=(None, 0))(keys[0], stacked)
     for k in keys:
@@ -171,6 +171,15 @@ def test_bad_input_is_named(hover):
     with pytest.raises(ValueError, match="rotors"):
         env.make_params(vehicle="firefly_hex")
     assert isinstance(env.make_params(vehicle="crazyflie_x"), EnvParams)
+    with pytest.raises(ValueError, match="model terms.*aero"):
+        env.make_params(vehicle="crazyflie_x_aero")
+    with pytest.warns(UserWarning, match="weight is .*x the nominal"):
+        env.make_params(vehicle=params.vehicle.replace(mass=params.vehicle.mass * 30))
+    aero_env, aero = make("hover", params="crazyflie_x_aero", episode_seconds=0.05)
+    with pytest.raises(ValueError, match=r"params\[1\].vehicle has 4 rotors and model terms"):
+        stack_env_params([params, aero])
+    with pytest.raises(ValueError, match="non-empty list"):
+        stack_env_params([])
 
 
 def test_transition_gradients_match_finite_differences(x64):
@@ -259,3 +268,23 @@ def test_evolution_strategy_improves_the_return():
         state = generation(state, jax.random.PRNGKey(g))
     after = score(es.get_mean(state))
     assert after > before + 3.0, (before, after)
+
+
+def test_the_options_table_matches_the_code():
+    import dataclasses
+    from pathlib import Path
+
+    from quadjax.envs.gymnax_env import numeric_options
+    from quadjax.registry import get_task
+
+    text = (Path(__file__).parents[2] / "docs" / "environments.md").read_text()
+    for task in ("hover", "track", "reach"):
+        row = next(line for line in text.splitlines() if line.startswith(f"| {task} | `"))
+        numeric, static = (
+            set(cell.replace("`", "").split(", ")) for cell in row.split(" | ")[1:3]
+        )
+        config = get_task(task).config_cls()
+        assert numeric == set(numeric_options(config))
+        assert numeric | {s.strip(" |") for s in static} == {
+            f.name for f in dataclasses.fields(config)
+        }

@@ -193,7 +193,7 @@ class QuadEnv:
         if self.randomization is None:
             # Every drone flies the nominal vehicle: hand the physics the shared constant
             # parameters, not the per-drone copies in the (vmapped) state. XLA then derives
-            # the coefficients once instead of per drone and step (about 1.7x faster).
+            # the coefficients once instead of per drone and step.
             out = self.task.step(key, state._replace(params=self.params), action, self.config)
             return out._replace(state=out.state._replace(params=state.params))
         return self.task.step(key, state, action, self.config)

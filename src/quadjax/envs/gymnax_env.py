@@ -30,6 +30,7 @@ episode's last observation. Raw ``PRNGKey`` and typed ``jax.random.key`` keys bo
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from functools import partial
 from typing import Any
 
@@ -46,7 +47,14 @@ environment = require("gymnax.environments.environment", "quadjax.envs.gymnax_en
 spaces = require("gymnax.environments.spaces", "quadjax.envs.gymnax_env")
 struct = require("flax.struct", "quadjax.envs.gymnax_env")
 
-__all__ = ["STATIC_OPTIONS", "EnvParams", "QuadjaxGymnaxEnv", "make", "numeric_options"]
+__all__ = [
+    "STATIC_OPTIONS",
+    "EnvParams",
+    "QuadjaxGymnaxEnv",
+    "make",
+    "numeric_options",
+    "stack_env_params",
+]
 
 STATIC_OPTIONS = ("control_dt", "episode_seconds", "hover_estimator_tau")
 """Float options that stay static: they set the episode length or switch code on."""
@@ -135,7 +143,11 @@ class QuadjaxGymnaxEnv(environment.Environment):
         """Validated :class:`EnvParams` for a vehicle and numeric task options.
 
         ``vehicle`` and ``nominal`` are preset names or ``QuadParams`` (default: the
-        env's vehicle); options not given keep the env's values.
+        env's vehicle): ``vehicle`` is flown, ``nominal`` is what the action mapping is
+        centred on, as domain randomisation would have it. A ``UserWarning`` says when
+        their hover thrusts differ by more than 2x (another airframe with the env's
+        mapping: pass ``nominal`` too). Options not given keep the env's values. Stack
+        several with :func:`stack_env_params` for ``jax.vmap``.
 
         Raises:
             ValueError: an invalid vehicle (naming the field), an unknown option, a
@@ -150,9 +162,17 @@ class QuadjaxGymnaxEnv(environment.Environment):
                 f"{env.task_name} task; EnvParams carries {sorted(allowed)}"
             )
         checked = dataclasses.replace(env.config, **options)  # the config's own rules
-        n = env.params.num_rotors
-        vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, n)
-        nominal = _vehicle("nominal", env.params if nominal is None else nominal, n)
+        vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, env.params)
+        nominal = _vehicle("nominal", env.params if nominal is None else nominal, env.params)
+        ratio = float(vehicle.mass * vehicle.gravity / (nominal.mass * nominal.gravity))
+        if not 0.5 <= ratio <= 2.0:
+            warnings.warn(
+                f"make_params: the vehicle's weight is {ratio:.3g}x the nominal vehicle's, "
+                "which the action mapping is centred on; pass nominal=... for another "
+                "airframe",
+                UserWarning,
+                stacklevel=2,
+            )
         return self._env_params(vehicle, nominal, checked)
 
     def reset_env(self, key: jax.Array, params: EnvParams):
@@ -219,7 +239,7 @@ class QuadjaxGymnaxEnv(environment.Environment):
         return spaces.Box(-jnp.inf, jnp.inf, (n,), jnp.float32)
 
 
-def _vehicle(name: str, value, num_rotors: int) -> QuadParams:
+def _vehicle(name: str, value, built: QuadParams) -> QuadParams:
     if isinstance(value, str):
         from quadjax.params import load_params
 
@@ -227,15 +247,52 @@ def _vehicle(name: str, value, num_rotors: int) -> QuadParams:
     if not isinstance(value, QuadParams):
         raise ValueError(f"{name}: expected a preset name or QuadParams, got {value!r}")
     if value.batch_shape:
-        raise ValueError(f"{name}: one vehicle per EnvParams (stack EnvParams to batch)")
-    if value.num_rotors != num_rotors:
+        raise ValueError(f"{name}: one vehicle per EnvParams (stack_env_params to batch)")
+    if value.num_rotors != built.num_rotors:
         raise ValueError(
-            f"{name}: the env was built for {num_rotors} rotors, got {value.num_rotors}"
+            f"{name}: the env was built for {built.num_rotors} rotors, got {value.num_rotors}"
+        )
+    if _terms(value) != _terms(built):
+        raise ValueError(
+            f"{name}: the env was built for the model terms {_terms(built)}, this vehicle "
+            f"has {_terms(value)}; build the env with this vehicle (params=...) or set "
+            "the same terms on it (QuadParams.replace)"
         )
     try:
         return value.validate()
     except ValueError as err:
         raise ValueError(f"{name}.{err}") from None
+
+
+def _terms(p: QuadParams) -> dict[str, bool]:
+    """The static model switches of a vehicle, by name (they shape the compiled step)."""
+    return {**p.model_terms._asdict(), "motor_tau_down": p.motor_tau_down is not None}
+
+
+def stack_env_params(params: list[EnvParams]) -> EnvParams:
+    """Stack :class:`EnvParams` along a new leading axis, for ``jax.vmap`` over vehicles.
+
+    Raises:
+        ValueError: an empty list, or sets whose vehicles differ in rotors or model
+            terms, or whose episode lengths differ (naming the first that does).
+    """
+    if not params or not all(isinstance(p, EnvParams) for p in params):
+        raise ValueError("stack_env_params: expected a non-empty list of EnvParams")
+    first = params[0]
+    for i, p in enumerate(params[1:], start=1):
+        for name in ("vehicle", "nominal"):
+            a, b = getattr(first, name), getattr(p, name)
+            if a.num_rotors != b.num_rotors or _terms(a) != _terms(b):
+                raise ValueError(
+                    f"stack_env_params: params[{i}].{name} has {b.num_rotors} rotors and "
+                    f"model terms {_terms(b)}; params[0].{name} {a.num_rotors} and "
+                    f"{_terms(a)}: one batch needs the same of both"
+                )
+        if p.max_steps_in_episode != first.max_steps_in_episode or set(p.options) != set(
+            first.options
+        ):
+            raise ValueError(f"stack_env_params: params[{i}] is for another env (options)")
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params)
 
 
 def make(task: str = "hover", **kwargs: Any) -> tuple[QuadjaxGymnaxEnv, EnvParams]:

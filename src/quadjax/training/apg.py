@@ -13,8 +13,9 @@ Brax's own ``apg.train`` (truncated windows, no value function, the env's reward
 tried first; it stalls on hover (docs/training.md).
 
 On the CPU both compile their training program without XLA's newer CPU fusion emitters
-(:data:`CPU_GRADIENT_OPTIONS`): the reverse pass through the RK4 step then runs about 9x
-faster and compiles about 3x faster (``benchmarks/bench_gradient_emitters.py``).
+(:data:`CPU_GRADIENT_OPTIONS`): the reverse pass through the RK4 step then runs and
+compiles several times faster (``benchmarks/bench_gradient_emitters.py``; figures in
+docs/benchmarks.md).
 
 One SHAC iteration, for ``num_envs`` drones from where the last window left them:
 

@@ -153,7 +153,7 @@ def _train_stages(run: RunStart, env, meta, plan, ppo_kw, done, restore, logger)
             policy_params_fn=on_params,
             restore_params=restore,
             # Brax's wrapping with an auto-reset that draws only the starts it uses: the
-            # same episodes, about 2x the env steps/s (quadjax.envs.brax_env.AutoResetWrapper)
+            # same episodes, fewer resets (quadjax.envs.brax_env.AutoResetWrapper)
             wrap_env_fn=brax_env.wrap_for_training,
             **kw,
         )
@@ -167,8 +167,8 @@ class _NoEvalEnv:
     """A stand-in for Brax's evaluator when in-loop evaluation is off: never flown.
 
     ``ppo.train`` builds its ``Evaluator`` and compiles its reset even with
-    ``run_evals=False`` (2 s of a cold start here). This env has the real one's sizes
-    and a reset that costs nothing to compile.
+    ``run_evals=False``. This env has the real one's sizes and a reset that costs
+    nothing to compile.
     """
 
     def __init__(self, env):

@@ -1,7 +1,7 @@
 """Compilation in training runs: a persistent XLA cache, CPU compile flags, a clock.
 
-On a 2-core CPU a one-minute Brax PPO hover run spends about a third of its wall-clock
-compiling (the env reset, Brax's evaluator, the training epoch). Three tools here:
+A short training run spends much of its wall-clock compiling (the env reset, Brax's
+evaluator, the training epoch; docs/benchmarks.md). Three tools here:
 
 - :func:`compile_cache`: during a training run, XLA executables go to a persistent cache
   folder, so a second run of the same config loads them instead of compiling. On by
@@ -11,9 +11,8 @@ compiling (the env reset, Brax's evaluator, the training epoch). Three tools her
   run is still used: Brax compiles its training epoch twice with identical HLO). A cache
   configured in JAX itself (``jax_compilation_cache_dir``) is left alone.
 - :func:`use_fast_cpu_compile`: XLA's LLVM backend at optimisation level 1 instead of
-  3, for the command-line trainers: the training epoch compiles in 6.9 s instead of
-  10.8 s, and trains 2 % slower (measured, docs/training.md). A level set in
-  ``XLA_FLAGS`` wins.
+  3, for the command-line trainers: it compiles faster and trains about as fast
+  (docs/training.md has the figures). A level set in ``XLA_FLAGS`` wins.
 - :class:`CompileClock`: the seconds JAX spends tracing, lowering and compiling (the
   union of its time spans, so nested traces count once), for the time breakdown of a run.
 """

@@ -2,8 +2,8 @@
 
 A config has these sections (``configs/train/*.yaml``)::
 
-    trainer: brax            # "brax" (brax.training.agents.ppo) or "sb3" (stable-baselines3)
-    task: hover              # "hover" or "track"
+    trainer: brax            # "brax" (Brax PPO), "sb3" (SB3 PPO) or "apg" (BPTT / SHAC)
+    task: hover              # a registered task: "hover", "track", "reach" or your own
     seed: 0
     env:                     # the QuadEnv the policy trains on
       params: crazyflie_x    # preset name or YAML path
