@@ -70,12 +70,12 @@ test-extras: $(STAMP)
 	$(PY) -m pytest -q -n 2 -p no:cacheprovider -m extras tests/test_extras.py
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks notebooks
-	$(PY) -m ruff format --check src tests benchmarks notebooks
+	$(PY) -m ruff check src tests benchmarks notebooks conftest.py
+	$(PY) -m ruff format --check src tests benchmarks notebooks conftest.py
 
 format: $(STAMP)
-	$(PY) -m ruff format src tests benchmarks notebooks
-	$(PY) -m ruff check --fix src tests benchmarks notebooks
+	$(PY) -m ruff format src tests benchmarks notebooks conftest.py
+	$(PY) -m ruff check --fix src tests benchmarks notebooks conftest.py
 
 # The documentation site (mkdocs + mkdocstrings API reference), strict: a broken
 # reference or link fails the build.
