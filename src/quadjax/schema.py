@@ -64,12 +64,32 @@ def as_tuple(value):
     return tuple(value) if isinstance(value, list) else value
 
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-"""A finite number (an integer is accepted and stored as a float)."""
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-"""A finite number > 0."""
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-"""A finite number >= 0."""
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+"""The largest float32 (3.4e38): the simulator runs in float32 unless x64 is enabled."""
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+"""The smallest normal float32 (1.2e-38): smaller magnitudes flush to 0 on the CPU."""
+
+
+def _float32(value: float) -> float:
+    """A number the float32 simulator holds as it is: not beyond 3.4e38 in magnitude."""
+    if abs(value) > FLOAT32_MAX:
+        raise ValueError(f"must be within the float32 range (|x| <= 3.4e38), got {value:.3g}")
+    return value
+
+
+def _float32_positive(value: float) -> float:
+    """A positive number that stays positive in float32."""
+    if value < FLOAT32_TINY:
+        raise ValueError(f"must be at least 1.2e-38 (0 in float32), got {value:.3g}")
+    return _float32(value)
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False), AfterValidator(_float32)]
+"""A finite number within float32's range (an integer is accepted, stored as a float)."""
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False), AfterValidator(_float32_positive)]
+"""A number > 0 that float32 holds (1.2e-38 to 3.4e38)."""
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False), AfterValidator(_float32)]
+"""A number >= 0 within float32's range."""
 Probability = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
 """A number in [0, 1]."""
 Count = Annotated[int, Field(ge=1)]

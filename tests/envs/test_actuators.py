@@ -208,6 +208,13 @@ def test_off_by_default_and_bad_input_is_named():
         ({"actuator": {"motor_noise": -1.0}}, "actuator.motor_noise"),
         ({"powertrain": {"battery": {"capacity_ah": 0.0}}}, "powertrain.battery.capacity_ah"),
         ({"action_mode": "pwm"}, "action_mode"),
+        ({"powertrain": {"thrust_curve": [float("nan"), 0, 0, 0]}}, r"thrust_curve\[0\]"),
+        ({"powertrain": {"thrust_curve": [0, 0, 0, 0]}}, "thrust_curve: no thrust"),
+        ({"powertrain": {"thrust_curve": [-1, 0.01, 0, 0]}}, "thrust_curve: -0.962 N"),
+        ({"powertrain": {"battery": {"cutoff_voltage": 4.5}}}, "cutoff_voltage: 4.5 V"),
+        ({"actuator": {"motor_noise": 1e300}}, r"motor_noise\[0\]: must be within the float32"),
+        ({"wind": {"speed": [0.0, 1e300]}}, r"wind.speed\[1\]: must be within the float32"),
+        ({"max_pos_error": 1e-300}, "max_pos_error: must be at least 1.2e-38"),
     ]:
         with pytest.raises(ValueError, match=name.replace(".", r"\.")):
             QuadEnv("hover", **options)

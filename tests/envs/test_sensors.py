@@ -196,3 +196,44 @@ def test_sensor_config_defaults_are_the_bmi088():
     cfg = SensorConfig()
     assert cfg.imu.gyro_noise_density == pytest.approx(0.014 * math.pi / 180)
     assert cfg.imu.accel_noise_density == pytest.approx(175e-6 * 9.80665)
+
+
+@pytest.mark.parametrize("bandwidth", [15.0, 300.0, 1e4])
+def test_the_estimator_is_stable_at_any_bandwidth_and_period(bandwidth):
+    # The forward-Euler filter diverged once bandwidth x control_dt passed about 1 (the
+    # default 15 rad/s at 0.1 s reached 5e26 in 100 steps); the exact gains do not.
+    env = QuadEnv(
+        "hover", control_dt=0.1, p_at_target=1.0, episode_seconds=10.0,
+        sensors={"estimator": {"position_bandwidth": bandwidth}},
+    )  # fmt: skip
+    _, s = env.reset(jax.random.PRNGKey(0))
+    step = jax.jit(env.step)
+    worst = 0.0
+    for i in range(100):
+        out = step(jax.random.PRNGKey(i), s, jnp.zeros(4))
+        s = out.state
+        assert not bool(out.terminated), i
+        worst = max(worst, float(jnp.max(jnp.abs(out.obs[:3]))))
+    assert worst < 0.5  # bounded: the observed position error of a drone held still
+
+
+def test_gains_reduce_to_the_continuous_ones_and_unstable_bias_gains_are_refused():
+    from quadjax.envs.sensors import EstimatorConfig, estimator_gains
+
+    est = EstimatorConfig()
+    l_pos, l_vel, g = estimator_gains(est, 1e-4)
+    w = est.position_bandwidth
+    np.testing.assert_allclose([l_pos, l_vel, g], [2 * w * 1e-4, w * w * 1e-4, 4e-4], rtol=3e-3)
+    with pytest.raises(ValueError, match=r"bias_gain: 100.0 is unstable at control_dt 0.1 s"):
+        QuadEnv("hover", control_dt=0.1, sensors={"estimator": {"bias_gain": 100.0}})
+
+
+def test_a_non_finite_estimate_ends_the_episode_and_never_reaches_the_policy():
+    env = QuadEnv("hover", sensors={})
+    _, s = env.reset(jax.random.PRNGKey(0))
+    bad = s._replace(sensors=s.sensors._replace(velocity=s.sensors.velocity.at[0].set(jnp.inf)))
+    out = env.step(jax.random.PRNGKey(1), bad, jnp.zeros(4))
+    assert bool(out.terminated) and bool(out.metrics["nonfinite"])
+    assert bool(jnp.all(jnp.isfinite(out.obs))) and bool(jnp.isfinite(out.reward))
+    ok = env.step(jax.random.PRNGKey(1), s, jnp.zeros(4))
+    assert not bool(ok.metrics["nonfinite"])

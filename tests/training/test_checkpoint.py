@@ -1,4 +1,7 @@
 import json
+import os
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +92,86 @@ def test_progress_log_continues_across_a_resume(tmp_path):
     assert steps == [100, 200, 300]
     walls = [r["wall_s"] for r in records]
     assert np.all(np.diff(walls) >= 0)  # wall-clock goes on, not from 0
+
+
+def test_a_non_finite_policy_is_never_written():
+    from quadjax.training.policy import brax_to_bytes
+
+    params = {"w": np.ones(3, np.float32), "b": np.array([np.nan], np.float32)}
+    with pytest.raises(CheckpointError, match="1 of 4 values are not finite"):
+        brax_to_bytes(params)
+
+
+def test_a_failed_checkpoint_write_keeps_the_earlier_one_and_leaves_no_temporary(
+    tmp_path, monkeypatch
+):
+    good = write_checkpoint(tmp_path, 1, {"policy.msgpack": b"x"}, {"trainer": "brax"})
+    real = Path.write_bytes
+
+    def full_disk(self, data):
+        if self.name == "policy.msgpack":
+            raise OSError(28, "No space left on device")
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full_disk)
+    with pytest.raises(CheckpointError, match=r"No space left on device.*newest good one is"):
+        write_checkpoint(tmp_path, 2, {"policy.msgpack": b"y"}, {"trainer": "brax"})
+    monkeypatch.setattr(Path, "write_bytes", real)
+    root = tmp_path / "checkpoints"
+    assert sorted(p.name for p in root.iterdir()) == [good.name]
+    # A temporary folder of a process that no longer runs is removed by the next write.
+    stale = root / ".tmp-000000000003-999999999"
+    stale.mkdir()
+    write_checkpoint(tmp_path, 3, {"policy.msgpack": b"z"}, {"trainer": "brax"})
+    assert not stale.exists()
+
+
+CLAIM = """
+import os, sys, time
+from pathlib import Path
+go = Path(sys.argv[2])
+while not go.exists():
+    time.sleep(0.001)
+from quadjax.training.checkpoint import new_run_dir
+try:
+    new_run_dir(sys.argv[1])
+    print("CLAIMED")
+    time.sleep(0.5)
+except FileExistsError as e:
+    print("REFUSED", e)
+"""
+
+
+def test_two_processes_starting_in_one_folder_exactly_one_runs(tmp_path):
+    import subprocess
+    import sys
+
+    for trial in range(3):
+        run, go = tmp_path / f"run{trial}", tmp_path / f"go{trial}"
+        procs = [
+            subprocess.Popen([sys.executable, "-c", CLAIM, str(run), str(go)],
+                             stdout=subprocess.PIPE, text=True)
+            for _ in range(2)
+        ]  # fmt: skip
+        time.sleep(1.0)  # both are waiting for the signal
+        go.touch()
+        outs = [p.communicate(timeout=120)[0] for p in procs]
+        claimed = [o for o in outs if o.startswith("CLAIMED")]
+        refused = [o for o in outs if o.startswith("REFUSED")]
+        assert len(claimed) == 1 and len(refused) == 1, outs
+        assert str(run) in refused[0]
+
+
+def test_a_resume_takes_over_a_finished_runs_claim_but_not_a_live_one(tmp_path):
+    from quadjax.training.checkpoint import RUN_LOCK, new_run_dir
+
+    run = new_run_dir(tmp_path / "r")
+    assert (run / RUN_LOCK).read_text().strip() == str(os.getpid())
+    (run / RUN_LOCK).write_text("999999999\n")  # a process that no longer runs
+    new_run_dir(run, resume=True)
+    assert (run / RUN_LOCK).read_text().strip() == str(os.getpid())
+    (run / RUN_LOCK).write_text(f"{os.getppid()}\n")  # alive: the test's parent
+    with pytest.raises(FileExistsError, match="in use by another run"):
+        new_run_dir(run, resume=True)
+    with pytest.raises(FileExistsError, match="not empty"):
+        new_run_dir(run)

@@ -102,7 +102,8 @@ def test_evaluation_in_chunks_matches_one_batch_and_counts_are_bounded(monkeypat
 
 
 def test_perturbations_must_be_finite_positive_factors():
-    for item in ("mass=inf", "mass=nan", "mass=-1", "mass=0", "mass=x", "wings=2"):
+    for item in ("mass=inf", "mass=nan", "mass=-1", "mass=0", "mass=x", "wings=2",
+                 "mass=1e-300", "mass=1e300"):  # fmt: skip
         with pytest.raises(ValueError, match="perturb"):
             parse_perturbation([item])
     assert parse_perturbation(["mass=1.2", "k_thrust=8e-1"]) == {"mass": 1.2, "k_thrust": 0.8}

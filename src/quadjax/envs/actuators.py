@@ -33,10 +33,11 @@ from typing import Annotated, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from pydantic import BeforeValidator
+from pydantic import AfterValidator, BeforeValidator
 
 from quadjax.schema import (
     Count,
+    Finite,
     NonNegative,
     NonNegativeInt,
     Positive,
@@ -167,7 +168,17 @@ class BatteryConfig:
 
 BatterySection = section(BatteryConfig)
 
-ThrustCurve = Annotated[tuple[float, float, float, float], BeforeValidator(tuple)]
+
+def _thrusting(curve: tuple[float, ...]) -> tuple[float, ...]:
+    if not any(curve[1:]):
+        raise ValueError(f"no thrust at any voltage (coefficients {list(curve)})")
+    return curve
+
+
+ThrustCurve = Annotated[
+    tuple[Finite, Finite, Finite, Finite], BeforeValidator(tuple), AfterValidator(_thrusting)
+]
+"""Four finite coefficients, not all voltage terms zero."""
 
 
 @config_dataclass
@@ -181,6 +192,21 @@ class PowertrainConfig:
     """Bus voltage without a battery model, V (a mid-charge LiPo)."""
     battery: BatterySection = None
     """The battery (:class:`BatteryConfig`); None: a constant ``voltage``."""
+
+    def __post_init__(self):
+        c0, c1, c2, c3 = self.thrust_curve
+        full = c0 + c1 * self.voltage + c2 * self.voltage**2 + c3 * self.voltage**3
+        if not full > 0:
+            raise ValueError(
+                f"thrust_curve: {full:.3g} N per motor at full voltage ({self.voltage} V); "
+                "a thrust curve must give thrust"
+            )
+        bat = self.battery
+        if bat is not None and bat.cutoff_voltage >= float(max(LIPO_OCV[1])):
+            raise ValueError(
+                f"battery.cutoff_voltage: {bat.cutoff_voltage} V is at or above a full "
+                f"cell's {float(max(LIPO_OCV[1])):.3g} V"
+            )
 
 
 @config_dataclass

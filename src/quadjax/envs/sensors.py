@@ -292,6 +292,36 @@ def _body_readings(s: SensorState, imu: ImuConfig):
     return s.gyro, s.accel
 
 
+def estimator_gains(est: EstimatorConfig, dt: float) -> tuple[float, float, float]:
+    """The filter's per-update gains for a period ``dt``: stable for any bandwidth.
+
+    Position and velocity: the discrete observer whose error has a double pole at
+    ``r = exp(-position_bandwidth dt)``, the exact image of the critically damped
+    continuous one (``l_pos = 1 - r^2``, ``l_vel = (1 - r)^2 / dt``; for small ``dt``
+    these are the continuous gains ``2 w dt`` and ``w^2 dt``). Attitude: the exact
+    first-order pull, ``1 - exp(-attitude_gain dt)``.
+    """
+    r = math.exp(-est.position_bandwidth * dt)
+    return 1.0 - r * r, (1.0 - r) ** 2 / dt, 1.0 - math.exp(-est.attitude_gain * dt)
+
+
+def check_estimator(est: EstimatorConfig, dt: float, where: str = "sensors.estimator"):
+    """Refuse gains whose attitude-bias loop is unstable at the period ``dt``.
+
+    The bias estimate integrates the attitude error; with the attitude gain ``g`` of
+    :func:`estimator_gains` the loop is stable while ``bias_gain dt^2 < g``.
+
+    Raises:
+        ValueError: naming the bound.
+    """
+    g = estimator_gains(est, dt)[2]
+    if est.bias_gain * dt * dt >= g:
+        raise ValueError(
+            f"{where}.bias_gain: {est.bias_gain} is unstable at control_dt {dt} s; it "
+            f"must be below (1 - exp(-attitude_gain dt)) / dt^2 = {g / dt**2:.4g}"
+        )
+
+
 def _estimate(s: SensorState, cfg: SensorConfig, gravity, dt) -> SensorState:
     """One complementary-filter update from this period's IMU and motion-capture readings."""
     est = cfg.estimator
@@ -302,14 +332,14 @@ def _estimate(s: SensorState, cfg: SensorConfig, gravity, dt) -> SensorState:
     pos = s.position + s.velocity * dt + 0.5 * acc * dt * dt
     vel = s.velocity + acc * dt
     # Corrections from a fresh frame (a dropped frame corrects nothing).
-    w_n = est.position_bandwidth
+    l_pos, l_vel, g_att = estimator_gains(est, dt)
     err = jnp.where(s.fresh, s.mocap[0:3] - pos, 0.0)
-    pos = pos + 2.0 * w_n * dt * err
-    vel = vel + w_n * w_n * dt * err
+    pos = pos + l_pos * err
+    vel = vel + l_vel * err
     q_err = quat_mul(quat_conjugate(q), s.mocap[3:7])
     # small-angle rotation vector of the error (Mahony's vector part, sign-safe)
     theta = jnp.where(s.fresh, 2.0 * jnp.sign(q_err[0] + 1e-12) * q_err[1:], 0.0)
-    q = quat_normalize(quat_mul(q, quat_exp(est.attitude_gain * dt * theta)))
+    q = quat_normalize(quat_mul(q, quat_exp(g_att * theta)))
     bias = s.bias_estimate - est.bias_gain * dt * theta
     return s._replace(position=pos, velocity=vel, quat=q, bias_estimate=bias)
 

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal, get_args
 from pydantic import Field
 
 from quadjax.envs.actuators import ActuatorSection, PowertrainSection, latency_steps
-from quadjax.envs.sensors import SensorSection
+from quadjax.envs.sensors import SensorSection, check_estimator
 from quadjax.envs.surroundings import DisturbanceSection, WindSection
 from quadjax.schema import (
     Count,
@@ -156,6 +156,8 @@ class TaskConfig:
                     f"than the latency of up to {act.latency[1]} s ({need} steps of "
                     f"{self.control_dt} s)"
                 )
+        if self.sensors is not None:
+            check_estimator(self.sensors.estimator, self.control_dt)
         if self.action_mode == "pwm" and self.powertrain is None:
             raise ValueError(
                 "action_mode: 'pwm' needs a powertrain (its thrust curve maps duties to "

@@ -46,10 +46,23 @@ def task_step(task, key, state: EnvState, action, config):
     err, vel_error = task.errors(new, config)
     new = integrate_error(new, err, config)
     obs = task.observation(new, config, key)
+    # Anything non-finite (state, observation, or the plant's estimate, sensors, battery,
+    # actuator queue) ends the episode: it never reaches a policy.
+    finite = finite & jnp.all(jnp.isfinite(obs)) & _plant_finite(new)
     out = finish_step(new, a, finite, task.terminated(err, config), err, vel_error, obs, config)
     done = out.terminated | out.truncated
     success = done & ~out.terminated & task.success_at_end(out.state.stats, out.state.t, config)
     return out._replace(metrics={**out.metrics, "is_success": success})
+
+
+def _plant_finite(state: EnvState):
+    """Whether every float of the plant's state (sensors, actuator, onboard loops) is finite."""
+    leaves = jax.tree_util.tree_leaves((state.sensors, state.actuator, state.controller))
+    ok = jnp.array(True)
+    for leaf in leaves:
+        if jnp.issubdtype(jnp.asarray(leaf).dtype, jnp.floating):
+            ok = ok & jnp.all(jnp.isfinite(leaf))
+    return ok
 
 
 def apply_action(state: EnvState, action, config: TaskConfig, key=None):
@@ -201,6 +214,10 @@ def option_active(value) -> bool:
 def finish_step(new: EnvState, a, finite, terminated, position_error, vel_error, obs, config):
     """Truncation, reward and NaN-safe outputs shared by the tasks.
 
+    ``finite`` is false where the step produced anything non-finite: the episode then
+    terminates, ``metrics["nonfinite"]`` is set, and observation and reward are made
+    finite.
+
     ``position_error`` is the world position error vector (3,), m, ``distance`` its
     norm; ``vel_error`` the speed or velocity error norm, m/s.
 
@@ -229,6 +246,7 @@ def finish_step(new: EnvState, a, finite, terminated, position_error, vel_error,
     new = new._replace(stats=_update_stats(new, reward, distance, vel_error, finite, config))
     metrics = {
         "pos_error": jnp.where(finite, distance, config.max_pos_error),
+        "nonfinite": ~finite,
         "episode_return": new.stats.ret,
         "episode_length": new.t,
     }

@@ -77,6 +77,7 @@ def new_run_dir(path: str | os.PathLike, resume: bool = False) -> Path:
     if resume:
         if not path.is_dir():
             raise FileNotFoundError(f"--resume: no run folder {str(path)!r}")
+        _claim(path, resume=True)
         return path
     if path.exists() and (not path.is_dir() or any(path.iterdir())):
         raise FileExistsError(
@@ -84,28 +85,103 @@ def new_run_dir(path: str | os.PathLike, resume: bool = False) -> Path:
             "pass --resume to continue that run"
         )
     path.mkdir(parents=True, exist_ok=True)
+    _claim(path, resume=False)
     return path
 
 
+RUN_LOCK = ".quadjax-run.lock"
+"""The file in a run folder naming the process that trains in it (its PID)."""
+
+
+def _claim(path: Path, resume: bool) -> None:
+    """Claim ``path`` for this process: one atomic create of :data:`RUN_LOCK`.
+
+    Of two processes starting in one folder at once exactly one gets it; the other is
+    refused. A resume takes over the lock of a process that no longer runs.
+
+    Raises:
+        FileExistsError: another process claimed the folder (the message names it).
+    """
+    lock = path / RUN_LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                owner = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                owner = 0
+            if not resume or (owner and owner != os.getpid() and _running(owner)):
+                raise FileExistsError(
+                    f"run folder {str(path)!r} is in use by another run (process "
+                    f"{owner or 'unknown'}); choose a new --out"
+                ) from None
+            lock.unlink(missing_ok=True)  # a finished or crashed run's: take it over
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return
+    raise FileExistsError(f"run folder {str(path)!r}: could not claim it; try again")
+
+
 def write_checkpoint(run_dir: Path, step: int, files: dict[str, bytes], meta: dict) -> Path:
-    """Write ``files`` (name -> bytes) and ``meta.json`` as checkpoint ``step``, atomically."""
+    """Write ``files`` (name -> bytes) and ``meta.json`` as checkpoint ``step``, atomically.
+
+    The files go into a temporary folder renamed into place, so a crash or a full disk
+    leaves the earlier checkpoints as they were; the temporary folder is removed on any
+    failure, and those of processes no longer running are removed here.
+
+    Raises:
+        CheckpointError: the checkpoint could not be written (the message names the
+            newest good checkpoint left).
+    """
     root = Path(run_dir) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(root)
     final = root / f"{int(step):012d}"
     tmp = root / f".tmp-{int(step):012d}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    meta = {"format": FORMAT, **meta, "step": int(step)}
-    files = {**files, "meta.json": json.dumps(meta, indent=1).encode()}
-    for name, data in files.items():
-        (tmp / name).write_bytes(data)
-    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
-    (tmp / MANIFEST).write_text(json.dumps({"sha256": digests}, indent=1))
-    if final.exists():  # same step written again (a resumed run's first eval): replace it
-        shutil.rmtree(final)
-    os.replace(tmp, final)
+    try:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        meta = {"format": FORMAT, **meta, "step": int(step)}
+        files = {**files, "meta.json": json.dumps(meta, indent=1).encode()}
+        for name, data in files.items():
+            (tmp / name).write_bytes(data)
+        digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+        (tmp / MANIFEST).write_text(json.dumps({"sha256": digests}, indent=1))
+        if final.exists():  # same step written again (a resumed run's first eval)
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        kept = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir())
+        left = f"the newest good one is {kept[-1]}" if kept else "no earlier checkpoint"
+        raise CheckpointError(
+            f"could not write checkpoint {int(step)} in {str(root)!r} ({e.strerror or e}); {left}"
+        ) from None
     return final
+
+
+def _remove_stale_temporaries(root: Path) -> None:
+    """Remove the ``.tmp-<step>-<pid>`` folders of processes that no longer run."""
+    for tmp in root.glob(".tmp-*-*"):
+        try:
+            pid = int(tmp.name.rsplit("-", 1)[1])
+        except ValueError:
+            continue
+        if pid != os.getpid() and not _running(pid):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def latest_checkpoint(run_dir: str | os.PathLike) -> Path:

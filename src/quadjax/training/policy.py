@@ -133,12 +133,30 @@ def _brax_template(meta: dict):
     return nets, jax.tree_util.tree_map(lambda a: np.zeros(a.shape, a.dtype), shapes)
 
 
+def check_finite_params(params, what: str = "policy parameters"):
+    """Refuse a parameter tree with a non-finite value: a checkpoint is never NaN.
+
+    Raises:
+        CheckpointError: how many values are non-finite (training diverged).
+    """
+    leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(jax.device_get(params))]
+    leaves = [x for x in leaves if np.issubdtype(x.dtype, np.floating)]
+    bad = sum(int(np.sum(~np.isfinite(x))) for x in leaves)
+    if bad:
+        total = sum(x.size for x in leaves)
+        raise CheckpointError(
+            f"{what}: {bad} of {total} values are not finite (training diverged); "
+            "not written as a checkpoint"
+        )
+    return params
+
+
 def brax_to_bytes(params) -> bytes:
-    """Serialise Brax PPO params ``(normalizer, policy, value)``."""
+    """Serialise Brax PPO params ``(normalizer, policy, value)``; refuses non-finite ones."""
     require("flax", "a Brax-layout policy")
     from flax import serialization
 
-    return serialization.to_bytes(jax.device_get(params))
+    return serialization.to_bytes(check_finite_params(jax.device_get(params)))
 
 
 def brax_from_bytes(meta: dict, data: bytes, where: str = "checkpoint"):
@@ -203,7 +221,7 @@ def sb3_to_bytes(model, vec_normalize=None) -> bytes:
             "clip": np.float32(vec_normalize.clip_obs),
             "eps": np.float32(vec_normalize.epsilon),
         }
-    return serialization.msgpack_serialize(weights)
+    return serialization.msgpack_serialize(check_finite_params(weights))
 
 
 def _sb3_policy(meta: dict, data: bytes, where: str):

@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -44,10 +43,17 @@ def parse_perturbation(items) -> dict[str, float]:
             factor = float(value)
         except ValueError:
             raise ValueError(f"--perturb {item!r}: FACTOR must be a number") from None
-        if not (factor > 0 and math.isfinite(factor)):
-            raise ValueError(f"--perturb {item!r}: FACTOR must be a finite number > 0")
+        if not (PERTURB_RANGE[0] <= factor <= PERTURB_RANGE[1]):  # NaN fails too
+            raise ValueError(
+                f"--perturb {item!r}: FACTOR must be a number in [{PERTURB_RANGE[0]:g}, "
+                f"{PERTURB_RANGE[1]:g}] (a vehicle the float32 simulator can hold)"
+            )
         out[name] = factor
     return out
+
+
+PERTURB_RANGE = (1e-6, 1e6)
+"""Factors ``--perturb`` accepts: far beyond any airframe, and safe in float32."""
 
 
 def fixed_physics(perturb: dict[str, float]) -> dict[str, list[float]]:
