@@ -41,6 +41,7 @@ __all__ = [
     "frame_layout",
     "load_params",
     "list_presets",
+    "params_from_dict",
     "params_to_dict",
     "save_params",
     "stack_params",
@@ -619,6 +620,16 @@ def params_to_dict(params: QuadParams) -> dict[str, Any]:
         "spins": np.asarray(params.rotor_spins).tolist(),
     }
     return out
+
+
+def params_from_dict(data: dict[str, Any], where: str = "params") -> QuadParams:
+    """The parameter set :func:`params_to_dict` gave (validated as a preset file is).
+
+    Raises:
+        ConfigError: invalid or missing values, naming ``where``.
+    """
+    preset = validate(PresetFile, {"source": where, "units": "SI", **data}, what=f"({where})")
+    return QuadParams.from_spec(preset)
 
 
 def save_params(params: QuadParams, path: str | os.PathLike, source: str, **meta: str) -> Path:

@@ -172,3 +172,29 @@ def test_random_phase_starts_on_the_reference_at_a_random_step(tiny_config):
     seen = jax.vmap(lambda q: env.task.observation(q, env.config))(s)
     np.testing.assert_allclose(obs, seen, atol=1e-6)
     np.testing.assert_allclose(obs[:, 0:3], 0.0, atol=1e-5)  # no position error
+
+
+def test_a_run_records_its_vehicle_and_evaluation_flies_that_one(bptt_run, tmp_path, monkeypatch):
+    import quadjax as qj
+    from quadjax.resources import dump_yaml, load_yaml, read_config_text
+
+    run, _ = bptt_run
+    policy = load_policy(run)
+    physics = policy.meta["physics"]
+    assert physics["preset"] == "crazyflie_x" and len(physics["sha256"]) == 64
+    assert physics["vehicle"]["mass"] == pytest.approx(float(qj.load_params("crazyflie_x").mass))
+    # A preset of the same name with twice the mass, found first through QUADJAX_CONFIG_DIR.
+    data = load_yaml(read_config_text("params", "crazyflie_x")[0])
+    data["mass"] = 2 * data["mass"]
+    (tmp_path / "params").mkdir()
+    (tmp_path / "params" / "crazyflie_x.yaml").write_text(dump_yaml(data))
+    monkeypatch.setenv("QUADJAX_CONFIG_DIR", str(tmp_path))
+    assert float(qj.load_params("crazyflie_x").mass) == pytest.approx(
+        2 * physics["vehicle"]["mass"]
+    )
+    with pytest.warns(UserWarning, match="now differs from the vehicle this run trained on"):
+        env = policy.make_env()
+    assert float(env.params.mass) == pytest.approx(physics["vehicle"]["mass"])
+    assert float(policy.make_env(params="crazyflie_x").params.mass) == pytest.approx(
+        2 * physics["vehicle"]["mass"]
+    )

@@ -66,12 +66,45 @@ class Policy:
     def make_env(self, **overrides):
         """The :class:`~quadjax.envs.QuadEnv` the policy was trained on.
 
-        Keyword arguments override entries of the config's ``env`` section, e.g.
-        ``randomization=None``.
+        Its vehicle is the one the checkpoint recorded (``meta["physics"]``), not the
+        preset of that name today: a ``UserWarning`` says when the two differ. Keyword
+        arguments override entries of the config's ``env`` section, e.g.
+        ``randomization=None`` or ``params="quad450_x"``.
         """
         from quadjax.training.config import make_env
 
+        if "params" not in overrides:
+            vehicle = self.recorded_vehicle()
+            if vehicle is not None:
+                overrides["params"] = vehicle
         return make_env(self.meta["config"], **overrides)
+
+    def recorded_vehicle(self):
+        """The vehicle the run trained on, as recorded (None for older checkpoints).
+
+        Warns when the preset it was named by now holds other values.
+        """
+        import warnings
+
+        from quadjax.params import load_params, params_from_dict, params_to_dict
+
+        physics = self.meta.get("physics")
+        if physics is None:
+            return None
+        vehicle = params_from_dict(physics["vehicle"], "the checkpoint's recorded vehicle")
+        try:
+            now = params_to_dict(load_params(physics["preset"]))
+        except ValueError:
+            now = None  # a preset that is gone: the record is all there is
+        if now is not None and now != physics["vehicle"]:
+            warnings.warn(
+                f"preset {physics['preset']!r} now differs from the vehicle this run "
+                f"trained on; flying the recorded one (physics sha256 "
+                f"{physics['sha256'][:12]}). Pass params=... to fly another.",
+                UserWarning,
+                stacklevel=3,
+            )
+        return vehicle
 
 
 def brax_networks(obs_size, action_size: int, network: dict):

@@ -65,6 +65,17 @@ def fixed_physics(perturb: dict[str, float]) -> dict[str, list[float]]:
     return {name: [factor, factor] for name, factor in perturb.items()}
 
 
+def _vehicle_record(policy, params) -> dict[str, Any]:
+    """Which vehicle the report flew: the run's recorded one, or ``params`` given."""
+    if params is not None:
+        return {"source": "given (--params)", "preset": params}
+    physics = policy.meta.get("physics")
+    if physics is None:
+        return {"source": "the config's preset today (checkpoint without a record)"}
+    return {"source": "recorded by the run", "preset": physics["preset"],
+            "sha256": physics["sha256"]}  # fmt: skip
+
+
 PUSH_EVAL = {"rate": 1.0, "duration": 0.1, "until": 2.5}
 """The pushes of ``evaluate --push F``: 0.1 s each, 1 per second, none after 2.5 s."""
 
@@ -158,6 +169,7 @@ def evaluate_run(
         "seed": seed,
         "perturbation": perturb or None,
         "params": params,
+        "vehicle": _vehicle_record(policy, params),
         "surroundings": surroundings or None,
         "randomization": cfg["env"]["randomization"] if not perturb else None,
         **summarize(learned, policy.task),

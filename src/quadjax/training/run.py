@@ -136,6 +136,7 @@ class RunStart:
             "action_size": action_size,
             "network": self.cfg.network.model_dump(),
             "config": self.cfg.raw(),
+            "physics": physics_record(self.cfg),
         }
 
     def logger(self, total: int, done: int, show_progress: bool) -> RunLogger:
@@ -145,6 +146,29 @@ class RunStart:
     def elapsed(self) -> float:
         """Seconds since the run started."""
         return time.time() - self.t_start
+
+
+def physics_record(cfg) -> dict[str, Any]:
+    """What a run flew: the vehicle's values, the randomisation and the task options.
+
+    A checkpoint carries it, so evaluating an old run flies the vehicle it trained on
+    even if a preset of that name changed since; ``sha256`` identifies it.
+    """
+    import hashlib
+    import json
+
+    from quadjax.params import params_to_dict
+    from quadjax.training.config import make_env
+
+    env = make_env(cfg)
+    record = {
+        "vehicle": params_to_dict(env.params),
+        "preset": cfg.env.params,
+        "randomization": cfg.env.randomization,
+        "options": cfg.env.options,
+    }
+    text = json.dumps(record, sort_keys=True, default=str)
+    return {**record, "sha256": hashlib.sha256(text.encode()).hexdigest()}
 
 
 def start_run(cfg, run_dir, resume: bool, trainer: str) -> RunStart:
