@@ -65,6 +65,11 @@ def test_resume_and_folder_rules(apg_run, tmp_path, tiny_config):
     assert more["steps"] > summary["steps"]
     again = train_apg(longer, copy, resume=True)
     assert again["message"] == "budget already trained"
+    changed = tiny_config("apg", num_timesteps=512, num_checkpoints=4)
+    changed["env"]["options"]["integral_obs"] = True
+    changed["apg"]["horizon"] = 4
+    with pytest.raises(ValueError, match=r"in apg.horizon \(.*\), env.options.integral_obs"):
+        train_apg(changed, copy, resume=True)
     with pytest.raises(ValueError, match="trainer"):
         train_apg(tiny_config("brax"), tmp_path / "other", show_progress=False)
 

@@ -14,21 +14,52 @@ from quadjax.training.progress import RunLogger
 __all__ = ["RunClock", "format_breakdown", "RunStart", "finish_run", "resume_state", "start_run"]
 
 
+RESUME_SAFE = (
+    "ppo.num_timesteps", "apg.num_timesteps", "ppo.learning_rate", "apg.learning_rate",
+    "apg.critic_learning_rate", "ppo.num_checkpoints", "apg.num_checkpoints",
+    "ppo.num_evals", "stages", "eval", "seed",
+)  # fmt: skip
+"""Config keys a ``--resume`` may change (a longer budget, a new stage's learning rate,
+evaluation); any other difference from the run's ``config.yaml`` is refused."""
+
+
+def _flat(tree, prefix: str = "") -> dict[str, Any]:
+    if isinstance(tree, dict):
+        out = {}
+        for k, v in tree.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: tree}
+
+
+def config_changes(saved, cfg) -> list[str]:
+    """The keys (dotted) in which ``cfg`` differs from ``saved``, less :data:`RESUME_SAFE`."""
+    a, b = _flat(saved.raw()), _flat(cfg.raw())
+    changed = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return [k for k in changed if not any(k == s or k.startswith(s + ".") for s in RESUME_SAFE)]
+
+
 def resume_state(run_dir: Path, cfg, trainer: str):
     """Newest checkpoint of a run to resume: ``(ckpt_dir, meta)``, checked against ``cfg``.
 
     Raises:
         CheckpointError: no checkpoint, or it is from another trainer or task.
-        ValueError: the run's saved config has another trainer, task or network.
+        ValueError: the config differs from the run's saved one in a key that shapes the
+            networks, the env or the data (every key but :data:`RESUME_SAFE`), naming them.
     """
     saved = load_config(run_dir / "config.yaml") if (run_dir / "config.yaml").exists() else None
     if saved is not None:
-        for key in ("trainer", "task", "network"):
-            if getattr(saved, key) != getattr(cfg, key):
-                raise ValueError(
-                    f"--resume: the run in {str(run_dir)!r} has {key}={getattr(saved, key)!r}, "
-                    f"the config asks for {getattr(cfg, key)!r}"
-                )
+        changed = config_changes(saved, cfg)
+        if changed:
+            shown = ", ".join(
+                f"{k} ({_flat(saved.raw()).get(k)!r} -> {_flat(cfg.raw()).get(k)!r})"
+                for k in changed[:8]
+            )
+            raise ValueError(
+                f"--resume: the config differs from the run in {str(run_dir)!r} in {shown}; "
+                f"a resume may change only {', '.join(RESUME_SAFE)} (start a new run "
+                "for the rest)"
+            )
     ckpt = latest_checkpoint(run_dir)
     return ckpt, read_meta(ckpt, trainer=trainer, task=cfg.task)
 
