@@ -59,3 +59,21 @@ def test_missing_package_data_is_named(monkeypatch, tmp_path):
     monkeypatch.setattr(resources.resources, "files", lambda pkg: tmp_path / "broken" / pkg)
     with pytest.raises(ConfigNotFoundError, match=r"package data is missing.*configs/params"):
         qj.list_presets()
+
+
+def test_yaml_bombs_and_deep_files_are_refused_quickly_and_errors_echo_little():
+    from quadjax.resources import load_yaml
+    from quadjax.training.config import load_config
+
+    lol = '"lol", ' * 8 + '"lol"'
+    lines = [f"a: &a [{lol}]"]
+    for prev, name in zip("abcdefgh", "bcdefghi", strict=True):
+        lines.append(f"{name}: &{name} [" + ", ".join([f"*{prev}"] * 9) + "]")
+    with pytest.raises(ValueError, match="more than 64 aliases"):
+        load_yaml("\n".join(lines))
+    with pytest.raises(ValueError, match="nested deeper than 64 levels"):
+        load_yaml("a: " + "[" * 50_000 + "]" * 50_000)
+    assert load_yaml("a: &x [1, 2]\nb: *x") == {"a": [1, 2], "b": [1, 2]}
+    with pytest.raises(ValueError) as info:
+        load_config("hover_brax", ["env.options.w_pos=" + "x" * 100_000])
+    assert len(str(info.value)) < 400 and "..." in str(info.value)

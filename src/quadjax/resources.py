@@ -146,10 +146,50 @@ def load_yaml(text: str, label: str = "YAML"):
     from ruamel.yaml import YAML
     from ruamel.yaml.error import YAMLError
 
+    yaml = YAML(typ="safe", pure=True)
     try:
-        return YAML(typ="safe", pure=True).load(text)
+        _check_shape(yaml, text, label)
+        return yaml.load(text)
     except YAMLError as err:
-        raise ValueError(f"{label}: not valid YAML ({err})") from None
+        raise ValueError(f"{label}: not valid YAML ({_cut(str(err))})") from None
+
+
+MAX_YAML_DEPTH = 64
+"""Deepest nesting of mappings and lists a config file may have."""
+MAX_YAML_ALIASES = 64
+"""Most aliases (``*name``) a config file may use: no billion-laughs expansion."""
+
+
+def _check_shape(yaml, text: str, label: str) -> None:
+    """Refuse YAML nested too deep or with too many aliases, from its event stream.
+
+    The events come without building the document (no recursion, no expansion), so a
+    50 000-deep file or an alias bomb is refused in milliseconds.
+    """
+    from ruamel.yaml.events import (
+        AliasEvent,
+        MappingEndEvent,
+        MappingStartEvent,
+        SequenceEndEvent,
+        SequenceStartEvent,
+    )
+
+    depth = aliases = 0
+    for event in yaml.parse(text):
+        if isinstance(event, MappingStartEvent | SequenceStartEvent):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise ValueError(f"{label}: nested deeper than {MAX_YAML_DEPTH} levels")
+        elif isinstance(event, MappingEndEvent | SequenceEndEvent):
+            depth -= 1
+        elif isinstance(event, AliasEvent):
+            aliases += 1
+            if aliases > MAX_YAML_ALIASES:
+                raise ValueError(f"{label}: more than {MAX_YAML_ALIASES} aliases (*name)")
+
+
+def _cut(text: str, n: int = 300) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def dump_yaml(data, flow: bool = False) -> str:

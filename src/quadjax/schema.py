@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import re
+import reprlib
 from typing import Annotated, Any, Union
 
 import numpy as np
@@ -194,9 +195,26 @@ def format_errors(err: ValidationError, prefix: str = "") -> str:
         else:
             text = msg[0].lower() + msg[1:]
         if kind not in ("missing", "extra_forbidden", "unexpected_keyword_argument"):
-            text += f", got {e.get('input')!r}"
+            text += f", got {echo(e.get('input'))}"
         lines.append(f"{where or 'config'}: {text}")
+        if len(lines) >= MAX_ERRORS:
+            lines.append(f"(and more: only the first {MAX_ERRORS} errors are listed)")
+            break
     return "; ".join(dict.fromkeys(lines))
+
+
+ECHO_CHARS = 200
+"""At most this many characters of a bad input appear in an error message."""
+MAX_ERRORS = 20
+"""At most this many errors are listed in one message."""
+
+
+def echo(value) -> str:
+    """``repr(value)``, cut to :data:`ECHO_CHARS` characters (a huge input stays out)."""
+    short = reprlib.Repr()
+    short.maxlevel, short.maxstring, short.maxother = 3, ECHO_CHARS, ECHO_CHARS
+    text = short.repr(value)
+    return text if len(text) <= ECHO_CHARS else text[: ECHO_CHARS - 3] + "..."
 
 
 def one_of(**members):
