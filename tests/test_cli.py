@@ -85,3 +85,14 @@ def test_schema_writer_refuses_to_overwrite_or_write_through_a_link(tmp_path, ca
     (out / "params.schema.json").unlink()
     assert schema_main(["--out", str(out), "--force"]) == 0
     assert not list(out.glob(".*"))  # no temporary file left
+
+
+def test_file_faults_are_one_error_line(capsys, monkeypatch):
+    from quadjax import cli
+
+    monkeypatch.setattr("quadjax.training.compilation.use_fast_cpu_compile", lambda: None)
+    assert cli.train_main(None, ["--config", "hover_apg", "--out", "/proc/quadjax/run"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: /proc/quadjax") and "Traceback" not in err
+    assert cli.schema_main(["--out", "/proc/quadjax/schema"]) == 2
+    assert capsys.readouterr().err.startswith("error: /proc/quadjax")

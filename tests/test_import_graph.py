@@ -10,8 +10,8 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 LAYERS = [
-    ("core", {"optional", "files", "schema", "resources", "rotations", "params", "dynamics",
-              "integrators", "sim", "render"}),
+    ("core", {"optional", "errors", "files", "schema", "resources", "rotations", "params",
+              "dynamics", "integrators", "sim", "render"}),
     ("controllers", {"controllers"}),
     ("envs", {"envs", "registry"}),
     ("sysid", {"sysid"}),

@@ -23,6 +23,8 @@ import os
 import sys
 from pathlib import Path
 
+from quadjax.errors import USER_ERRORS, fail
+
 __all__ = [
     "evaluate_main",
     "exit_cleanly_on_sigterm",
@@ -96,8 +98,6 @@ def train_main(trainer: str | None = None, argv=None, prog: str | None = None) -
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
-    from quadjax.optional import MissingExtraError
-    from quadjax.training.checkpoint import CheckpointError
     from quadjax.training.compilation import use_fast_cpu_compile
     from quadjax.training.config import load_config
     from quadjax.training.run import format_breakdown
@@ -122,15 +122,8 @@ def train_main(trainer: str | None = None, argv=None, prog: str | None = None) -
 
         train = trainer_for(cfg.trainer)
         summary = train(cfg, args.out, resume=args.resume, show_progress=not args.quiet)
-    except (
-        ValueError,
-        FileExistsError,
-        FileNotFoundError,
-        CheckpointError,
-        MissingExtraError,
-    ) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as e:
+        return fail(e)
     print(json.dumps(summary, indent=1))
     if "time_s" in summary:
         print(format_breakdown(summary["time_s"]))
@@ -237,9 +230,8 @@ def recover_main(argv=None) -> int:
             episodes=args.episodes,
             show_progress=not args.quiet,
         )
-    except (ValueError, FileExistsError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as e:
+        return fail(e)
     print(json.dumps(record, indent=1))
     print(
         f"recovered {record['success_rate']:.1%} of {record['episodes']} perturbed starts; "
@@ -283,7 +275,6 @@ def evaluate_main(argv=None, prog: str | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="replace an existing report")
     args = parser.parse_args(argv)
 
-    from quadjax.training.checkpoint import CheckpointError
     from quadjax.training.report import evaluate_run, parse_perturbation
 
     try:
@@ -301,8 +292,7 @@ def evaluate_main(argv=None, prog: str | None = None) -> int:
             push=args.push,
             params=args.params,
         )
-    except (ValueError, FileExistsError, CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as e:
+        return fail(e)
     print(json.dumps(report, indent=1))
     return 0

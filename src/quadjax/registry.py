@@ -12,6 +12,7 @@ string entry points only: the adapter module loads at the first ``gym.make``.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import importlib.util
 import re
@@ -76,9 +77,12 @@ def register_task(task, replace: bool = False) -> None:
             (starting with a letter), a shipped task's name, or a name taken without
             ``replace``.
     """
-    from quadjax.envs.task import Task
-
-    if not isinstance(task, Task):
+    # A Task by its fields (the registry imports no task module: tasks import it).
+    needed = {"name", "config_cls", "reset", "step", "errors", "terminated", "observation"}
+    fields = (
+        {f.name for f in dataclasses.fields(task)} if dataclasses.is_dataclass(task) else set()
+    )
+    if isinstance(task, type) or not needed <= fields:
         raise ValueError(f"register_task: expected a quadjax.envs.task.Task, got {task!r}")
     name = task.name
     if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):

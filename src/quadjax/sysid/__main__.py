@@ -118,13 +118,14 @@ def _write_fit(args, params, report) -> int:
 def main(argv=None) -> int:
     """Entry point of ``python -m quadjax.sysid``."""
     args = _parser().parse_args(argv)
+    from quadjax.errors import USER_ERRORS, fail
+
     try:
         if args.command == "simulate":
             return _simulate(args)
         params, report = _run_fit(args)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except USER_ERRORS as err:
+        return fail(err)
     return _write_fit(args, params, report)
 
 
