@@ -44,7 +44,7 @@ def test_overrides_parse_yaml_values_and_nest(tiny_config):
         ),
         (lambda c: c["ppo"].pop("num_timesteps"), "ppo.num_timesteps: required"),
         (lambda c: c.update(trainer="rllib"), "trainer: expected one of"),
-        (lambda c: c.update(task="loop"), "task: expected one of 'hover', 'track' or 'reach'"),
+        (lambda c: c.update(task="loop"), r"task: unknown task 'loop'; expected one of \['hover'"),
         (lambda c: c["network"].update(activation="gelu"), "network.activation"),
         (lambda c: c["network"].update(policy_hidden=[0]), "network.policy_hidden"),
         (
