@@ -7,6 +7,7 @@ and never a non-finite number in a result. Derandomised, so CI sees the same exa
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -208,3 +209,53 @@ def test_a_directory_or_non_utf8_file_is_named(tmp_path):
         load_flight(tmp_path / "h.csv")
     with pytest.raises(ValueError, match="is a folder"):
         qj.load_params(tmp_path)
+
+
+SECTION_KEYS = [
+    ("wind", "speed"), ("wind", "gust_amplitude"), ("wind", "gust_period"),
+    ("wind", "turbulence"), ("wind", "altitude"), ("disturbance", "rate"),
+    ("disturbance", "force"), ("disturbance", "torque"), ("disturbance", "duration"),
+    ("disturbance", "until"), ("actuator", "latency"), ("actuator", "buffer_steps"),
+    ("actuator", "action_history"), ("actuator", "motor_noise"),
+    ("powertrain", "thrust_curve"), ("powertrain", "voltage"), ("sensors", "imu"),
+    ("sensors", "mocap"), ("sensors", "estimator"), ("control_dt", None),
+    ("episode_seconds", None), ("hover_estimator_tau", None),
+]  # fmt: skip
+extreme = st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e300, -1e300, 1e-300,
+                           0.0, -1.0, 10**7, 2.5])  # fmt: skip
+section_values = st.one_of(extreme, st.lists(extreme, min_size=1, max_size=4), scalars)
+
+
+@settings(FUZZ, max_examples=40)
+@given(where=st.sampled_from(SECTION_KEYS), value=section_values)
+def test_sim_to_real_wind_and_sensor_options_give_an_env_or_a_named_error(where, value):
+    from quadjax.envs import QuadEnv
+
+    section, key = where
+    options = {section: value} if key is None else {section: {key: value}}
+    if section == "disturbance" and key is not None:
+        options[section].setdefault("rate", 1.0)
+    try:
+        env = QuadEnv("hover", **options)
+    except ValueError:
+        return
+    _, s = env.reset(jax.random.PRNGKey(0))
+    out = env.step(jax.random.PRNGKey(1), s, jnp.zeros(env.action_size))
+    assert bool(jnp.all(jnp.isfinite(out.obs))) and bool(jnp.isfinite(out.reward))
+
+
+@FUZZ
+@given(wind=extreme, turbulence=extreme, push=extreme, factor=extreme)
+def test_evaluate_flags_give_options_or_a_named_error(wind, turbulence, push, factor):
+    from quadjax.envs import QuadEnv
+    from quadjax.training.report import parse_perturbation, surroundings_options
+
+    try:
+        parse_perturbation([f"mass={factor}"])
+    except ValueError:
+        pass
+    try:
+        options = surroundings_options(wind, turbulence, push)
+        QuadEnv("hover", **options)
+    except ValueError:
+        return

@@ -77,3 +77,13 @@ def test_yaml_bombs_and_deep_files_are_refused_quickly_and_errors_echo_little():
     with pytest.raises(ValueError) as info:
         load_config("hover_brax", ["env.options.w_pos=" + "x" * 100_000])
     assert len(str(info.value)) < 400 and "..." in str(info.value)
+
+
+def test_a_preset_link_loop_is_not_listed(tmp_path, monkeypatch):
+    from quadjax.resources import list_configs
+
+    (tmp_path / "params").mkdir()
+    loop = tmp_path / "params" / "loop.yaml"
+    loop.symlink_to(loop)
+    monkeypatch.setenv("QUADJAX_CONFIG_DIR", str(tmp_path))
+    assert "loop" not in list_configs("params") and "crazyflie_x" in list_configs("params")

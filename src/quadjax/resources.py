@@ -80,7 +80,10 @@ def list_configs(kind: str) -> list[str]:
     """Names available for ``kind`` (file stems of ``*.yaml``), sorted."""
     names = set()
     for folder in config_dirs(kind):
-        names.update(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml"))
+        # is_file follows links: a dangling or looping link is not a config
+        names.update(
+            f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml") and f.is_file()
+        )
     return sorted(names)
 
 

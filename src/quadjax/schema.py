@@ -275,6 +275,10 @@ def section(cls):
     def convert(value):
         if value is None or isinstance(value, cls):
             return value
+        if not isinstance(value, dict):
+            raise ValueError(
+                f"expected a mapping of {cls.__name__} options, or null (off), got {echo(value)}"
+            )
         return validate(cls, value)
 
     return Annotated[cls | None, BeforeValidator(convert)]

@@ -222,3 +222,18 @@ def test_off_by_default_and_bad_input_is_named():
         QuadEnv("hover", params="crazyflie_x_lag").params.replace(
             motor_tau_down=jnp.asarray(-1.0)
         ).validate()
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"actuator": {"action_history": 10**7}}, r"actuator: 10,000,00\d queued actions"),
+        ({"actuator": {"buffer_steps": 10**7}}, r"MiB per drone"),
+        ({"sensors": {"mocap": {"latency": [0.0, 1e4]}}}, r"sensors.mocap.latency: 1,000,001"),
+        ({"actuator": {"latency": [0.0, 6.0]}}, "not shorter than the episode"),
+        ({"episode_seconds": 0.001}, "shorter than one control step"),
+    ],
+)
+def test_sizes_and_times_that_allocate_are_bounded(options, match):
+    with pytest.raises(ValueError, match=match):
+        QuadEnv("hover", **options)

@@ -223,3 +223,18 @@ def test_gymnax_adapter_carries_the_wind_as_a_static_option():
     assert s.surroundings.wind is not None
     out = jax.jit(env.step)(jax.random.PRNGKey(1), s, jnp.zeros(4), p)
     assert np.isfinite(float(out[2]))
+
+
+def test_dryden_altitude_outside_the_low_altitude_model_is_refused():
+    from quadjax.envs import QuadEnv
+
+    for altitude, match in ((1e-20, "wind.altitude: must be >= 0.1"), (1e4, "<= 304.8")):
+        with pytest.raises(ValueError, match=match):
+            QuadEnv("hover", wind={"turbulence": 0.3, "altitude": altitude})
+
+
+def test_a_push_longer_than_an_hour_is_refused():
+    from quadjax.envs import QuadEnv
+
+    with pytest.raises(ValueError, match="disturbance.duration: must be <= 3600"):
+        QuadEnv("hover", disturbance={"rate": 1.0, "duration": 1e30, "force": [0.0, 0.01]})

@@ -330,7 +330,7 @@ def test_delay_commands_shifts_and_blends():
         sysid.delay_commands(us, -0.01, 0.01)
 
 
-def test_fit_latency_picks_the_whole_sample_latency():
+def test_fit_latency_picks_the_whole_sample_latency(monkeypatch):
     """A 20 ms latency at 100 Hz, searched on whole samples only (3 fits, fast)."""
     t, xs, us, true = _lagged_log(0.02, rate=100.0, seconds=2.0)
     guess = true.replace(motor_tau=true.motor_tau * 1.3, motor_tau_down=true.motor_tau_down * 0.8)
@@ -339,6 +339,16 @@ def test_fit_latency_picks_the_whole_sample_latency():
     assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.03
     with pytest.raises(ValueError, match="max_latency"):
         sysid.fit_latency(t, xs, us, guess, max_latency=-0.01)
+    # Searches that would hang or plan too many fits are refused before any fit.
+    with pytest.raises(ValueError, match=r"max_latency: 5 s is not shorter than the log"):
+        sysid.fit_latency(t, xs, us, guess, max_latency=5.0)
+    with pytest.raises(ValueError, match=r"max_latency: 1e\+09 s is not shorter"):
+        sysid.fit_latency(t, xs, us, guess, max_latency=1e9)
+    with pytest.raises(ValueError, match="resolution: 1e-20 s is below 0.001 of a sample"):
+        sysid.fit_latency(t, xs, us, guess, max_latency=0.02, resolution=1e-20)
+    monkeypatch.setattr("quadjax.sysid.latency.MAX_GRID_FITS", 10)
+    with pytest.raises(ValueError, match="0.5 s is 51 samples, more than the 10 fits"):
+        sysid.fit_latency(t, xs, us, guess, max_latency=0.5)
     with pytest.raises(ValueError, match="latency"):
         sysid.simulate_lagged_rotors(true, latency=-0.01)
 
@@ -352,3 +362,15 @@ def test_fit_latency_recovers_latency_and_time_constants():
     assert abs(latency - 0.0175) < 0.001, latency
     assert abs(float(fp.motor_tau) / 0.136 - 1) < 0.03, report.fitted
     assert abs(float(fp.motor_tau_down) / 0.120 - 1) < 0.03, report.fitted
+
+
+def test_a_csv_with_a_byte_order_mark_loads(tmp_path, flight10):
+    t, xs, us = flight10
+    plain = tmp_path / "plain.csv"
+    sysid.save_flight(t, xs, us, plain)
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    a, b = sysid.load_flight(plain), sysid.load_flight(bom)
+    np.testing.assert_array_equal(a.xs, b.xs)
+    with pytest.raises(ValueError, match="half_window"):
+        sysid.fit(a.t, a.xs, a.us, P, ("k_thrust",), half_window=10**300)

@@ -240,7 +240,12 @@ def test_a_policy_with_non_finite_weights_is_refused(brax_run, tmp_path):
     meta = read_meta(ckpt)
     params = brax_from_bytes(meta, read_file(ckpt, "policy.msgpack"))
     params = jax.tree_util.tree_map(lambda a: a * np.nan, params)  # a diverged run
+    with pytest.raises(CheckpointError, match="not finite"):  # never written by quadjax
+        brax_to_bytes(params)
+    from flax import serialization  # a file written some other way is refused at load
+
     keep = {k: v for k, v in meta.items() if k not in ("format", "step")}
-    write_checkpoint(tmp_path, meta["step"], {"policy.msgpack": brax_to_bytes(params)}, keep)
+    data = serialization.to_bytes(params)
+    write_checkpoint(tmp_path, meta["step"], {"policy.msgpack": data}, keep)
     with pytest.raises(CheckpointError, match="non-finite weights"):
         load_policy(tmp_path)

@@ -175,3 +175,32 @@ def test_a_resume_takes_over_a_finished_runs_claim_but_not_a_live_one(tmp_path):
         new_run_dir(run, resume=True)
     with pytest.raises(FileExistsError, match="not empty"):
         new_run_dir(run)
+
+
+def test_links_loops_pickles_and_fractional_steps_are_refused(tmp_path):
+    from quadjax.training.checkpoint import resolve_checkpoint
+
+    a = tmp_path / "a"
+    first = write_checkpoint(a, 100, {"policy.msgpack": b"x"}, {"trainer": "brax"})
+    b = tmp_path / "b"
+    (b / "checkpoints").mkdir(parents=True)
+    (b / "checkpoints" / first.name).symlink_to(first, target_is_directory=True)
+    with pytest.raises(CheckpointError, match="is a symbolic link"):
+        resolve_checkpoint(b)
+    sel = a / "selected.json"
+    for text, match in (
+        ('{"step": 10240.9, "newest_step": 100}', "step must be a whole number"),
+        ('{"step": Infinity, "newest_step": 100}', "step must be a whole number"),
+        ("[" * 100_000 + "]" * 100_000, "corrupt"),
+    ):
+        sel.write_text(text)
+        with pytest.raises(CheckpointError, match=match):
+            resolve_checkpoint(a)
+    sel.unlink()
+    sel.symlink_to(sel)  # a loop: read, refused, not ignored
+    with pytest.raises(CheckpointError, match="corrupt"):
+        resolve_checkpoint(a)
+    sel.unlink()
+    (first / "model.pkl").write_bytes(b"not read")
+    with pytest.raises(CheckpointError, match=r"pickled files \['model.pkl'\]"):
+        read_meta(first)

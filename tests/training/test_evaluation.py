@@ -47,7 +47,7 @@ def test_bad_evaluation_input():
     assert parse_perturbation(["mass=1.2", "k_thrust=0.8"]) == {"mass": 1.2, "k_thrust": 0.8}
     with pytest.raises(ValueError, match="NAME=FACTOR"):
         parse_perturbation(["wings=2"])
-    with pytest.raises(ValueError, match="> 0"):
+    with pytest.raises(ValueError, match="FACTOR must be a number in"):
         parse_perturbation(["mass=-1"])
 
 

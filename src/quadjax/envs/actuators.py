@@ -42,6 +42,7 @@ from quadjax.schema import (
     NonNegativeInt,
     Positive,
     Probability,
+    as_tuple,
     config_dataclass,
     section,
     value_range,
@@ -176,7 +177,7 @@ def _thrusting(curve: tuple[float, ...]) -> tuple[float, ...]:
 
 
 ThrustCurve = Annotated[
-    tuple[Finite, Finite, Finite, Finite], BeforeValidator(tuple), AfterValidator(_thrusting)
+    tuple[Finite, Finite, Finite, Finite], BeforeValidator(as_tuple), AfterValidator(_thrusting)
 ]
 """Four finite coefficients, not all voltage terms zero."""
 

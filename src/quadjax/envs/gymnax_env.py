@@ -36,12 +36,14 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+from pydantic import ValidationError
 
 from quadjax.envs.core import QuadEnv, reset_where
 from quadjax.envs.randomization import sample_params
 from quadjax.optional import require
 from quadjax.params import QuadParams
 from quadjax.registry import gym_id
+from quadjax.schema import ConfigError, format_errors
 
 environment = require("gymnax.environments.environment", "quadjax.envs.gymnax_env")
 spaces = require("gymnax.environments.spaces", "quadjax.envs.gymnax_env")
@@ -161,7 +163,10 @@ class QuadjaxGymnaxEnv(environment.Environment):
                 f"options: {sorted(unknown)} are not numeric options of the "
                 f"{env.task_name} task; EnvParams carries {sorted(allowed)}"
             )
-        checked = dataclasses.replace(env.config, **options)  # the config's own rules
+        try:
+            checked = dataclasses.replace(env.config, **options)  # the config's own rules
+        except ValidationError as err:
+            raise ConfigError(format_errors(err)) from None
         vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, env.params)
         nominal = _vehicle("nominal", env.params if nominal is None else nominal, env.params)
         ratio = float(vehicle.mass * vehicle.gravity / (nominal.mass * nominal.gravity))

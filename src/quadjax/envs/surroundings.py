@@ -28,10 +28,11 @@ physics sees no wind and no wrench.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from pydantic import Field
 
 from quadjax.schema import NonNegative, Positive, config_dataclass, section, value_range
 
@@ -57,6 +58,10 @@ FT = 0.3048
 """One foot, m (MIL-F-8785C states its scales in feet)."""
 
 
+Altitude = Annotated[float, Field(ge=0.1, le=304.8, allow_inf_nan=False)]
+"""Height for MIL-F-8785C's low-altitude Dryden model, m."""
+
+
 @config_dataclass
 class WindConfig:
     """Wind of an episode (world frame); every part off (0) by default."""
@@ -72,9 +77,11 @@ class WindConfig:
     from the low-altitude rule sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4
     (h in feet): 1.98 sigma_w at 2 m. MIL-F-8785C's light turbulence is sigma_w = 0.1 W20
     (W20: the wind at 20 ft)."""
-    altitude: Positive = 2.0
+    altitude: Altitude = 2.0
     """Flight height for the Dryden length scales and intensity ratio, m (RotorPy's
-    default): L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (in feet)."""
+    default): L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (in feet). From 0.1 m
+    (shorter length scales than an airframe mean nothing) to 1000 ft (304.8 m), where the
+    low-altitude model ends."""
 
     @property
     def active(self) -> bool:
@@ -92,7 +99,7 @@ class DisturbanceConfig:
     """Force magnitude range, in units of the vehicle's weight m g (0.3: 30 %)."""
     torque: Range = (0.0, 0.0)
     """Torque magnitude range, N m (body frame)."""
-    duration: Positive = 0.1
+    duration: Annotated[float, Field(gt=0, le=3600.0, allow_inf_nan=False)] = 0.1
     """How long each push is held, s (about one control period: an impulse)."""
     until: Positive | None = None
     """Latest time into the episode a push may start, s (None: any time); e.g. to leave

@@ -39,6 +39,22 @@ TiltDegrees = Annotated[float, Field(gt=0, lt=90, allow_inf_nan=False)]
 Rates = triple(Positive)
 
 
+MAX_BUFFER_STEPS = 10_000
+"""Longest per-drone queue (actions, motion-capture frames) an option may make, steps."""
+MAX_EPISODE_STEPS = 10_000_000
+"""Longest episode, control steps."""
+
+
+def _check_size(where: str, steps: int, width: int, what: str) -> None:
+    """Refuse a per-drone buffer of ``steps`` entries beyond :data:`MAX_BUFFER_STEPS`."""
+    if steps > MAX_BUFFER_STEPS:
+        mib = steps * width * 4 / 2**20
+        raise ValueError(
+            f"{where}: {steps:,} {what} per drone ({mib:,.1f} MiB per drone in float32), "
+            f"more than {MAX_BUFFER_STEPS:,}; shorten the latency, history or buffer"
+        )
+
+
 @config_dataclass
 class TaskConfig:
     """Options every task shares: control, initial-state spread, reward.
@@ -158,6 +174,25 @@ class TaskConfig:
                 )
         if self.sensors is not None:
             check_estimator(self.sensors.estimator, self.control_dt)
+            frames = self.sensors.mocap_steps(self.control_dt) + 1
+            _check_size("sensors.mocap.latency", frames, 7, "motion-capture frames")
+        if act is not None:
+            _check_size("actuator", act.queue_length(self.control_dt), 8, "queued actions")
+            if act.latency[1] >= self.episode_seconds:
+                raise ValueError(
+                    f"actuator.latency: up to {act.latency[1]} s, not shorter than the "
+                    f"episode ({self.episode_seconds} s): no action would take effect"
+                )
+        if self.episode_steps < 1:
+            raise ValueError(
+                f"episode_seconds: {self.episode_seconds} s is shorter than one control "
+                f"step ({self.control_dt} s)"
+            )
+        if self.episode_steps > MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"episode_seconds: {self.episode_steps} control steps, more than "
+                f"{MAX_EPISODE_STEPS:,}; evaluation would keep a record per step"
+            )
         if self.action_mode == "pwm" and self.powertrain is None:
             raise ValueError(
                 "action_mode: 'pwm' needs a powertrain (its thrust curve maps duties to "

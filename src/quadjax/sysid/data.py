@@ -139,7 +139,7 @@ def load_flight(path: str | os.PathLike) -> Flight:
 
 def _load_csv(path: Path) -> Flight:
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a byte-order mark too
     except UnicodeDecodeError as e:
         raise ValueError(f"flight: {path} is not UTF-8 text ({e})") from None
     if not lines:

@@ -241,7 +241,7 @@ def fit(
 
 def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn=True, wind=None):
     """Validate :func:`fit`'s keyword options, naming the bad one."""
-    check("half_window", half_window, Count | None)
+    check("half_window", half_window, Annotated[int, Field(ge=1, le=10_000)] | None)
     check("poly_order", poly_order, Annotated[int, Field(ge=1, le=6)])
     if half_window is not None and 2 * half_window + 1 <= poly_order:
         raise ValueError(f"half_window: {half_window} is too short for poly_order {poly_order}")

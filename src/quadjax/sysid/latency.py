@@ -45,6 +45,14 @@ def delay_commands(us, latency: float, dt: float) -> np.ndarray:
     return (1.0 - f) * now + f * before
 
 
+MIN_RESOLUTION = 1e-3
+"""The finest search interval, in samples (below it the fits no longer differ)."""
+MAX_GRID_FITS = 200
+"""Most fits of the search's first pass (one per sample of latency)."""
+MAX_REFINEMENTS = 40
+"""Most golden-section steps after it (0.618^40: 4e-9 of a sample)."""
+
+
 def fit_latency(
     t,
     xs,
@@ -77,6 +85,22 @@ def fit_latency(
     flight = check_flight(t, xs, us)
     dt = flight.dt
     resolution = check("resolution", dt / 10 if resolution is None else resolution, Positive)
+    duration = float(np.asarray(t)[-1] - np.asarray(t)[0])
+    if max_latency >= duration:
+        raise ValueError(
+            f"max_latency: {max_latency:g} s is not shorter than the log ({duration:g} s)"
+        )
+    if resolution < dt * MIN_RESOLUTION:
+        raise ValueError(
+            f"resolution: {resolution:g} s is below {MIN_RESOLUTION:g} of a sample "
+            f"({dt * MIN_RESOLUTION:g} s)"
+        )
+    n_grid = int(math.floor(max_latency / dt + 1e-9)) + 1
+    if n_grid > MAX_GRID_FITS:
+        raise ValueError(
+            f"max_latency: {max_latency:g} s is {n_grid} samples, more than the "
+            f"{MAX_GRID_FITS} fits the search may plan; shorten it"
+        )
     kwargs.setdefault("warn", False)
     cache: dict[float, tuple[QuadParams, FitReport]] = {}
 
@@ -86,12 +110,14 @@ def fit_latency(
             cache[key] = fit(t, xs, delay_commands(us, latency, dt), params0, fit_names, **kwargs)
         return cache[key][1].final_loss
 
-    grid = [k * dt for k in range(int(math.floor(max_latency / dt + 1e-9)) + 1)]
+    grid = [k * dt for k in range(n_grid)]
     best = int(np.argmin([loss(d) for d in grid]))
     lo = grid[max(best - 1, 0)]
     hi = grid[min(best + 1, len(grid) - 1)]
     a, b = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
-    while hi - lo > resolution:
+    for _ in range(MAX_REFINEMENTS):  # (each shrinks the interval by 0.618)
+        if hi - lo <= resolution:
+            break
         if loss(a) < loss(b):
             hi, b = b, a
             a = hi - _GOLDEN * (hi - lo)

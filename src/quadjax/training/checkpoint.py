@@ -220,8 +220,19 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
     if not path.exists():
         raise CheckpointError(f"no such run or checkpoint folder: {str(path)!r}")
     if (path / "meta.json").exists():
+        _real_folder(path)
         return path
-    return selected_checkpoint(path) or latest_checkpoint(path)
+    return _real_folder(selected_checkpoint(path) or latest_checkpoint(path))
+
+
+def _real_folder(ckpt: Path) -> Path:
+    """Refuse a checkpoint folder that is a symbolic link (it would load another run's)."""
+    if Path(ckpt).is_symlink():
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r} is a symbolic link (to {str(Path(ckpt).resolve())!r}); "
+            "quadjax loads checkpoints from the run's own folders only"
+        )
+    return Path(ckpt)
 
 
 def selected_checkpoint(run_dir: str | os.PathLike) -> Path | None:
@@ -234,15 +245,21 @@ def selected_checkpoint(run_dir: str | os.PathLike) -> Path | None:
         CheckpointError: the record is unreadable or names a checkpoint that is not there.
     """
     path = Path(run_dir) / SELECTED
-    if not path.exists():
+    if not (path.exists() or path.is_symlink()):  # a dangling or looping link is read
         return None
     try:
-        record = json.loads(path.read_text())
-        ckpt = Path(run_dir) / "checkpoints" / f"{int(record['step']):012d}"
-        newest = int(record["newest_step"])
-    except (OSError, ValueError, TypeError, KeyError) as e:
+        text = path.read_text()
+        if len(text) > 1_000_000:
+            raise ValueError(f"{len(text)} characters")
+        record = json.loads(text)
+        step, newest = record["step"], record["newest_step"]
+        for key, value in (("step", step), ("newest_step", newest)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{key} must be a whole number >= 0, got {value!r}")
+        ckpt = Path(run_dir) / "checkpoints" / f"{step:012d}"
+    except (OSError, ValueError, TypeError, KeyError, RecursionError, AttributeError) as e:
         raise CheckpointError(
-            f"{str(path)!r} is corrupt ({e!r}); delete it to use the newest checkpoint"
+            f"{str(path)!r} is corrupt ({str(e)[:200]}); delete it to use the newest checkpoint"
         ) from None
     if not ckpt.is_dir():
         raise CheckpointError(
@@ -259,9 +276,10 @@ def read_meta(ckpt: Path, trainer: str | None = None, task: str | None = None) -
         CheckpointError: missing or corrupt metadata, or a trainer / task other than the
             one asked for.
     """
+    refuse_pickles(ckpt)
     try:
         meta = json.loads(read_file(ckpt, "meta.json").decode("utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: meta.json is corrupt ({e})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: not a {FORMAT} checkpoint")
@@ -341,8 +359,13 @@ def read_file(ckpt: Path, name: str) -> bytes:
 
 
 def refuse_pickles(ckpt: Path) -> None:
-    """Refuse a checkpoint that holds pickled files of older versions (never read)."""
+    """Refuse a checkpoint that holds pickled files (older versions'; never read)."""
     found = [name for name in PICKLED if (Path(ckpt) / name).exists()]
+    found += sorted(
+        p.name
+        for p in Path(ckpt).glob("*")
+        if p.suffix in (".pkl", ".pickle") and p.name not in found
+    )
     if found:
         raise CheckpointError(
             f"checkpoint {str(ckpt)!r} holds pickled files {found} (quadjax < 0.2); "
