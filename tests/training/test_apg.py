@@ -205,3 +205,16 @@ def test_both_methods_share_the_learning_rate_schedule(tiny_config, schedule):
     assert at(0) == pytest.approx(1e-2)
     assert at(100) == pytest.approx(1e-2 if schedule == "constant" else 0.0, abs=1e-9)
     assert (at(50) < 1e-2) == (schedule != "constant")
+
+
+def test_a_diverged_chunk_stops_the_run_naming_the_signal(tmp_path, tiny_config, monkeypatch):
+    import quadjax.training.apg as apg_module
+    from quadjax.training.run import DivergedError
+
+    def nan_chunk(fn, state, *inputs, donate=True):
+        return lambda s, *a: (s, {"training/loss": np.nan, "training/grad_norm": 1.0})
+
+    monkeypatch.setattr(apg_module, "compile_training", nan_chunk)
+    with pytest.raises(DivergedError, match="non-finite training/loss; no checkpoint was"):
+        train_apg(tiny_config("apg"), tmp_path / "run", show_progress=False)
+    assert not list((tmp_path / "run").glob("checkpoints/0*"))

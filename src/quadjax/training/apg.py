@@ -58,7 +58,7 @@ from quadjax.training.bptt import BPTTFunctions, learning_rate
 from quadjax.training.checkpoint import read_file, write_checkpoint
 from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
-from quadjax.training.run import finish_run, start_run
+from quadjax.training.run import DivergedError, finish_run, last_good, start_run
 
 __all__ = ["CPU_GRADIENT_OPTIONS", "compile_training", "train_apg"]
 
@@ -146,11 +146,13 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
                 metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
                 sps = plan.steps_per_chunk / max(1e-9, time.time() - t_chunk)
                 done += plan.steps_per_chunk
-                files = {"policy.msgpack": brax_to_bytes(fns.params(state))}
-                if not all(np.isfinite(v) for v in metrics.values()):
-                    raise FloatingPointError(
-                        f"apg: training diverged at step {done} (non-finite {metrics})"
+                bad = sorted(k for k, v in metrics.items() if not np.isfinite(v))
+                if bad:
+                    raise DivergedError(
+                        f"apg: training diverged in the updates ending at step {done}: "
+                        f"non-finite {', '.join(bad)}; {last_good(run.run_dir)}"
                     )
+                files = {"policy.msgpack": brax_to_bytes(fns.params(state))}
                 write_checkpoint(run.run_dir, done, files, {**meta, "wall_s": run.elapsed()})
                 logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
     finally:

@@ -14,6 +14,17 @@ from quadjax.training.progress import RunLogger
 __all__ = ["RunClock", "format_breakdown", "RunStart", "finish_run", "resume_state", "start_run"]
 
 
+class DivergedError(ValueError):
+    """Training produced a non-finite value; the message names which, and what is kept."""
+
+
+def last_good(run_dir) -> str:
+    """Where the newest checkpoint of a run is, in words (for error messages)."""
+    root = Path(run_dir) / "checkpoints"
+    kept = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir()) if root.is_dir() else []
+    return f"the last good checkpoint is {kept[-1]}" if kept else "no checkpoint was written"
+
+
 RESUME_SAFE = (
     "ppo.num_timesteps", "apg.num_timesteps", "ppo.learning_rate", "apg.learning_rate",
     "apg.critic_learning_rate", "ppo.num_checkpoints", "apg.num_checkpoints",
