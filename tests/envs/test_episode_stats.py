@@ -115,3 +115,19 @@ def test_every_adapter_reports_success_return_and_length_at_the_episode_end():
         if bool(term | trunc):
             break
     assert info["is_success"].dtype == bool and not bool(info["is_success"])
+
+
+@pytest.mark.brax
+def test_brax_metrics_carry_success_and_non_finite_ends():
+    from brax import envs as brax_envs
+
+    import quadjax.envs.brax_env  # noqa: F401
+
+    benv = brax_envs.get_environment("quadjax_hover", **HOLD)
+    state = benv.reset(jax.random.PRNGKey(0))
+    state = jax.jit(
+        lambda s: jax.lax.fori_loop(0, 150, lambda i, s: benv.step(s, jnp.zeros(4)), s)
+    )(state)
+    assert {"pos_error", "is_success", "nonfinite"} <= set(state.metrics)
+    assert float(state.metrics["is_success"]) == 1.0  # the last step of a held episode
+    assert float(state.metrics["nonfinite"]) == 0.0

@@ -114,6 +114,7 @@ class QuadjaxBraxEnv(Env):
         metrics = {
             "pos_error": jnp.linalg.norm(s.x[0:3] - self.quad_env.reference(s, s.t)[0]),
             "is_success": zero,
+            "nonfinite": zero,
         }
         return State(
             pipeline_state=s,
@@ -145,12 +146,14 @@ class QuadjaxBraxEnv(Env):
             reward=out.reward.astype(obs.dtype),
             done=out.terminated.astype(obs.dtype),
             # Keep the keys wrappers added (e.g. reward). Brax sums metrics over an episode,
-            # so is_success (1 at a successful episode's last step) sums to its success;
-            # Brax keeps the episode's return and length itself.
+            # so is_success (1 at a successful episode's last step) sums to its success and
+            # nonfinite to the episodes a non-finite signal ended; Brax keeps the
+            # episode's return and length itself.
             metrics={
                 **state.metrics,
                 "pos_error": out.metrics["pos_error"],
                 "is_success": out.metrics["is_success"].astype(obs.dtype),
+                "nonfinite": out.metrics["nonfinite"].astype(obs.dtype),
             },
             info=info,
         )
