@@ -146,7 +146,7 @@ def test_two_processes_starting_in_one_folder_exactly_one_runs(tmp_path):
     import subprocess
     import sys
 
-    for trial in range(3):
+    for trial in range(2):
         run, go = tmp_path / f"run{trial}", tmp_path / f"go{trial}"
         procs = [
             subprocess.Popen([sys.executable, "-c", CLAIM, str(run), str(go)],

@@ -125,3 +125,19 @@ def test_the_baseline_flies_rotor_speeds_beside_an_onboard_loop_policy():
     b = jax.vmap(geo.reset)(jax.random.split(jax.random.PRNGKey(0), 4))[1].x
     np.testing.assert_array_equal(a, b)
     assert baseline_env(QuadEnv("hover")).config.action_mode == "rotors"
+
+
+def test_a_numpy_policy_is_evaluated_on_the_same_episodes_by_the_same_rule():
+    from quadjax.envs import QuadEnv
+    from quadjax.training.evaluation import evaluate, evaluate_numpy, summarize
+
+    env = QuadEnv("hover", episode_seconds=1.5)
+    ref = evaluate(env, lambda obs, s: -jnp.tanh(obs[:4]), episodes=6, seed=4)
+    out = evaluate_numpy(env, lambda obs: -np.tanh(obs[:, :4]), episodes=6, seed=4)
+    for key in ("crashed", "success", "steps"):
+        np.testing.assert_array_equal(out[key], ref[key])
+    for key in ("final_pos_error", "hold_error", "rmse", "control_effort"):
+        np.testing.assert_allclose(out[key], ref[key], rtol=1e-4, atol=1e-5)
+    assert summarize(out, "hover").keys() == summarize(ref, "hover").keys()
+    with pytest.raises(ValueError, match=r"policy: expected actions of shape \(6, 4\)"):
+        evaluate_numpy(env, lambda obs: np.zeros((6, 3)), episodes=6, seed=4)

@@ -46,6 +46,7 @@ __all__ = [
     "baseline_env",
     "check_episodes",
     "evaluate",
+    "evaluate_numpy",
     "summarize",
 ]
 
@@ -189,6 +190,63 @@ def _episode(env, act, key):
     traj = jnp.concatenate([s.x[None], xs])
     ref_pos = jnp.concatenate([env.reference(s, 0)[0][None], refs])
     return summary, traj, ref_pos
+
+
+def evaluate_numpy(env, policy, episodes: int, seed: int) -> dict[str, Any]:
+    """:func:`evaluate` for a policy that is not JAX: NumPy or torch, on the host.
+
+    ``policy(obs)`` takes a NumPy array (episodes, obs) and returns actions (episodes, n)
+    as anything ``np.asarray`` takes (a NumPy array, a CPU torch tensor, a list). The
+    episodes, their starts and physics, the success rule and the returned arrays are
+    :func:`evaluate`'s with the same ``seed``, so the report (:func:`summarize`) compares
+    with a JAX policy's. The env steps are one compiled call per step for all episodes.
+    """
+    check_episodes(episodes)
+    T = env.episode_steps
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    k_reset, k_run = (jnp.stack(k) for k in zip(*[_episode_keys(k) for k in keys], strict=True))
+    obs, s = jax.jit(jax.vmap(env.reset))(k_reset)
+    step_keys = jax.vmap(lambda k: jax.random.split(k, T))(k_run)
+
+    @jax.jit
+    def step(keys_t, s, a, alive):
+        out = jax.vmap(env.step)(keys_t, s, a)
+        speed = jnp.linalg.norm(out.state.x[:, VEL], axis=-1)
+        effort = jnp.mean(jnp.clip(a, -1.0, 1.0) ** 2, axis=-1)
+        return out.obs, out.state, alive & ~out.terminated, out.metrics["pos_error"], speed, effort
+
+    alive = jnp.ones(episodes, bool)
+    errs, speeds, efforts, flown = [], [], [], []
+    for t in range(T):
+        a = np.asarray(policy(np.asarray(obs)), dtype=np.float32)
+        if a.shape != (episodes, env.action_size):
+            raise ValueError(
+                f"policy: expected actions of shape {(episodes, env.action_size)}, got {a.shape}"
+            )
+        flown.append(np.asarray(alive))
+        obs, s, alive, err, speed, effort = step(step_keys[:, t], s, jnp.asarray(a), alive)
+        errs.append(np.asarray(err))
+        speeds.append(np.asarray(speed))
+        efforts.append(np.asarray(effort))
+    err, speed = np.stack(errs, 1), np.stack(speeds, 1)
+    effort, flew = np.stack(efforts, 1), np.stack(flown, 1)
+    skip = min(int(round(1.0 / env.config.control_dt)), T - 1)
+    rmse = np.sqrt(np.mean(err[:, skip:] ** 2, axis=1))
+    alive = np.asarray(alive)
+    success = jax.vmap(lambda al, e, v, r: env.task.success(al, e, v, r, env.config))(
+        alive, err, speed, rmse
+    )
+    window = hold_window(env.config)
+    n_flown = flew.sum(1)
+    return {
+        "crashed": ~alive,
+        "success": np.asarray(success),
+        "final_pos_error": err[:, -1],
+        "hold_error": err[:, -window:].max(1),
+        "rmse": rmse,
+        "control_effort": (effort * flew).sum(1) / np.maximum(n_flown, 1),
+        "steps": n_flown,
+    }
 
 
 PRECISION_CM = (1, 2)
