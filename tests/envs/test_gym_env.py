@@ -106,3 +106,22 @@ def test_render_rgb_array():
     env.reset(seed=0)
     img = env.render()
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8 and img.std() > 1
+
+
+def test_the_vector_envs_render_one_frame_of_the_batch():
+    from quadjax.envs.gym_env import QuadjaxVectorEnv
+    from quadjax.envs.sb3_env import QuadjaxVecEnv
+
+    vec = QuadjaxVectorEnv("track", num_envs=3, render_mode="rgb_array")
+    assert vec.render() is None  # nothing to draw before a reset
+    vec.reset(seed=0)
+    frame = vec.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0  # something is drawn
+    sb3 = QuadjaxVecEnv("hover", num_envs=2, render_mode="rgb_array")
+    sb3.reset()
+    img = sb3.render()
+    assert img is not None and img.shape == frame.shape
+    assert QuadjaxVectorEnv("hover", num_envs=2).render() is None
+    with pytest.raises(ValueError, match="render_mode: expected None or 'rgb_array'"):
+        QuadjaxVectorEnv("hover", num_envs=2, render_mode="human")

@@ -127,6 +127,30 @@ class QuadjaxGymEnv(CompiledFunctions, gym.Env):
         return render_frame(s.x[None], s.params, reference_path(env.task, s, env.config))
 
 
+RENDER_MODES = (None, "rgb_array")
+"""Render modes of the vector envs: off, or one RGB frame of the batch."""
+
+
+def check_render_mode(render_mode):
+    """Refuse a render mode other than None and ``"rgb_array"``, naming the choices."""
+    if render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+    return render_mode
+
+
+def batch_frame(env: QuadEnv, states, max_drones: int = 16) -> np.ndarray:
+    """One RGB frame (H, W, 3) of a batch: its first ``max_drones`` drones and a reference.
+
+    The reference drawn is the first drone's.
+    """
+    from quadjax.render import render_frame
+
+    s = jax.device_get(states)
+    first = jax.tree_util.tree_map(lambda a: a[0], s)
+    ref = reference_path(env.task, first, env.config)
+    return render_frame(np.asarray(s.x[:max_drones]), env.params, ref)
+
+
 class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
     """``num_envs`` drones stepped by one jitted, vmapped call (no per-env objects)."""
 
@@ -152,9 +176,9 @@ class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
             raise ValueError(f"array_backend: expected 'numpy' or 'jax', got {array_backend!r}")
         self.quad_env = env = QuadEnv(task, **kwargs)
         self.num_envs = num_envs
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         self.array_backend = array_backend
-        self.metadata = {"autoreset_mode": mode, "render_modes": []}
+        self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"]}
         self.single_observation_space, self.single_action_space = env_spaces(env)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, (num_envs, env.observation_size), np.float32
@@ -168,6 +192,12 @@ class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
     def _out(self, x, dtype=np.float32):
         """A result array in the chosen backend (NumPy copies, or the JAX array itself)."""
         return x if self.array_backend == "jax" else np.array(x, dtype)
+
+    def render(self):
+        """One RGB frame of the batch (:func:`batch_frame`), or None without render_mode."""
+        if self.render_mode is None or self._state is None:
+            return None
+        return batch_frame(self.quad_env, self._state)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset every drone; ``seed`` (an int) seeds the whole batch."""

@@ -31,7 +31,11 @@ from quadjax.schema import NonNegativeInt, check
 
 VecEnv = require("stable_baselines3.common.vec_env", "quadjax.envs.sb3_env").VecEnv
 
-from quadjax.envs.gym_env import env_spaces  # noqa: E402  (SB3's message first)
+from quadjax.envs.gym_env import (  # noqa: E402  (SB3's message first)
+    batch_frame,
+    check_render_mode,
+    env_spaces,
+)
 
 __all__ = ["QuadjaxVecEnv"]
 
@@ -41,9 +45,17 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     render_mode = None
 
-    def __init__(self, task: str = "hover", num_envs: int = 1, seed: int = 0, **kwargs: Any):
+    def __init__(
+        self,
+        task: str = "hover",
+        num_envs: int = 1,
+        seed: int = 0,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ):
         check_num_envs(num_envs)
         check("seed", seed, NonNegativeInt)
+        self.render_mode = check_render_mode(render_mode)
         self.quad_env = env = QuadEnv(task, **kwargs)
         obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
@@ -93,6 +105,12 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def close(self) -> None:
         """Nothing to release."""
+
+    def get_images(self) -> list[np.ndarray]:
+        """One frame of the batch (its first 16 drones together): what ``render()`` tiles."""
+        if self._state is None:
+            raise ValueError("render: reset the env first")
+        return [batch_frame(self.quad_env, self._state)]
 
     def _indices(self, indices):
         return list(range(self.num_envs)) if indices is None else list(np.atleast_1d(indices))
