@@ -41,6 +41,7 @@ def test_require_returns_the_module_and_keeps_other_import_errors(monkeypatch):
     assert issubclass(MissingExtraError, ModuleNotFoundError)
 
 
+@pytest.mark.brax
 def test_brax_imports_without_the_warp_lines():
     code = "from quadjax.optional import require\nrequire('brax.envs')\nprint('AFTER')\n"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

@@ -38,9 +38,7 @@ def test_the_task_runs_with_its_own_termination():
 
 def test_every_adapter_and_the_training_config_take_it():
     import gymnasium as gym
-    from brax import envs
 
-    import quadjax.envs.brax_env  # noqa: F401
     from quadjax.envs.gym_env import QuadjaxVectorEnv
     from quadjax.envs.gymnax_env import make
     from quadjax.envs.sb3_env import QuadjaxVecEnv
@@ -58,9 +56,17 @@ def test_every_adapter_and_the_training_config_take_it():
     env, params = make("climb")
     _, state = env.reset(jax.random.PRNGKey(0), params)
     env.step(jax.random.PRNGKey(1), state, jnp.zeros(4), params)
+    assert load_config("hover_apg", ["task=climb"]).task == "climb"
+
+
+@pytest.mark.brax
+def test_brax_takes_it_too():
+    from brax import envs
+
+    import quadjax.envs.brax_env  # noqa: F401
+
     benv = envs.get_environment("quadjax_climb")
     benv.step(benv.reset(jax.random.PRNGKey(0)), jnp.zeros(4))
-    assert load_config("hover_apg", ["task=climb"]).task == "climb"
 
 
 def test_bad_registrations_are_named():
