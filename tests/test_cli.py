@@ -32,7 +32,13 @@ def test_sigterm_removes_the_temporary_compilation_cache(tmp_path):
             time.sleep(0.5)
         assert list(tmp_path.glob("quadjax-xla-*")), "the trainer made no compilation cache"
         proc.send_signal(signal.SIGTERM)
-        code = proc.wait(timeout=120)
+        try:  # read the pipes while waiting: a full pipe would block the child's exit
+            _, err = proc.communicate(timeout=180)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+            raise AssertionError("no exit after SIGTERM: " + err.decode()[-2000:]) from None
+        code = proc.returncode
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -7,28 +7,34 @@ import pytest
 
 from quadjax.optional import EXTRAS, MissingExtraError, require
 
+ADAPTERS = [
+    ("quadjax.envs.gymnax_env", "gymnax", "gymnax"),
+    ("quadjax.envs.gym_env", "gymnasium", "gymnasium"),
+    ("quadjax.envs.sb3_env", "stable_baselines3", "sb3"),
+    ("quadjax.envs.brax_env", "brax", "brax"),
+]
 
-@pytest.mark.parametrize(
-    "adapter, module, extra",
-    [
-        ("quadjax.envs.gymnax_env", "gymnax", "gymnax"),
-        ("quadjax.envs.gym_env", "gymnasium", "gymnasium"),
-        ("quadjax.envs.sb3_env", "stable_baselines3", "sb3"),
-        ("quadjax.envs.brax_env", "brax", "brax"),
-    ],
-)
-def test_an_adapter_without_its_framework_names_the_extra(adapter, module, extra):
-    # A child process where the framework cannot be imported (None in sys.modules).
-    code = (
-        f"import sys; sys.modules[{module!r}] = None\n"
-        "from quadjax.optional import MissingExtraError\n"
-        f"try:\n    import {adapter}\n"
-        "except MissingExtraError as e:\n    print('MISSING', e)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert f"MISSING {adapter} needs {module!r}" in out.stdout, out.stdout + out.stderr[-2000:]
-    assert f"pip install 'quadjax[{extra}]'" in out.stdout
-    assert EXTRAS[module] == extra
+
+def test_an_adapter_without_its_framework_names_the_extra():
+    # One child process per adapter, where its framework cannot be imported (None in
+    # sys.modules); the four run at once.
+    procs = []
+    for adapter, module, _ in ADAPTERS:
+        code = (
+            f"import sys; sys.modules[{module!r}] = None\n"
+            "from quadjax.optional import MissingExtraError\n"
+            f"try:\n    import {adapter}\n"
+            "except MissingExtraError as e:\n    print('MISSING', e)\n"
+        )
+        procs.append(
+            subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        )  # fmt: skip
+    for (adapter, module, extra), proc in zip(ADAPTERS, procs, strict=True):
+        out, err = proc.communicate(timeout=300)
+        assert f"MISSING {adapter} needs {module!r}" in out, out + err[-2000:]
+        assert f"pip install 'quadjax[{extra}]'" in out
+        assert EXTRAS[module] == extra
 
 
 def test_require_returns_the_module_and_keeps_other_import_errors(monkeypatch):

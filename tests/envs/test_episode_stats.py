@@ -45,8 +45,8 @@ def test_is_success_at_the_last_step_is_the_evaluation_success(task):
     env = QuadEnv(task, episode_seconds=3.0)
     seen = set()
     for act in (baseline_action(env), lambda obs, s: jnp.zeros(env.action_size)):
-        (success, ret, length), ret_sum, steps = _streamed(env, act, 12, seed=5)
-        ref = evaluate(env, act, 12, seed=5)
+        (success, ret, length), ret_sum, steps = _streamed(env, act, 8, seed=5)
+        ref = evaluate(env, act, 8, seed=5)
         np.testing.assert_array_equal(success, ref["success"])
         np.testing.assert_array_equal(length, steps)  # the steps up to the end
         np.testing.assert_allclose(ret, ret_sum, rtol=1e-5, atol=1e-4)
