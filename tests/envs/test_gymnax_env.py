@@ -288,3 +288,20 @@ def test_the_options_table_matches_the_code():
         assert numeric | {s.strip(" |") for s in static} == {
             f.name for f in dataclasses.fields(config)
         }
+
+
+def test_messages_a_user_can_act_on(hover):
+    from quadjax.schema import ConfigError
+
+    env, _ = hover
+    with pytest.raises(ConfigError, match="^w_pos: expected a number, got 'x'$"):
+        env.make_params(w_pos="x")
+    with pytest.raises(ConfigError, match=r"target\[2\]: required"):
+        env.make_params(target=[1.0, 2.0])
+    for options, match in (
+        ({"sensors": 5}, "^sensors: expected a mapping of SensorConfig options, or null"),
+        ({"sensors": {"imu": 5}}, "^sensors.imu: expected a mapping of ImuConfig options"),
+        ({"actuator": 5}, "^actuator: expected a mapping of ActuatorConfig options"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            QuadEnv("hover", **options)
