@@ -45,11 +45,23 @@ def exit_cleanly_on_sigterm() -> None:
     Temporary compilation caches and partial files are then removed.
     """
     import signal
+    import threading
+
+    from quadjax.files import run_abort_cleanups
 
     def handler(signum, frame):
+        run_abort_cleanups()  # now: the SystemExit below may land where it is swallowed
+        # (JAX's garbage-collection callback ignores exceptions); then exit anyway.
+        timer = threading.Timer(ABORT_GRACE_S, os._exit, (128 + signum,))
+        timer.daemon = True
+        timer.start()
         raise SystemExit(128 + signum)
 
     signal.signal(signal.SIGTERM, handler)
+
+
+ABORT_GRACE_S = 10.0
+"""Seconds the ``finally`` blocks get after SIGTERM before the process exits regardless."""
 
 
 def _quiet_xla() -> None:

@@ -8,7 +8,40 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["writable_folder", "write_json", "write_text"]
+__all__ = [
+    "forget_on_abort",
+    "on_abort",
+    "run_abort_cleanups",
+    "writable_folder",
+    "write_json",
+    "write_text",
+]
+
+_ABORT_CLEANUPS: dict[int, object] = {}
+
+
+def on_abort(path: str | os.PathLike) -> int:
+    """Have the folder ``path`` removed if a signal stops the process first.
+
+    Returns a token for :func:`forget_on_abort` (once its owner has cleaned up).
+    """
+    token = id(path)
+    _ABORT_CLEANUPS[token] = Path(path)
+    return token
+
+
+def forget_on_abort(token: int) -> None:
+    """The folder of ``token`` is cleaned up by its owner: no longer on abort."""
+    _ABORT_CLEANUPS.pop(token, None)
+
+
+def run_abort_cleanups() -> None:
+    """Remove every folder registered with :func:`on_abort` (a signal handler calls it)."""
+    import shutil
+
+    for path in list(_ABORT_CLEANUPS.values()):
+        shutil.rmtree(path, ignore_errors=True)
+    _ABORT_CLEANUPS.clear()
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

@@ -27,6 +27,8 @@ import threading
 import time
 from pathlib import Path
 
+from quadjax.files import forget_on_abort, on_abort
+
 __all__ = [
     "CACHE_ENV",
     "CACHE_MAX_BYTES",
@@ -73,8 +75,10 @@ def compile_cache():
             folder.mkdir(parents=True, exist_ok=True)
         except OSError:  # read-only home: fall back to a private cache
             folder = None
+    token = None
     if folder is None:
         folder, private = Path(tempfile.mkdtemp(prefix="quadjax-xla-")), True
+        token = on_abort(folder)
     saved = {
         k: getattr(jax.config, k)
         for k in ("jax_persistent_cache_min_compile_time_secs", "jax_compilation_cache_max_size")
@@ -92,6 +96,7 @@ def compile_cache():
         compilation_cache.reset_cache()
         if private:
             shutil.rmtree(folder, ignore_errors=True)
+            forget_on_abort(token)
 
 
 def use_fast_cpu_compile() -> None:
