@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.dynamics import QUAT, VEL
-from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M, hold_window
+from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M, hold_window, rmse_skip
 from quadjax.schema import Count, check
 
 __all__ = [
@@ -155,7 +155,6 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
 def _episode(env, act, key):
     """One evaluation episode: ``(summary, trajectory (T+1, nx), reference (T+1, 3))``."""
     T = env.episode_steps
-    skip = min(int(round(1.0 / env.config.control_dt)), T - 1)
     k_reset, k_run = _episode_keys(key)
     obs, s = env.reset(k_reset)
 
@@ -175,18 +174,7 @@ def _episode(env, act, key):
     (_, _, alive), (err, speed, effort, flew, xs, refs) = jax.lax.scan(
         body, (obs, s, jnp.array(True)), keys
     )
-    rmse = jnp.sqrt(jnp.mean(err[skip:] ** 2))
-    window = hold_window(env.config)
-    n_flown = jnp.sum(flew)
-    summary = {
-        "crashed": ~alive,
-        "success": env.task.success(alive, err, speed, rmse, env.config),
-        "final_pos_error": err[-1],
-        "hold_error": jnp.max(err[-window:]),
-        "rmse": rmse,
-        "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
-        "steps": n_flown,
-    }
+    summary = _summary(env, alive, err, speed, effort, flew)
     traj = jnp.concatenate([s.x[None], xs])
     ref_pos = jnp.concatenate([env.reference(s, 0)[0][None], refs])
     return summary, traj, ref_pos
@@ -228,23 +216,25 @@ def evaluate_numpy(env, policy, episodes: int, seed: int) -> dict[str, Any]:
         errs.append(np.asarray(err))
         speeds.append(np.asarray(speed))
         efforts.append(np.asarray(effort))
-    err, speed = np.stack(errs, 1), np.stack(speeds, 1)
-    effort, flew = np.stack(efforts, 1), np.stack(flown, 1)
-    skip = min(int(round(1.0 / env.config.control_dt)), T - 1)
-    rmse = np.sqrt(np.mean(err[:, skip:] ** 2, axis=1))
-    alive = np.asarray(alive)
-    success = jax.vmap(lambda al, e, v, r: env.task.success(al, e, v, r, env.config))(
-        alive, err, speed, rmse
-    )
-    window = hold_window(env.config)
-    n_flown = flew.sum(1)
+    records = (np.stack(r, 1) for r in (errs, speeds, efforts, flown))
+    summary = jax.vmap(functools.partial(_summary, env))(alive, *records)
+    return {k: np.asarray(v) for k, v in jax.device_get(summary).items()}
+
+
+def _summary(env, alive, err, speed, effort, flew) -> dict[str, Any]:
+    """One episode's figures from its per-step records and whether it survived.
+
+    The records are position error, speed, effort and whether the drone still flew.
+    """
+    rmse = jnp.sqrt(jnp.mean(err[rmse_skip(env.config) :] ** 2))
+    n_flown = jnp.sum(flew)
     return {
         "crashed": ~alive,
-        "success": np.asarray(success),
-        "final_pos_error": err[:, -1],
-        "hold_error": err[:, -window:].max(1),
+        "success": env.task.success(alive, err, speed, rmse, env.config),
+        "final_pos_error": err[-1],
+        "hold_error": jnp.max(err[-hold_window(env.config) :]),
         "rmse": rmse,
-        "control_effort": (effort * flew).sum(1) / np.maximum(n_flown, 1),
+        "control_effort": jnp.sum(effort * flew) / jnp.maximum(n_flown, 1),
         "steps": n_flown,
     }
 
