@@ -115,7 +115,7 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     run = start_run(cfg, run_dir, resume, "apg")
     cfg, a = run.cfg, run.cfg.apg
     env = make_env(cfg)
-    meta = run.meta_for(env.observation_size, env.action_size)
+    meta = run.meta_for(env.observation_size, env.action_size, env.params)
     nets = brax_networks(env.observation_size, env.action_size, meta["network"])
     plan = _plan(a)
     updates = plan.chunks * plan.iterations_per_chunk

@@ -63,7 +63,8 @@ def train_brax(cfg, run_dir, resume: bool = False, show_progress: bool = True) -
         randomization=cfg.env.randomization,
         motor_dynamics=cfg.env.motor_dynamics,
     )
-    meta = run.meta_for(quad_env.observation_size, env.action_size)  # the critic's below
+    # (the policy's observation size; the critic's is added below)
+    meta = run.meta_for(quad_env.observation_size, env.action_size, quad_env.params)
     if privileged:
         meta["value_obs_size"] = env.observation_size["privileged_state"][0]
     plan = _stage_plan(cfg)

@@ -155,7 +155,7 @@ def write_checkpoint(run_dir: Path, step: int, files: dict[str, bytes], meta: di
         os.replace(tmp, final)
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
-        kept = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir())
+        kept = checkpoint_dirs(run_dir)
         left = f"the newest good one is {kept[-1]}" if kept else "no earlier checkpoint"
         raise CheckpointError(
             f"could not write checkpoint {int(step)} in {str(root)!r} ({e.strerror or e}); {left}"
@@ -184,6 +184,12 @@ def _running(pid: int) -> bool:
     return True
 
 
+def checkpoint_dirs(run_dir: str | os.PathLike) -> list[Path]:
+    """A run's checkpoint folders, oldest first (empty if it has none)."""
+    root = Path(run_dir) / "checkpoints"
+    return sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir()) if root.is_dir() else []
+
+
 def latest_checkpoint(run_dir: str | os.PathLike) -> Path:
     """The newest checkpoint folder of a run.
 
@@ -200,7 +206,7 @@ def list_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
         CheckpointError: the run has no checkpoint.
     """
     root = Path(run_dir) / "checkpoints"
-    steps = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir()) if root.is_dir() else []
+    steps = checkpoint_dirs(run_dir)
     if not steps:
         raise CheckpointError(f"no checkpoint in {str(run_dir)!r} (expected {root}/<step>/)")
     return steps

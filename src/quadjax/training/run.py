@@ -7,7 +7,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from quadjax.training.checkpoint import latest_checkpoint, new_run_dir, read_meta
+from quadjax.training.checkpoint import (
+    checkpoint_dirs,
+    latest_checkpoint,
+    new_run_dir,
+    read_meta,
+)
 from quadjax.training.config import check_config, load_config, save_config
 from quadjax.training.progress import RunLogger
 
@@ -20,8 +25,7 @@ class DivergedError(ValueError):
 
 def last_good(run_dir) -> str:
     """Where the newest checkpoint of a run is, in words (for error messages)."""
-    root = Path(run_dir) / "checkpoints"
-    kept = sorted(p for p in root.glob("[0-9]" * 12) if p.is_dir()) if root.is_dir() else []
+    kept = checkpoint_dirs(run_dir)
     return f"the last good checkpoint is {kept[-1]}" if kept else "no checkpoint was written"
 
 
@@ -169,8 +173,11 @@ class RunStart:
     clock: RunClock = dataclasses.field(default_factory=RunClock)
     """The run's time breakdown."""
 
-    def meta_for(self, obs_size: int, action_size: int) -> dict[str, Any]:
-        """The ``meta.json`` entries every checkpoint of this run carries."""
+    def meta_for(self, obs_size: int, action_size: int, vehicle) -> dict[str, Any]:
+        """The ``meta.json`` entries every checkpoint of this run carries.
+
+        ``vehicle`` is the trainer's env's nominal ``QuadParams`` (recorded by value).
+        """
         return {
             "trainer": self.cfg.trainer,
             "task": self.cfg.task,
@@ -178,7 +185,7 @@ class RunStart:
             "action_size": action_size,
             "network": self.cfg.network.model_dump(),
             "config": self.cfg.raw(),
-            "physics": physics_record(self.cfg),
+            "physics": physics_record(self.cfg, vehicle),
         }
 
     def logger(self, total: int, done: int, show_progress: bool) -> RunLogger:
@@ -190,7 +197,7 @@ class RunStart:
         return time.time() - self.t_start
 
 
-def physics_record(cfg) -> dict[str, Any]:
+def physics_record(cfg, vehicle) -> dict[str, Any]:
     """What a run flew: the vehicle's values, the randomisation and the task options.
 
     A checkpoint carries it, so evaluating an old run flies the vehicle it trained on
@@ -200,11 +207,9 @@ def physics_record(cfg) -> dict[str, Any]:
     import json
 
     from quadjax.params import params_to_dict
-    from quadjax.training.config import make_env
 
-    env = make_env(cfg)
     record = {
-        "vehicle": params_to_dict(env.params),
+        "vehicle": params_to_dict(vehicle),
         "preset": cfg.env.params,
         "randomization": cfg.env.randomization,
         "options": cfg.env.options,

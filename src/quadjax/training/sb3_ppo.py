@@ -214,7 +214,9 @@ def train_sb3(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
     if total - done <= 0:
         out = {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
         return {**out, **finish_run(run, None, fresh=False)}
-    meta = run.meta_for(raw.quad_env.observation_size, raw.quad_env.action_size)
+    meta = run.meta_for(
+        raw.quad_env.observation_size, raw.quad_env.action_size, raw.quad_env.params
+    )
     logger = run.logger(total, done, show_progress)
     saver = _Saver(run, model, venv, meta)
     # SB3's own logger would make an empty SB3-<date> folder in the temp dir on every run;
