@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import quadjax as qj
 from quadjax.controllers import make_mpc, make_solver, reference_states
 from quadjax.controllers.rotor_limits import rotor_limits, unsquash
-from quadjax.envs.track import figure_eight, reference
+from quadjax.tasks.track import figure_eight, reference
 
 
 def timed(fn, *args):

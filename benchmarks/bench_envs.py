@@ -84,7 +84,7 @@ def main():
 
     env = brax_env.HoverBraxEnv()
     params = env.quad_env.params
-    substeps = env.quad_env.config.substeps
+    substeps = env.quad_env.config.plant.substeps
     print(f"jax {jax.__version__}, {os.cpu_count()} CPUs; hover task, crazyflie_x, float32,")
     print(f"{substeps} RK4 sub-steps per control step, {args.steps} steps per scan\n")
     print("env-steps per second (millions), jitted scan")

@@ -82,7 +82,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=12345)
     args = ap.parse_args()
 
-    from quadjax.envs.randomization import load_randomization
+    from quadjax.plant.randomization import load_randomization
     from quadjax.training import load_policy
     from quadjax.training.evaluation import baseline_action, baseline_env, evaluate
 

@@ -15,7 +15,7 @@ import numpy as np
 import quadjax as qj
 from quadjax.controllers import geometric_control
 from quadjax.envs import QuadEnv
-from quadjax.envs.track import figure_eight, reference
+from quadjax.tasks.track import figure_eight, reference
 
 params = qj.load_params("crazyflie_x")
 env = QuadEnv("hover", p_at_target=0.0, max_tilt_deg=60.0)

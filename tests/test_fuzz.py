@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import quadjax as qj
-from quadjax.envs.randomization import load_randomization
+from quadjax.plant.randomization import load_randomization
 from quadjax.resources import dump_yaml, load_yaml, read_config_text
 from quadjax.sysid import load_flight
 from quadjax.training.config import load_config

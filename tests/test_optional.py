@@ -42,6 +42,7 @@ def test_require_returns_the_module_and_keeps_other_import_errors(monkeypatch):
 
     assert require("json") is json
     monkeypatch.setitem(sys.modules, "tqdm", None)
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)  # imported by an earlier test
     with pytest.raises(MissingExtraError, match=r"training logs needs 'tqdm'.*quadjax\[brax\]"):
         require("tqdm.auto", "training logs")
     assert issubclass(MissingExtraError, ModuleNotFoundError)

@@ -53,7 +53,7 @@ def test_schema_cli_writes_every_file(tmp_path, capsys):
 
 
 def test_config_error_is_a_value_error_naming_every_bad_key():
-    from quadjax.envs.hover import HoverConfig
+    from quadjax.tasks.hover import HoverConfig
 
     with pytest.raises(ConfigError) as info:
         HoverConfig.from_dict({"w_pos": -1.0, "target": [0, 0], "bogus": 1}, "env.options")

@@ -1,6 +1,6 @@
 """The task registry: the shipped tasks, tasks registered by users, and their ids.
 
-Each shipped task is a module that defines ``TASK`` (a :class:`quadjax.envs.task.Task`);
+Each shipped task is a module that defines ``TASK`` (a :class:`quadjax.tasks.task.Task`);
 :data:`TASK_MODULES` names the module, so the registry imports nothing until a task is
 used. A task defined elsewhere joins with :func:`register_task`. Either way the Gymnasium
 ids (``quadjax/<Name>-v0``), the Brax names (``quadjax_<name>``), the gymnax and SB3
@@ -29,9 +29,9 @@ __all__ = [
 ]
 
 TASK_MODULES: dict[str, str] = {
-    "hover": "quadjax.envs.hover",
-    "track": "quadjax.envs.track",
-    "reach": "quadjax.envs.reach",
+    "hover": "quadjax.tasks.hover",
+    "track": "quadjax.tasks.track",
+    "reach": "quadjax.tasks.reach",
 }
 """Shipped task name -> module that defines ``TASK``."""
 
@@ -45,7 +45,7 @@ def task_names() -> list[str]:
 
 
 def get_task(name: str):
-    """The :class:`~quadjax.envs.task.Task` registered as ``name``.
+    """The :class:`~quadjax.tasks.task.Task` registered as ``name``.
 
     Raises:
         ValueError: an unknown name (the message lists the registered tasks).
@@ -63,12 +63,12 @@ def register_task(task, replace: bool = False) -> None:
     After ``register_task(TASK)``, ``QuadEnv(name)``, ``gym.make("quadjax/<Name>-v0")``,
     the Gymnasium vector, SB3 and gymnax envs, ``brax.envs.get_environment("quadjax_<name>")``,
     evaluation and training configs (``task: <name>``) all fly it. A task's step is usually
-    :func:`quadjax.envs.transition.task_step` over its own functions.
+    :func:`quadjax.tasks.step.task_step` over its own functions.
 
     Register it in every process that uses it (a pickled env refers to its task by name).
 
     Args:
-        task: a :class:`~quadjax.envs.task.Task`.
+        task: a :class:`~quadjax.tasks.task.Task`.
         replace: replace a task registered under the same name before (the shipped
             tasks cannot be replaced).
 
@@ -83,7 +83,7 @@ def register_task(task, replace: bool = False) -> None:
         {f.name for f in dataclasses.fields(task)} if dataclasses.is_dataclass(task) else set()
     )
     if isinstance(task, type) or not needed <= fields:
-        raise ValueError(f"register_task: expected a quadjax.envs.task.Task, got {task!r}")
+        raise ValueError(f"register_task: expected a quadjax.tasks.task.Task, got {task!r}")
     name = task.name
     if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):
         raise ValueError(

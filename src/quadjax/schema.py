@@ -1,8 +1,8 @@
 """One schema for every configuration quadjax reads, in pydantic v2.
 
 Vehicle presets (:class:`quadjax.params.VehicleSpec`), randomisation ranges
-(:class:`quadjax.envs.randomization.RandomizationSpec`), task options (the task config
-dataclasses, e.g. :class:`quadjax.envs.hover.HoverConfig`) and training configs
+(:class:`quadjax.plant.randomization.RandomizationSpec`), task options (the task config
+dataclasses, e.g. :class:`quadjax.tasks.hover.HoverConfig`) and training configs
 (:mod:`quadjax.training.config`) are all pydantic models or pydantic dataclasses built
 from the types below, so each rule is written once, as a type: ``Positive`` is a finite
 number > 0 everywhere. Models are strict (``True`` is not a number, ``"3"`` is not an
@@ -269,16 +269,20 @@ def check(name: str, value: Any, kind):
     return validate(kind, value, name)
 
 
-def section(cls):
-    """A nested config section: a mapping validated into ``cls``, or None (off)."""
+def section(cls, optional: bool = True):
+    """A nested config section: a mapping validated into ``cls``, or None (off).
+
+    With ``optional=False`` the section is always there (None is refused).
+    """
+    off = ", or null (off)" if optional else ""
 
     def convert(value):
-        if value is None or isinstance(value, cls):
+        if isinstance(value, cls) or (optional and value is None):
             return value
         if not isinstance(value, dict):
             raise ValueError(
-                f"expected a mapping of {cls.__name__} options, or null (off), got {echo(value)}"
+                f"expected a mapping of {cls.__name__} options{off}, got {echo(value)}"
             )
         return validate(cls, value)
 
-    return Annotated[cls | None, BeforeValidator(convert)]
+    return Annotated[cls | None if optional else cls, BeforeValidator(convert)]

@@ -6,8 +6,8 @@ It sits above the tasks and the training configs it describes, so that
 
 from pydantic import TypeAdapter
 
-from quadjax.envs.randomization import RandomizationSpec
 from quadjax.params import PresetFile
+from quadjax.plant.randomization import RandomizationSpec
 from quadjax.registry import get_task, task_names
 from quadjax.training.config import train_config_schema
 

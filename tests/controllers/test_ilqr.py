@@ -5,7 +5,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.controllers import ilqr, make_solver, quadratic_cost, reference_states
-from quadjax.envs.track import figure_eight, reference
+from quadjax.tasks.track import figure_eight, reference
 
 P = qj.load_params("crazyflie_x")
 H, DT = 40, 0.05  # 2 s at 20 Hz: small enough for fast tests

@@ -5,7 +5,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.controllers import mpc, reference_states
-from quadjax.envs.track import figure_eight, reference
+from quadjax.tasks.track import figure_eight, reference
 
 P = qj.load_params("crazyflie_x")
 

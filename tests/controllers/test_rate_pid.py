@@ -19,14 +19,17 @@ from quadjax.controllers.rate_pid import (
 )
 from quadjax.dynamics import hover_state
 from quadjax.envs import QuadEnv
-from quadjax.envs.actions import inner_loop_scales, omega_to_command
+from quadjax.plant.actions import inner_loop_scales, omega_to_command
 
 
 def _at_hover(env, key=0):
     """An episode's state moved to rest at its target (the loops' memory with it)."""
     _, state = env.reset(jax.random.PRNGKey(key))
     x = hover_state(state.params, state.ref)
-    return state._replace(x=x, controller=inner_loop_scales(x, env.params, env.config))
+    return state._replace(
+        x=x,
+        plant=state.plant._replace(controller=inner_loop_scales(x, env.params, env.config.plant)),
+    )
 
 
 def test_firmware_gains_convert_through_the_crazyflie_geometry():
@@ -107,4 +110,4 @@ def test_ctbr_zero_command_hovers_and_out_of_range_commands_clip():
     one = env.step(jax.random.PRNGKey(1), state, jnp.array([1.0, 1.0, -1.0, 1.0]))
     np.testing.assert_array_equal(big.state.x, one.state.x)
     with pytest.raises(ValueError, match="onboard PID loop"):
-        omega_to_command(state.u_hover, env.params, env.config)
+        omega_to_command(state.plant.u_hover, env.params, env.config.plant)

@@ -7,7 +7,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
-from quadjax.envs.mixer import omega_to_thrust_torque, thrust_torque_basis, thrust_torque_to_omega
+from quadjax.plant.mixer import omega_to_thrust_torque, thrust_torque_basis, thrust_torque_to_omega
 from quadjax.training.evaluation import baseline_action, evaluate
 
 P = qj.load_params("crazyflie_x")
@@ -90,9 +90,9 @@ def test_thrust_torque_env_sizes_errors_and_baseline_flight():
     # The dispatchers pick the mapping of the config; the classical controller flies
     # the thrust + torque env through the inverse mixer as well as the per-rotor one.
     w = qj.hover_omega(P) * jnp.array([1.05, 0.95, 1.02, 0.98])
-    a = omega_to_command(w, P, env.config)
+    a = omega_to_command(w, P, env.config.plant)
     assert a.shape == (4,)
-    np.testing.assert_allclose(command_to_omega(a, P, env.config), w, rtol=1e-5)
+    np.testing.assert_allclose(command_to_omega(a, P, env.config.plant), w, rtol=1e-5)
     out = evaluate(env, jax.jit(baseline_action(env)), episodes=48, seed=3)
     assert out["success"].mean() >= 0.9
 
@@ -108,7 +108,7 @@ def test_thrust_torque_env_sizes_errors_and_baseline_flight():
 def test_rotor_speed_gradient_is_finite_where_rotors_are_off(mode, action):
     # sqrt(max(x, 0)) has an inf x 0 = NaN gradient at a stopped rotor; the mappings must
     # not, or one saturated drone poisons a policy gradient through the simulator.
-    from quadjax.envs.actions import action_to_omega
+    from quadjax.plant.actions import action_to_omega
 
     fn = thrust_torque_to_omega if mode == "thrust_torque" else action_to_omega
     a = jnp.array(action)

@@ -55,8 +55,8 @@ def test_is_success_at_the_last_step_is_the_evaluation_success(task):
 
 
 def test_the_hold_count_restarts_after_a_step_outside_the_bounds():
-    from quadjax.envs.episode import new_stats
-    from quadjax.envs.transition import _update_stats
+    from quadjax.tasks.episode import new_stats
+    from quadjax.tasks.step import _update_stats
 
     env = QuadEnv("hover")
     _, s = env.reset(jax.random.PRNGKey(0))

@@ -271,7 +271,6 @@ def test_evolution_strategy_improves_the_return():
 
 
 def test_the_options_table_matches_the_code():
-    import dataclasses
     from pathlib import Path
 
     from quadjax.envs.gymnax_env import numeric_options
@@ -285,9 +284,7 @@ def test_the_options_table_matches_the_code():
         )
         config = get_task(task).config_cls()
         assert numeric == set(numeric_options(config))
-        assert numeric | {s.strip(" |") for s in static} == {
-            f.name for f in dataclasses.fields(config)
-        }
+        assert numeric | {s.strip(" |") for s in static} == set(config.flat())
 
 
 def test_messages_a_user_can_act_on(hover):

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import quadjax as qj
-from quadjax.envs import QuadEnv, hover
-from quadjax.envs.transition import task_step
+from quadjax.envs import QuadEnv
+from quadjax.tasks import hover
+from quadjax.tasks.step import task_step
 
 
 def _terminated(err, config):
@@ -70,7 +71,7 @@ def test_brax_takes_it_too():
 
 
 def test_bad_registrations_are_named():
-    with pytest.raises(ValueError, match="expected a quadjax.envs.task.Task"):
+    with pytest.raises(ValueError, match="expected a quadjax.tasks.task.Task"):
         qj.register_task("climb")
     with pytest.raises(ValueError, match="'hover' is a shipped task"):
         qj.register_task(hover.TASK)

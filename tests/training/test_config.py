@@ -213,14 +213,14 @@ def test_robust_config_randomises_the_whole_sim_to_real_loop():
     from quadjax.training.config import make_env
 
     env = make_env(load_config("hover_robust_brax"))
-    assert env.config.action_mode == "attitude" and env.params.motor_tau_down is not None
+    assert env.config.plant.action_mode == "attitude" and env.params.motor_tau_down is not None
     # 18 + 4 (last action) + 16 x 4 (history) + 3 (integral) + 3 (accelerometer) + 1 (charge)
     assert env.observation_size == 93
     _, s = env.reset_batch(jax.random.PRNGKey(0), 1000)
     for values, lo, hi in (
-        (s.actuator.latency, 0.0, 0.03),
-        (s.actuator.noise, 0.0, 5.0),
-        (s.actuator.charge, 0.2, 1.0),
+        (s.plant.actuator.latency, 0.0, 0.03),
+        (s.plant.actuator.noise, 0.0, 5.0),
+        (s.plant.actuator.charge, 0.2, 1.0),
         (s.params.mass / env.params.mass, 0.8, 1.2),
         (s.params.motor_tau / env.params.motor_tau, 0.8, 1.2),
     ):

@@ -114,8 +114,8 @@ def test_the_baseline_flies_rotor_speeds_beside_an_onboard_loop_policy():
 
     env = QuadEnv("hover", action_mode="ctbr", actuator={"latency": [0.01, 0.01]})
     geo = baseline_env(env)
-    assert geo.config.action_mode == "rotors" and env.config.action_mode == "ctbr"
-    assert geo.config.actuator == env.config.actuator and geo.params is env.params
+    assert geo.config.plant.action_mode == "rotors" and env.config.plant.action_mode == "ctbr"
+    assert geo.config.plant.actuator == env.config.plant.actuator and geo.params is env.params
     with pytest.raises(ValueError, match="onboard PID loop"):
         evaluate(env, baseline_action(env), episodes=4, seed=0)
     s = summarize(evaluate(geo, baseline_action(geo), episodes=32, seed=0), "hover")
@@ -124,7 +124,7 @@ def test_the_baseline_flies_rotor_speeds_beside_an_onboard_loop_policy():
     a = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))[1].x
     b = jax.vmap(geo.reset)(jax.random.split(jax.random.PRNGKey(0), 4))[1].x
     np.testing.assert_array_equal(a, b)
-    assert baseline_env(QuadEnv("hover")).config.action_mode == "rotors"
+    assert baseline_env(QuadEnv("hover")).config.plant.action_mode == "rotors"
 
 
 def test_a_numpy_policy_is_evaluated_on_the_same_episodes_by_the_same_rule():

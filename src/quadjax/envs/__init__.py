@@ -6,18 +6,18 @@ and optional domain randomisation. Framework wrappers (``brax_env``,
 ``gym_env``, ``sb3_env``) import their frameworks lazily, so this package needs only JAX.
 """
 
-from quadjax.envs import hover, reach, track
-from quadjax.envs.actions import (
+from quadjax.envs.core import TASKS, QuadEnv, make
+from quadjax.plant.actions import (
     action_to_omega,
     command_to_omega,
     omega_to_action,
     omega_to_command,
 )
-from quadjax.envs.core import TASKS, QuadEnv, make
-from quadjax.envs.episode import EnvState
-from quadjax.envs.randomization import Randomization, load_randomization, sample_params
-from quadjax.envs.task import StepResult, Task
+from quadjax.plant.randomization import Randomization, load_randomization, sample_params
 from quadjax.registry import gym_id, register_gymnasium, task_names
+from quadjax.tasks import hover, reach, track
+from quadjax.tasks.episode import EnvState
+from quadjax.tasks.task import StepResult, Task
 
 __all__ = [
     "TASKS",

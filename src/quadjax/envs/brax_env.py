@@ -23,7 +23,7 @@ passes) gives the same episodes, drawing starts only for the drones whose episod
 
 With ``privileged_obs=True`` the observation is a dict: ``"state"``, what the policy sees,
 and ``"privileged_state"``, the same followed by the factors the episode's physics were
-drawn with (:func:`~quadjax.envs.randomization.drawn_factors`), for an asymmetric
+drawn with (:func:`~quadjax.plant.randomization.drawn_factors`), for an asymmetric
 actor-critic (``make_ppo_networks(..., value_obs_key="privileged_state")``): the critic,
 needed only in training, knows the vehicle; the policy still flies from the observation.
 """
@@ -36,8 +36,8 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.envs.core import QuadEnv
-from quadjax.envs.randomization import drawn_factors
 from quadjax.optional import require
+from quadjax.plant.randomization import drawn_factors
 from quadjax.registry import brax_name, task_names
 from quadjax.schema import Count, check
 
@@ -132,7 +132,7 @@ class QuadjaxBraxEnv(Env):
         deferred = RESET_KEY in info  # wrapped by quadjax's: it draws the start itself
         # Split keys only for what consumes randomness (splitting costs at 64k drones).
         k_step = k_reset = info["rng"]
-        if refresh or deferred or self.quad_env.config.obs_noise > 0:
+        if refresh or deferred or self.quad_env.config.observation.obs_noise > 0:
             info["rng"], k_step, k_reset = jax.random.split(info["rng"], 3)
         out = self.quad_env.step(k_step, state.pipeline_state, action)
         obs, s = out.obs, out.state

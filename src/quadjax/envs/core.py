@@ -15,13 +15,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.envs.actions import action_size
-from quadjax.envs.episode import layout
-from quadjax.envs.randomization import Randomization, load_randomization, sample_params
-from quadjax.envs.task import StepResult, Task
 from quadjax.params import QuadParams, load_params
+from quadjax.plant.actions import action_size
+from quadjax.plant.randomization import Randomization, load_randomization, sample_params
 from quadjax.registry import get_task, task_names
 from quadjax.schema import Count, check
+from quadjax.tasks.episode import layout
+from quadjax.tasks.task import StepResult, Task
 
 __all__ = [
     "TASKS",
@@ -38,7 +38,7 @@ __all__ = [
 
 
 class _Tasks(Mapping):
-    """Read-only view of the task registry: name -> :class:`~quadjax.envs.task.Task`."""
+    """Read-only view of the task registry: name -> :class:`~quadjax.tasks.task.Task`."""
 
     def __getitem__(self, name):
         if name not in task_names():
@@ -75,12 +75,12 @@ def _with_surroundings(config, randomization, params: QuadParams):
         extra = getattr(randomization, name, None)
         if extra is None:
             continue
-        if getattr(config, name) is not None:
+        if getattr(config.plant, name) is not None:
             raise ValueError(
                 f"{name}: set both in the task options and in the randomization; give it once"
             )
-        config = dataclasses.replace(config, **{name: extra})
-    wind = config.wind
+        config = config.replace(**{name: extra})
+    wind = config.plant.wind
     if wind is not None and wind.active and not params.aero and not np.any(params.body_drag):
         raise ValueError(
             "wind: the vehicle has no drag (aero off and body_drag 0), so wind would not act "
@@ -141,7 +141,7 @@ class QuadEnv:
 
     @property
     def task(self) -> Task:
-        """The task's functions and facts (:class:`~quadjax.envs.task.Task`)."""
+        """The task's functions and facts (:class:`~quadjax.tasks.task.Task`)."""
         return get_task(self.task_name)
 
     # -- sizes ---------------------------------------------------------------------------
@@ -153,7 +153,7 @@ class QuadEnv:
     @property
     def action_size(self) -> int:
         """Length of the action vector: n, or 4 in the "thrust_torque" action mode."""
-        return action_size(self.config, self.num_rotors)
+        return action_size(self.config.plant, self.num_rotors)
 
     @property
     def obs_layout(self) -> dict[str, slice]:
@@ -326,7 +326,7 @@ def batch_functions(env: QuadEnv, num_envs: int):
 def reset_where(done, reset_pair, stepped):
     """Auto-reset select: ``(obs, state)`` of ``reset_pair`` where ``done``, else of ``stepped``.
 
-    ``stepped`` is a :class:`~quadjax.envs.task.StepResult` or an ``(obs, state)`` pair;
+    ``stepped`` is a :class:`~quadjax.tasks.task.StepResult` or an ``(obs, state)`` pair;
     ``done`` a scalar (one drone) or a per-row mask (a batch).
     """
     return where_rows(done, tuple(reset_pair), (stepped[0], stepped[1]))

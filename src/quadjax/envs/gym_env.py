@@ -44,9 +44,9 @@ from quadjax.envs.core import (
     check_num_envs,
     checked_actions,
 )
-from quadjax.envs.task import reference_path
 from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
+from quadjax.tasks.task import reference_path
 
 gym = require("gymnasium", "quadjax.envs.gym_env")
 spaces = require("gymnasium.spaces")

@@ -29,7 +29,6 @@ episode's last observation. Raw ``PRNGKey`` and typed ``jax.random.key`` keys bo
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from functools import partial
 from typing import Any
@@ -39,11 +38,12 @@ import jax.numpy as jnp
 from pydantic import ValidationError
 
 from quadjax.envs.core import QuadEnv, reset_where
-from quadjax.envs.randomization import sample_params
 from quadjax.optional import require
 from quadjax.params import QuadParams
+from quadjax.plant.randomization import sample_params
 from quadjax.registry import gym_id
 from quadjax.schema import ConfigError, format_errors
+from quadjax.tasks.config import traced_config
 
 environment = require("gymnax.environments.environment", "quadjax.envs.gymnax_env")
 spaces = require("gymnax.environments.spaces", "quadjax.envs.gymnax_env")
@@ -77,28 +77,20 @@ class EnvParams:
 
 
 def numeric_options(config) -> dict[str, Any]:
-    """The options of a task config that ``EnvParams`` carries: floats and float tuples."""
+    """The options of a task config that ``EnvParams`` carries: floats and float tuples.
+
+    By their own names (:meth:`~quadjax.tasks.config.TaskConfig.flat`): ``w_pos``, not
+    ``reward.w_pos``.
+    """
     out = {}
-    for f in dataclasses.fields(config):
-        v = getattr(config, f.name)
-        if f.name in STATIC_OPTIONS or isinstance(v, bool):
+    for name, v in config.flat().items():
+        if name in STATIC_OPTIONS or isinstance(v, bool):
             continue
         if isinstance(v, float) or (
             isinstance(v, tuple) and v and all(isinstance(t, float) for t in v)
         ):
-            out[f.name] = v
+            out[name] = v
     return out
-
-
-def _traced_config(config, options: dict):
-    """A copy of ``config`` whose numeric fields hold ``options``' arrays.
-
-    No checks: they ran when the params were made, and the arrays may be tracers here.
-    """
-    view = object.__new__(type(config))
-    for f in dataclasses.fields(config):
-        object.__setattr__(view, f.name, options.get(f.name, getattr(config, f.name)))
-    return view
 
 
 class QuadjaxGymnaxEnv(environment.Environment):
@@ -164,7 +156,7 @@ class QuadjaxGymnaxEnv(environment.Environment):
                 f"{env.task_name} task; EnvParams carries {sorted(allowed)}"
             )
         try:
-            checked = dataclasses.replace(env.config, **options)  # the config's own rules
+            checked = env.config.replace(**options)  # the config's own rules
         except ValidationError as err:
             raise ConfigError(format_errors(err)) from None
         vehicle = _vehicle("vehicle", env.params if vehicle is None else vehicle, env.params)
@@ -185,13 +177,13 @@ class QuadjaxGymnaxEnv(environment.Environment):
         env = self.quad_env
         k_params, k_reset = jax.random.split(key)
         physics = sample_params(k_params, params.vehicle, env.randomization)
-        config = _traced_config(env.config, params.options)
+        config = traced_config(env.config, params.options)
         return env.task.reset(k_reset, physics, config, params.nominal)
 
     def step_env(self, key: jax.Array, state, action, params: EnvParams):
         """One control step: ``(obs, state, reward, terminated, info)``."""
         env = self.quad_env
-        config = _traced_config(env.config, params.options)
+        config = traced_config(env.config, params.options)
         out = env.task.step(key, state, action, config)
         obs, new = self._apply_transition_gradient_policy(out.obs, out.state)
         info = dict(out.metrics)
@@ -229,7 +221,7 @@ class QuadjaxGymnaxEnv(environment.Environment):
 
         The same rule ``step_env`` applies to the state it returns.
         """
-        config = _traced_config(self.quad_env.config, params.options)
+        config = traced_config(self.quad_env.config, params.options)
         task = self.quad_env.task
         err, _ = task.errors(state, config)
         return task.terminated(err, config) | ~jnp.all(jnp.isfinite(state.x))

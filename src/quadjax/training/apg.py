@@ -42,7 +42,6 @@ the report treat an APG run as a Brax one; the flown action is the mean ``tanh(l
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time
 from typing import Any, NamedTuple
@@ -162,10 +161,10 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
 
 def _training_env(env, a):
     """The env trained on: ``env`` with ``apg.train_substeps`` physics sub-steps if set."""
-    if a.train_substeps is None or a.train_substeps == env.config.substeps:
+    if a.train_substeps is None or a.train_substeps == env.config.plant.substeps:
         return env
     out = copy.copy(env)
-    out.config = dataclasses.replace(env.config, substeps=a.train_substeps)
+    out.config = env.config.replace(substeps=a.train_substeps)
     return out
 
 

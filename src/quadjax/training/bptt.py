@@ -197,7 +197,7 @@ class BPTTFunctions:
             out_now = out_before | _far_out(out.state.x, pos_ref, env.config.max_pos_error)
             new, obs_new = where_rows(out_now, sg((s, obs)), (out.state, out.obs))
             cost = jax.vmap(step_cost, in_axes=(0, 0, 0, 0, 0, None))(
-                new.x, act, s.last_action, pos_ref, vel_ref, a.cost
+                new.x, act, s.plant.last_action, pos_ref, vel_ref, a.cost
             )
             cost = jnp.where(out_now, sg(cost), cost)
             return (obs_new, new, out_now, disc * a.discounting), (disc * cost, obs)

@@ -9,7 +9,7 @@ through the same action interface as the policy, so both face the same limits.
 Definitions (all over the episode's own time, metrics stop at a termination):
 
 - crash: the episode terminated (position error limit or non-finite state).
-- success: the task's own criterion (:attr:`~quadjax.envs.task.Task.success`). Hover
+- success: the task's own criterion (:attr:`~quadjax.tasks.task.Task.success`). Hover
   and reach: no crash, and over the last 1 s position error < 0.05 m and speed
   < 0.1 m/s at every control step. Tracking: no crash and tracking RMSE <
   ``TRACK_SUCCESS_RMSE_M``.
@@ -27,7 +27,6 @@ Definitions (all over the episode's own time, metrics stop at a termination):
 from __future__ import annotations
 
 import copy
-import dataclasses
 import functools
 from typing import Any
 
@@ -36,8 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from quadjax.dynamics import QUAT, VEL
-from quadjax.envs.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M, hold_window, rmse_skip
 from quadjax.schema import Count, check
+from quadjax.tasks.task import HOVER_SUCCESS, TRACK_SUCCESS_RMSE_M, hold_window, rmse_skip
 
 __all__ = [
     "HOVER_SUCCESS",
@@ -58,12 +57,12 @@ def baseline_env(env):
     commands rotor speeds and cannot drive an onboard loop, so it flies a copy with
     per-rotor actions (same physics, latency, noise, battery, sensors and episodes).
     """
-    from quadjax.envs.task_config import INNER_LOOP_MODES
+    from quadjax.plant.config import INNER_LOOP_MODES
 
-    if env.config.action_mode not in INNER_LOOP_MODES:
+    if env.config.plant.action_mode not in INNER_LOOP_MODES:
         return env
     out = copy.copy(env)
-    out.config = dataclasses.replace(env.config, action_mode="rotors")
+    out.config = env.config.replace(action_mode="rotors")
     return out
 
 
@@ -76,9 +75,9 @@ def baseline_action(env, knows_physics: bool = False):
             nominal vehicle's: an oracle, to judge how hard an off-nominal vehicle is.
     """
     from quadjax.controllers import geometric_control
-    from quadjax.envs.actions import omega_to_command
-    from quadjax.envs.episode import action_hover
-    from quadjax.envs.sensors import observed_state
+    from quadjax.plant.actions import omega_to_command
+    from quadjax.plant.sensors import observed_state
+    from quadjax.plant.state import action_hover
 
     nominal = env.params
     cfg = env.config
@@ -88,8 +87,9 @@ def baseline_action(env, knows_physics: bool = False):
         pos_r, vel_r, acc_r = env.reference(state, state.t + 1)
         model = state.params if knows_physics else nominal
         # what a policy sees: the estimate when the task has sensors
-        w = geometric_control(observed_state(state, cfg), model, pos_r, vel_r, acc_r)
-        return omega_to_command(w, nominal, cfg, action_hover(state))
+        x = observed_state(state.plant, state.x, cfg.plant)
+        w = geometric_control(x, model, pos_r, vel_r, acc_r)
+        return omega_to_command(w, nominal, cfg.plant, action_hover(state.plant))
 
     return act
 

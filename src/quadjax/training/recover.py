@@ -105,7 +105,7 @@ def train_recovery(
 
     Args:
         start: the 13 numbers of the observed state
-            (:attr:`~quadjax.envs.hover.HoverConfig.start_state`).
+            (:attr:`~quadjax.tasks.hover.HoverConfig.start_state`).
         run_dir: the run folder (new or empty).
         params: the vehicle preset or YAML path.
         seed: the training seed.

@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from quadjax.envs.task import drawable_path
 from quadjax.files import writable_folder, write_json
 from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
+from quadjax.tasks.task import drawable_path
 from quadjax.training.evaluation import (
     HOVER_SUCCESS,
     TRACK_SUCCESS_RMSE_M,
@@ -32,7 +32,7 @@ __all__ = ["evaluate_run", "fixed_physics", "parse_perturbation", "plot_flights"
 
 def parse_perturbation(items) -> dict[str, float]:
     """``["mass=1.2", "k_thrust=0.8"]`` -> ``{"mass": 1.2, "k_thrust": 0.8}`` (checked)."""
-    from quadjax.envs.randomization import RANDOMIZABLE
+    from quadjax.plant.randomization import RANDOMIZABLE
 
     out = {}
     for item in items:

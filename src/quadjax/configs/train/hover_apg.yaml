@@ -12,8 +12,10 @@ env:
   params: crazyflie_x
   randomization: null
   options:
-    w_pos_fine: 1.0
-    action_mode: thrust_torque  # (collective, roll, pitch, yaw)
+    plant:
+      action_mode: thrust_torque  # (collective, roll, pitch, yaw)
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [8]             # unused by BPTT (no critic); the checkpoint keeps Brax's layout

@@ -11,8 +11,10 @@ env:
   params: crazyflie_x
   randomization: null
   options:
-    w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
-    action_mode: thrust_torque  # (collective, roll, pitch, yaw): learns in fewer steps
+    plant:
+      action_mode: thrust_torque  # (collective, roll, pitch, yaw): learns in fewer steps
+    reward:
+      w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
 network:
   policy_hidden: [32, 32]
   value_hidden: [64, 64]

@@ -19,11 +19,13 @@ env:
   params: crazyflie_x
   randomization: corners
   options:
-    w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
-    integral_obs: true
-    accel_obs: true
-    w_tilt: 0.5               # reward -= 0.5 (1 - cos tilt)
-    alive_bonus: 3.0          # per step (default 1): surviving beats crashing at every step
+    observation:
+      integral_obs: true
+      accel_obs: true
+    reward:
+      w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
+      w_tilt: 0.5               # reward -= 0.5 (1 - cos tilt)
+      alive_bonus: 3.0          # per step (default 1): surviving beats crashing at every step
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

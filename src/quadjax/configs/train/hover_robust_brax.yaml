@@ -18,22 +18,26 @@ env:
   params: crazyflie_x_lag
   randomization: corners     # +-20 % mass, inertia, k_thrust, k_drag, motor_tau; 30 % corners
   options:
-    max_tilt_deg: 30.0        # near-hover starts (after a take-off), not tumbling ones
-    vel_range: 0.5            # m/s
-    rate_range: 0.5           # rad/s
-    action_mode: attitude     # collective, roll/pitch angles, yaw rate: the firmware's PIDs
-    actuator:
-      latency: [0.0, 0.03]    # s
-      action_history: 16        # 160 ms: longer than the motors' time constants (L2F: 32)
-      motor_noise: [0.0, 5.0]   # rad/s per control step on the rotor state (hover 1790)
-    powertrain:
-      battery:
-        charge: [0.2, 1.0]
-    integral_obs: true
-    accel_obs: true
-    w_pos_fine: 1.0
-    w_tilt: 0.5
-    alive_bonus: 3.0
+    plant:
+      action_mode: attitude     # collective, roll/pitch angles, yaw rate: the firmware's PIDs
+      actuator:
+        latency: [0.0, 0.03]    # s
+        action_history: 16        # 160 ms: longer than the motors' time constants (L2F: 32)
+        motor_noise: [0.0, 5.0]   # rad/s per control step on the rotor state (hover 1790)
+      powertrain:
+        battery:
+          charge: [0.2, 1.0]
+    initial:
+      max_tilt_deg: 30.0        # near-hover starts (after a take-off), not tumbling ones
+      vel_range: 0.5            # m/s
+      rate_range: 0.5           # rad/s
+    observation:
+      integral_obs: true
+      accel_obs: true
+    reward:
+      w_pos_fine: 1.0
+      w_tilt: 0.5
+      alive_bonus: 3.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

@@ -7,7 +7,8 @@ env:
   params: crazyflie_x
   randomization: null
   options:
-    w_pos_fine: 1.0
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [128, 128]     # SB3 needs wider networks than Brax PPO here (measured)
   value_hidden: [128, 128]

@@ -16,18 +16,21 @@ env:
   params: crazyflie_x_aero
   randomization: null
   options:
-    w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
-    action_mode: thrust_torque
-    integral_obs: true        # the position-error integral: cancels steady wind drag
-    wind:
-      speed: [0.0, 4.0]       # m/s, mean, horizontal, random direction per episode
-      gust_amplitude: [0.0, 1.0]
-      gust_period: [1.0, 5.0]
-      turbulence: 0.4         # Dryden sigma_w, m/s
-    disturbance:
-      rate: 0.5               # pushes per second
-      force: [0.0, 0.4]       # x the weight
-      duration: 0.1           # s
+    plant:
+      action_mode: thrust_torque
+      wind:
+        speed: [0.0, 4.0]       # m/s, mean, horizontal, random direction per episode
+        gust_amplitude: [0.0, 1.0]
+        gust_period: [1.0, 5.0]
+        turbulence: 0.4         # Dryden sigma_w, m/s
+      disturbance:
+        rate: 0.5               # pushes per second
+        force: [0.0, 0.4]       # x the weight
+        duration: 0.1           # s
+    observation:
+      integral_obs: true        # the position-error integral: cancels steady wind drag
+    reward:
+      w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
 network:
   policy_hidden: [32, 32]
   value_hidden: [64, 64]

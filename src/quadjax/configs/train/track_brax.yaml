@@ -8,10 +8,13 @@ env:
   randomization: null
   options:
     trajectory: figure8
-    w_pos_fine: 1.0
-    action_mode: thrust_torque  # with the gradient clip: a steady curve, no collapse
-    integral_obs: true          # the error integral: without it seeds 0 and 2 ended 3 cm
-                                # off the reference on average (5.0 / 5.5 cm RMSE)
+    plant:
+      action_mode: thrust_torque  # with the gradient clip: a steady curve, no collapse
+    observation:
+      integral_obs: true          # the error integral: without it seeds 0 and 2 ended 3 cm
+                                  # off the reference on average (5.0 / 5.5 cm RMSE)
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

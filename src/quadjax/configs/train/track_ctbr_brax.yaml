@@ -11,9 +11,12 @@ env:
   randomization: null
   options:
     trajectory: figure8
-    w_pos_fine: 1.0
-    action_mode: ctbr
-    integral_obs: true          # as track_brax (seed 1: 10.02 cm without, 2.92 cm with)
+    plant:
+      action_mode: ctbr
+    observation:
+      integral_obs: true          # as track_brax (seed 1: 10.02 cm without, 2.92 cm with)
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

@@ -10,8 +10,10 @@ env:
   randomization: null
   options:
     trajectory: figure8
-    w_pos_fine: 1.0
-    action_mode: rotors
+    plant:
+      action_mode: rotors
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

@@ -8,8 +8,10 @@ env:
   randomization: null
   options:
     trajectory: figure8
-    w_pos_fine: 1.0
-    integral_obs: true          # the error integral, as track_brax (steady offsets)
+    observation:
+      integral_obs: true          # the error integral, as track_brax (steady offsets)
+    reward:
+      w_pos_fine: 1.0
 network:
   policy_hidden: [64, 64]
   value_hidden: [64, 64]

@@ -1,5 +1,3 @@
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,7 +6,7 @@ import pytest
 import quadjax as qj
 from quadjax.controllers import geometric_control
 from quadjax.envs import QuadEnv, command_to_omega, hover, omega_to_command
-from quadjax.envs.episode import action_hover, estimate_hover_scale
+from quadjax.plant.state import action_hover, estimate_hover_scale
 from quadjax.rotations import quat_from_axis_angle, quat_to_rotmat
 
 P = qj.load_params("crazyflie_x")
@@ -72,10 +70,10 @@ def test_crash_terminates_with_penalty():
     s = hover.reset(jax.random.PRNGKey(0), P, hover.HoverConfig(p_at_target=1.0))[1]
     s = s._replace(x=s.x.at[0].set(0.59))
     _, _, r, term, *_ = hover.step(jax.random.PRNGKey(0), s, jnp.ones(4), CFG)
-    assert not bool(term) and float(r) > -CFG.crash_penalty  # 0.59 m: still inside 0.6 m
+    assert not bool(term) and float(r) > -CFG.reward.crash_penalty  # 0.59 m: still inside 0.6 m
     s2 = s._replace(x=s.x.at[7].set(3.0))
     _, _, r2, term2, *_ = hover.step(jax.random.PRNGKey(0), s2, jnp.zeros(4), CFG)
-    assert bool(term2) and float(r2) == -CFG.crash_penalty
+    assert bool(term2) and float(r2) == -CFG.reward.crash_penalty
 
 
 def test_nan_state_is_isolated_and_reset():
@@ -179,39 +177,45 @@ def test_hover_estimator_recentres_action_zero_on_the_true_hover_thrust():
     corner = {"mass": [1.2, 1.2], "k_thrust": [0.8, 0.8]}  # hover needs 1.5x nominal thrust
     env = QuadEnv("hover", randomization=corner, p_at_target=1.0, hover_estimator_tau=0.1)
     obs, s = env.reset(jax.random.PRNGKey(0))
-    assert float(s.hover_scale) == 1.0  # it starts from the nominal vehicle
+    assert float(s.plant.hover_scale) == 1.0  # it starts from the nominal vehicle
     s, vz = _fly_action_zero(env, s, 200)  # 2 s: 20 time constants
-    assert float(s.hover_scale) == pytest.approx(1.5, rel=1e-3)
+    assert float(s.plant.hover_scale) == pytest.approx(1.5, rel=1e-3)
     # Action 0 now holds the heavy, weak vehicle's weight: the fall that began while the
     # estimate converged no longer speeds up, and the accelerometer reads g.
     assert vz[100] < -0.05 and abs(vz[-1] - vz[-11]) < 1e-3 * abs(vz[100])
-    np.testing.assert_allclose(qj.specific_force(s.x, s.last_omega, s.params)[2], 9.81, rtol=1e-3)
+    np.testing.assert_allclose(
+        qj.specific_force(s.x, s.plant.last_omega, s.params)[2], 9.81, rtol=1e-3
+    )
     # One update with gain 1 (tau = control_dt) lands on the estimate from any attitude and
     # at full throttle: the prediction uses the clipped command the rotors really get.
-    one = dataclasses.replace(env.config, hover_estimator_tau=env.config.control_dt)
+    one = env.config.replace(hover_estimator_tau=env.config.control_dt).plant
     tilted = quat_from_axis_angle(jnp.array([1.0, 1.0, 0.0]) / jnp.sqrt(2.0), jnp.deg2rad(70.0))
     full = jnp.full(4, float(env.params.omega_max))
-    s1 = s._replace(x=s.x.at[3:7].set(tilted), last_omega=full, hover_scale=jnp.float32(1.0))
-    assert float(estimate_hover_scale(s1, one)) == pytest.approx(1.5, rel=1e-5)
+    p1 = s.plant._replace(last_omega=full, hover_scale=jnp.float32(1.0))
+    x1 = s.x.at[3:7].set(tilted)
+    assert float(estimate_hover_scale(p1, x1, s.params, one)) == pytest.approx(1.5, rel=1e-5)
     # A non-finite state leaves the estimate where it was (the env resets it next).
-    s_nan = s1._replace(x=s1.x.at[9].set(jnp.nan), hover_scale=jnp.float32(1.2))
-    assert float(estimate_hover_scale(s_nan, one)) == pytest.approx(1.2)
+    p_nan = p1._replace(hover_scale=jnp.float32(1.2))
+    x_nan = x1.at[9].set(jnp.nan)
+    assert float(estimate_hover_scale(p_nan, x_nan, s.params, one)) == pytest.approx(1.2)
     # Off (the default), the mapping stays on the nominal hover and the drone sinks.
     plain = QuadEnv("hover", randomization=corner, p_at_target=1.0)
     s, _ = _fly_action_zero(plain, plain.reset(jax.random.PRNGKey(0))[1], 50)
-    assert float(s.hover_scale) == 1.0 and float(s.x[9]) < -0.5
+    assert float(s.plant.hover_scale) == 1.0 and float(s.x[9]) < -0.5
     # The classical baseline commands the same rotor speeds through the moving mapping.
     w = qj.hover_omega(P) * jnp.array([1.05, 0.95, 1.02, 0.98])
-    s2 = s._replace(hover_scale=jnp.float32(1.3))
-    a = omega_to_command(w, P, env.config, action_hover(s2))
-    np.testing.assert_allclose(command_to_omega(a, P, env.config, action_hover(s2)), w, rtol=1e-5)
+    p2 = s.plant._replace(hover_scale=jnp.float32(1.3))
+    a = omega_to_command(w, P, env.config.plant, action_hover(p2))
+    np.testing.assert_allclose(
+        command_to_omega(a, P, env.config.plant, action_hover(p2)), w, rtol=1e-5
+    )
 
 
 def test_tilt_cost_is_one_minus_cos_tilt():
     tilted = quat_from_axis_angle(jnp.array([1.0, 0.0, 0.0]), jnp.deg2rad(60.0))
     rewards = {}
     for w in (0.0, 2.0):
-        cfg = hover.HoverConfig(p_at_target=1.0, w_tilt=w)
+        cfg = hover.HoverConfig.from_dict({"p_at_target": 1.0, "w_tilt": w})
         _, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
         s = s._replace(x=s.x.at[3:7].set(tilted))
         _, s1, rewards[w], *_ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
@@ -225,7 +229,7 @@ def test_vertical_position_weight_costs_only_the_altitude_error():
     rewards = {}
     for offset in (below, aside):
         for w in (0.0, 4.0):
-            cfg = hover.HoverConfig(p_at_target=1.0, w_pos_z=w)
+            cfg = hover.HoverConfig.from_dict({"p_at_target": 1.0, "w_pos_z": w})
             _, s = hover.reset(jax.random.PRNGKey(0), P, cfg)
             s = s._replace(x=s.x.at[0:3].set(jnp.array(offset)))
             _, s1, rewards[offset, w], *_ = hover.step(jax.random.PRNGKey(1), s, jnp.zeros(4), cfg)
@@ -255,7 +259,7 @@ def test_vertical_position_weight_costs_only_the_altitude_error():
 )
 def test_bad_config(kw, field):
     with pytest.raises(ValueError, match=field):
-        hover.HoverConfig(**kw)
+        hover.HoverConfig.from_dict(kw)
 
 
 def test_unknown_option_and_wrong_action_shape():
@@ -279,7 +283,7 @@ def test_lqr_hover_controller_settles_from_default_distribution():
 
     def body(s, key):
         w = jax.vmap(lambda x: lqr_control(x, env.params, gains=gains))(s.x)
-        a = hover.omega_to_action(w, env.params, 1.0, s.u_hover)
+        a = hover.omega_to_action(w, env.params, 1.0, s.plant.u_hover)
         _, s2, r, term, *_ = jax.vmap(env.step)(jax.random.split(key, 64), s, a)
         return s2, (term, s2.x)
 

@@ -19,16 +19,26 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-import quadjax.envs.hover as hover
-from quadjax.envs.episode import EnvState, new_episode
-from quadjax.envs.hover import observation, random_pose
-from quadjax.envs.task import StepResult
-from quadjax.envs.task_config import Degrees180, TaskConfig
-from quadjax.envs.transition import task_step
+import quadjax.tasks.hover as hover
 from quadjax.params import QuadParams
-from quadjax.schema import NonNegative, Point, Positive, config_dataclass
+from quadjax.schema import NonNegative, Point, Positive, config_dataclass, section
+from quadjax.tasks.config import Degrees180, InitialConfig, TaskConfig
+from quadjax.tasks.episode import EnvState, new_episode
+from quadjax.tasks.hover import observation, random_pose
+from quadjax.tasks.step import task_step
+from quadjax.tasks.task import StepResult
 
 __all__ = ["TASK", "ReachConfig", "reset", "step"]
+
+
+@config_dataclass
+class ReachInitial(InitialConfig):
+    """The reach task's initial spread: calmer than hover's."""
+
+    pos_range: NonNegative = 0.1
+    max_tilt_deg: Degrees180 = 30.0
+    vel_range: NonNegative = 0.3
+    rate_range: NonNegative = 0.3
 
 
 @config_dataclass
@@ -40,19 +50,17 @@ class ReachConfig(TaskConfig):
     goal_range: NonNegative = 1.0
     """Goal offset from ``start``: uniform in [-goal_range, goal_range]^3, m."""
     # Different defaults from hover: a calmer start, a far goal, room to fly to it.
-    pos_range: NonNegative = 0.1
-    max_tilt_deg: Degrees180 = 30.0
-    vel_range: NonNegative = 0.3
-    rate_range: NonNegative = 0.3
     max_pos_error: Positive = 2.5
+    initial: section(ReachInitial, optional=False) = ReachInitial()
+    """Spread of the initial state around ``start`` (:class:`ReachInitial`)."""
 
     def __post_init__(self):
         super().__post_init__()
-        reach = 3**0.5 * (self.goal_range + self.pos_range)
+        reach = 3**0.5 * (self.goal_range + self.initial.pos_range)
         if self.max_pos_error <= reach:
             raise ValueError(
-                f"max_pos_error: must exceed the farthest start-to-goal distance "
-                f"sqrt(3) (goal_range + pos_range) = {reach:.3f} m, got {self.max_pos_error!r}"
+                f"max_pos_error: must exceed the farthest start-to-goal distance sqrt(3) "
+                f"(goal_range + initial.pos_range) = {reach:.3f} m, got {self.max_pos_error!r}"
             )
 
 
@@ -63,7 +71,7 @@ def reset(key, params: QuadParams, config: ReachConfig = ReachConfig(), nominal=
     start = jnp.asarray(config.start, dtype)
     r = config.goal_range
     goal = start + jax.random.uniform(k_goal, (3,), dtype, -r, r)
-    x = random_pose(k_pose, params, start, config)
+    x = random_pose(k_pose, params, start, config.initial)
     state = new_episode(x, params, goal, nominal, config, key)
     return observation(state, config, k_obs), state
 
@@ -74,7 +82,7 @@ def terminated(err, config: ReachConfig):
 
 
 def step(key, state: EnvState, action, config: ReachConfig = ReachConfig()) -> StepResult:
-    """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
+    """One control step (a :class:`~quadjax.tasks.task.StepResult`)."""
     return task_step(TASK, key, state, action, config)
 
 

@@ -48,7 +48,7 @@ def _fly_geometric(env, n=16, seed=0):
     def policy(s):
         pos_r, vel_r, acc_r = track.reference(s.ref, (s.t + 1) * cfg.control_dt)
         w = geometric_control(s.x, s.params, pos_r, vel_r, acc_r)
-        return omega_to_action(w, s.params, cfg.thrust_range, s.u_hover)
+        return omega_to_action(w, s.params, cfg.plant.thrust_range, s.plant.u_hover)
 
     def body(s, key):
         a = jax.vmap(policy)(s)

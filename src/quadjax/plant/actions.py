@@ -15,16 +15,16 @@ from quadjax.controllers.rate_pid import (
     rate_pid,
 )
 from quadjax.dynamics import RATE, allocation_matrix, hover_omega
-from quadjax.envs.actuators import motor_thrust, motor_voltage_for_thrust
-from quadjax.envs.mixer import (
+from quadjax.params import QuadParams
+from quadjax.plant.actuators import motor_thrust, motor_voltage_for_thrust
+from quadjax.plant.config import ACTION_MODES, INNER_LOOP_MODES
+from quadjax.plant.mixer import (
     omega_to_thrust_torque,
     sanitize_action,
     thrust_ratio_sqrt,
     thrust_torque_basis,
     thrust_torque_to_omega,
 )
-from quadjax.envs.task_config import ACTION_MODES, INNER_LOOP_MODES
-from quadjax.params import QuadParams
 from quadjax.sim import step as sim_step
 
 __all__ = [
@@ -72,7 +72,7 @@ def pwm_to_omega(action, params: QuadParams, curve, volts):
     """Rotor speeds for PWM actions: duty ``(a + 1) / 2`` of the bus voltage ``volts``.
 
     The motor voltage ``duty x volts`` gives the thrust of the curve
-    (:func:`~quadjax.envs.actuators.motor_thrust`), and ``omega = sqrt(thrust / k_T)``,
+    (:func:`~quadjax.plant.actuators.motor_thrust`), and ``omega = sqrt(thrust / k_T)``,
     clipped to the rotor-speed range.
     """
     a = sanitize_action(action, params.mass.dtype)

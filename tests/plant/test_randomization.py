@@ -5,8 +5,8 @@ import pytest
 
 from quadjax.dynamics import hover_omega
 from quadjax.envs import QuadEnv, Randomization, load_randomization, sample_params
-from quadjax.envs.randomization import drawn_factors
 from quadjax.params import load_params
+from quadjax.plant.randomization import drawn_factors
 
 
 def test_default_ranges_load_and_sample_within_bounds():
@@ -33,7 +33,7 @@ def test_randomisation_changes_physics_per_drone_and_on_autoreset():
     obs, s1, *_ = jax.vmap(env.step)(keys, s, jnp.zeros((8, 4)))
     assert np.std(np.asarray(s1.x[:, 9])) > 1e-4
     # The action mapping stays on the nominal vehicle (as a flight controller would).
-    np.testing.assert_allclose(s.u_hover, jnp.broadcast_to(hover_omega(env.params), (8, 4)))
+    np.testing.assert_allclose(s.plant.u_hover, jnp.broadcast_to(hover_omega(env.params), (8, 4)))
     masses = []
     for i in range(2):  # episodes of 2 steps: every second step is an auto-reset
         out = jax.vmap(env.step_autoreset)(

@@ -20,13 +20,13 @@ import jax
 import jax.numpy as jnp
 from pydantic import create_model
 
-from quadjax.envs.surroundings import (
+from quadjax.params import QuadParams
+from quadjax.plant.surroundings import (
     DisturbanceConfig,
     DisturbanceSection,
     WindConfig,
     WindSection,
 )
-from quadjax.params import QuadParams
 from quadjax.schema import STRICT, Positive, Probability, validate, value_range
 
 __all__ = [

@@ -1,6 +1,6 @@
 """Trajectory-tracking task as pure functions, for one drone; vmap them for a batch.
 
-Same interface as :mod:`quadjax.envs.hover`. The reference is a sum of sinusoids per axis,
+Same interface as :mod:`quadjax.tasks.hover`. The reference is a sum of sinusoids per axis,
 ``r(t) = c + sum_k A_k sin(w_k t + phi_k)``, which covers the figure-eight
 (x = s sin(wt), y = s/2 sin(2wt)), the circle, and random smooth trajectories whose
 amplitudes are scaled so that speed and acceleration stay within ``max_speed`` and
@@ -29,21 +29,29 @@ import jax.numpy as jnp
 from pydantic import BeforeValidator
 
 from quadjax.dynamics import QUAT, RATE, VEL
-from quadjax.envs.actions import action_size
-from quadjax.envs.episode import (
+from quadjax.params import QuadParams
+from quadjax.plant.actions import action_size
+from quadjax.plant.sensors import observed_state
+from quadjax.rotations import quat_to_rotmat
+from quadjax.schema import (
+    Count,
+    NonNegative,
+    Point,
+    Positive,
+    as_tuple,
+    config_dataclass,
+    section,
+)
+from quadjax.tasks.config import Degrees180, InitialConfig, TaskConfig
+from quadjax.tasks.episode import (
     EnvState,
     extra_observation,
     extra_observation_parts,
     new_episode,
 )
-from quadjax.envs.hover import random_pose
-from quadjax.envs.sensors import observed_state
-from quadjax.envs.task import StepResult, Task, rmse_success, rmse_success_at_end
-from quadjax.envs.task_config import Degrees180, TaskConfig
-from quadjax.envs.transition import option_active, task_step
-from quadjax.params import QuadParams
-from quadjax.rotations import quat_to_rotmat
-from quadjax.schema import Count, NonNegative, Point, Positive, as_tuple, config_dataclass
+from quadjax.tasks.hover import random_pose
+from quadjax.tasks.step import option_active, task_step
+from quadjax.tasks.task import StepResult, Task, rmse_success, rmse_success_at_end
 
 __all__ = [
     "TASK",
@@ -80,6 +88,16 @@ class Reference(NamedTuple):
 
 
 @config_dataclass
+class TrackInitial(InitialConfig):
+    """The tracking task's initial spread: near the reference's start, moving with it."""
+
+    pos_range: NonNegative = 0.05
+    max_tilt_deg: Degrees180 = 10.0
+    vel_range: NonNegative = 0.1
+    rate_range: NonNegative = 0.1
+
+
+@config_dataclass
 class TrackConfig(TaskConfig):
     """Static configuration of the tracking task (shared options: :class:`TaskConfig`)."""
 
@@ -99,11 +117,9 @@ class TrackConfig(TaskConfig):
     """Future reference points in the observation, in control steps ahead."""
     # Different defaults from the hover task: start on the reference, moving with it.
     episode_seconds: Positive = 6.0
-    pos_range: NonNegative = 0.05
-    max_tilt_deg: Degrees180 = 10.0
-    vel_range: NonNegative = 0.1
-    rate_range: NonNegative = 0.1
     max_pos_error: Positive = 1.0
+    initial: section(TrackInitial, optional=False) = TrackInitial()
+    """Spread of the initial state around the reference's start (:class:`TrackInitial`)."""
 
 
 def _ref(center, rows, dtype):
@@ -162,10 +178,10 @@ def observation_parts(num_rotors: int, config: TrackConfig | None = None):
     matrix, row major), ``vel_error`` (world frame, m/s), ``rate`` (body, rad/s),
     ``last_action``, ``ahead_<i>`` (the reference ``lookahead[i]`` steps ahead, relative
     to the drone, world, m), then the optional tail
-    (:func:`~quadjax.envs.episode.extra_observation_parts`).
+    (:func:`~quadjax.tasks.episode.extra_observation_parts`).
     """
     config = TrackConfig() if config is None else config
-    n_act = action_size(config, num_rotors)
+    n_act = action_size(config.plant, num_rotors)
     head = [("pos_error", 3), ("rotation", 9), ("vel_error", 3), ("rate", 3)]
     head += [("last_action", n_act)] + [(f"ahead_{i}", 3) for i in range(len(config.lookahead))]
     return head + extra_observation_parts(config, num_rotors)
@@ -178,16 +194,17 @@ def observation_size(num_rotors: int, config: TrackConfig | None = None) -> int:
 
 def observation(state: EnvState, config: TrackConfig, key=None):
     """Observation vector (18 + n + 3 H + extras); noise added when ``key`` is given."""
-    x = observed_state(state, config)
+    x = observed_state(state.plant, state.x, config.plant)
     t = state.t * config.control_dt
     pos_r, vel_r, _ = reference(state.ref, t)
     R = quat_to_rotmat(x[QUAT])
     ahead = [reference(state.ref, t + h * config.control_dt)[0] - x[0:3] for h in config.lookahead]
-    parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.last_action]
+    parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.plant.last_action]
     parts += ahead + extra_observation(state, config)
     obs = jnp.concatenate(parts)
-    if key is not None and option_active(config.obs_noise):
-        obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
+    noise = config.observation.obs_noise
+    if key is not None and option_active(noise):
+        obs = obs + noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
 
 
@@ -211,13 +228,13 @@ def _sample_reference(key, config: TrackConfig, dtype):
 def reset(key, params: QuadParams, config: TrackConfig = TrackConfig(), nominal=None):
     """Start an episode near the start of a (possibly random) reference.
 
-    ``nominal`` as in :func:`quadjax.envs.hover.reset`.
+    ``nominal`` as in :func:`quadjax.tasks.hover.reset`.
     """
     k_ref, k_pose, k_obs = jax.random.split(key, 3)
     dtype = params.mass.dtype
     ref = _sample_reference(k_ref, config, dtype)
     pos0, vel0, _ = reference(ref, 0.0)
-    x = random_pose(k_pose, params, pos0, config)
+    x = random_pose(k_pose, params, pos0, config.initial)
     R = quat_to_rotmat(x[QUAT])
     x = x.at[VEL].add(R.T @ vel0)
     state = new_episode(x, params, ref, nominal, config, key)
@@ -237,7 +254,7 @@ def terminated(err, config: TrackConfig):
 
 
 def step(key, state: EnvState, action, config: TrackConfig = TrackConfig()) -> StepResult:
-    """One control step (a :class:`~quadjax.envs.task.StepResult`)."""
+    """One control step (a :class:`~quadjax.tasks.task.StepResult`)."""
     return task_step(TASK, key, state, action, config)
 
 

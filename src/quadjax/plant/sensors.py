@@ -379,28 +379,28 @@ def step_sensors(key, s: SensorState, x, omega, params, config) -> SensorState:
     return _estimate(s, cfg, params.gravity, dt)
 
 
-def observed_state(state, config):
-    """The state a policy observes: the true ``state.x``, or the estimate with sensors.
+def observed_state(plant, x, config):
+    """The state a policy observes: the true ``x``, or the estimate with sensors.
 
-    With sensors: (estimated position, attitude, body-frame velocity, gyroscope less the
-    bias estimate) in the layout of the simulator state (13,); rotor speeds, if the
-    state has them, stay as they are.
+    With sensors (``plant.sensors``): (estimated position, attitude, body-frame velocity,
+    gyroscope less the bias estimate) in the layout of the simulator state (13,); rotor
+    speeds, if the state has them, stay as they are.
     """
-    s = state.sensors
+    s = plant.sensors
     if s is None:
-        return state.x
+        return x
     gyro, _ = _body_readings(s, config.sensors.imu)
     v_body = quat_to_rotmat(s.quat).T @ s.velocity
     head = jnp.concatenate([s.position, s.quat, v_body, gyro - s.bias_estimate])
-    return jnp.concatenate([head, state.x[13:]])
+    return jnp.concatenate([head, x[13:]])
 
 
-def observed_accel(state, config):
+def observed_accel(plant, x, params, config):
     """The accelerometer a policy observes (body frame, m/s^2).
 
     The IMU's reading with sensors, else the true specific force under the last rotor
     command.
     """
-    if state.sensors is None:
-        return specific_force(state.x, state.last_omega, state.params)
-    return _body_readings(state.sensors, config.sensors.imu)[1]
+    if plant.sensors is None:
+        return specific_force(x, plant.last_omega, params)
+    return _body_readings(plant.sensors, config.sensors.imu)[1]

@@ -111,12 +111,12 @@ class Task:
     name: str
     """Registry name, e.g. ``"hover"``."""
     config_cls: type
-    """Its frozen config dataclass (a :class:`~quadjax.envs.task_config.TaskConfig`)."""
+    """Its frozen config dataclass (a :class:`~quadjax.tasks.config.TaskConfig`)."""
     reset: Callable
     """``reset(key, params, config, nominal=None) -> (obs, EnvState)``."""
     step: Callable
     """``step(key, state, action, config) -> StepResult``: the shared skeleton
-    (:func:`~quadjax.envs.transition.task_step`) over this task's functions."""
+    (:func:`~quadjax.tasks.step.task_step`) over this task's functions."""
     errors: Callable
     """``errors(state, config) -> (err, vel_error)``: the position error vector (3,) from
     the reference at the state's step (world frame, m) and the velocity error (m/s)."""
@@ -139,7 +139,7 @@ class Task:
     (``pos_error`` and ``speed`` per control step)."""
     success_at_end: Callable
     """``success_at_end(stats, t, config) -> bool``: the same rule from the running
-    :class:`~quadjax.envs.episode.EpisodeStats` at step ``t``, the episode's last (what
+    :class:`~quadjax.tasks.episode.EpisodeStats` at step ``t``, the episode's last (what
     adapters report as ``is_success``)."""
     error_metric: str
     """The report's headline error: ``"final_pos_error_m"`` or ``"rmse_m"``."""

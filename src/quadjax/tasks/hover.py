@@ -19,7 +19,7 @@ the accelerometer reading (3, body frame, m/s^2), in that order.
 
 Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`), or with
 ``action_mode="thrust_torque"`` (collective, roll, pitch, yaw) in [-1, 1]^4 through an
-attitude-first mixer (:func:`~quadjax.envs.mixer.thrust_torque_to_omega`). Non-finite
+attitude-first mixer (:func:`~quadjax.plant.mixer.thrust_torque_to_omega`). Non-finite
 action entries are replaced by 0 (hover) and the rest clipped to [-1, 1], so no NaN enters
 the physics.
 """
@@ -33,20 +33,20 @@ import jax.numpy as jnp
 from pydantic import AfterValidator, BeforeValidator
 
 from quadjax.dynamics import QUAT, RATE, VEL, hover_omega, hover_state
-from quadjax.envs.actions import action_size, action_to_omega, omega_to_action
-from quadjax.envs.episode import (
+from quadjax.params import QuadParams
+from quadjax.plant.actions import action_size, action_to_omega, omega_to_action
+from quadjax.plant.sensors import observed_state
+from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
+from quadjax.schema import Finite, Point, Probability, as_tuple, config_dataclass
+from quadjax.tasks.config import TaskConfig
+from quadjax.tasks.episode import (
     EnvState,
     extra_observation,
     extra_observation_parts,
     new_episode,
 )
-from quadjax.envs.sensors import observed_state
-from quadjax.envs.task import StepResult, Task, hold_success, hold_success_at_end
-from quadjax.envs.task_config import TaskConfig
-from quadjax.envs.transition import option_active, task_step
-from quadjax.params import QuadParams
-from quadjax.rotations import quat_from_axis_angle, quat_mul, quat_to_rotmat
-from quadjax.schema import Finite, Point, Probability, as_tuple, config_dataclass
+from quadjax.tasks.step import option_active, task_step
+from quadjax.tasks.task import StepResult, Task, hold_success, hold_success_at_end
 
 __all__ = [
     "HoverConfig",
@@ -107,10 +107,10 @@ def observation_parts(num_rotors: int, config: HoverConfig | None = None):
 
     ``pos_error`` (world, m, from the target), ``rotation`` (body-to-world matrix, row
     major), ``vel`` (world frame, m/s), ``rate`` (body, rad/s), ``last_action``, then the
-    optional tail (:func:`~quadjax.envs.episode.extra_observation_parts`).
+    optional tail (:func:`~quadjax.tasks.episode.extra_observation_parts`).
     """
     config = HoverConfig() if config is None else config
-    n_act = action_size(config, num_rotors)
+    n_act = action_size(config.plant, num_rotors)
     head = [("pos_error", 3), ("rotation", 9), ("vel", 3), ("rate", 3), ("last_action", n_act)]
     return head + extra_observation_parts(config, num_rotors)
 
@@ -125,13 +125,14 @@ def start_around(key, params: QuadParams, target, config):
     k_pos, k_axis, k_angle, k_vel, k_rate = jax.random.split(key, 5)
     dtype = params.mass.dtype
     s = jnp.asarray(config.start_state, dtype)
-    r = config.pos_range
+    spread = config.initial
+    r = spread.pos_range
     pos = target + s[0:3] + jax.random.uniform(k_pos, (3,), dtype, -r, r)
     axis = jax.random.normal(k_axis, (3,), dtype)
-    angle = jax.random.uniform(k_angle, (), dtype, 0.0, jnp.deg2rad(config.max_tilt_deg))
+    angle = jax.random.uniform(k_angle, (), dtype, 0.0, jnp.deg2rad(spread.max_tilt_deg))
     q0 = s[3:7] / jnp.linalg.norm(s[3:7])
     quat = quat_mul(quat_from_axis_angle(axis, angle), q0)
-    v, w = config.vel_range, config.rate_range
+    v, w = spread.vel_range, spread.rate_range
     vel = s[7:10] + jax.random.uniform(k_vel, (3,), dtype, -v, v)
     rates = s[10:13] + jax.random.uniform(k_rate, (3,), dtype, -w, w)
     return _pose(pos, quat, vel, rates, params)
@@ -145,33 +146,37 @@ def _pose(pos, quat, v_body, rates, params: QuadParams):
     return x
 
 
-def random_pose(key, params: QuadParams, center, config):
-    """State scattered around ``center`` by the config's position/tilt/velocity/rate ranges."""
+def random_pose(key, params: QuadParams, center, spread):
+    """State scattered around ``center`` by ``spread``'s position/tilt/velocity/rate ranges.
+
+    ``spread``: an :class:`~quadjax.tasks.config.InitialConfig` (a config's ``initial``).
+    """
     k_pos, k_axis, k_tilt, k_yaw, k_vel, k_rate = jax.random.split(key, 6)
     dtype = params.mass.dtype
-    r = config.pos_range
+    r = spread.pos_range
     pos = center + jax.random.uniform(k_pos, (3,), dtype, -r, r)
     phi = jax.random.uniform(k_axis, (), dtype, 0.0, 2 * jnp.pi)
     axis = jnp.stack([jnp.cos(phi), jnp.sin(phi), jnp.zeros_like(phi)])
-    tilt = jax.random.uniform(k_tilt, (), dtype, 0.0, jnp.deg2rad(config.max_tilt_deg))
+    tilt = jax.random.uniform(k_tilt, (), dtype, 0.0, jnp.deg2rad(spread.max_tilt_deg))
     yaw = jax.random.uniform(k_yaw, (), dtype, -jnp.pi, jnp.pi)
     q_yaw = quat_from_axis_angle(jnp.array([0.0, 0.0, 1.0], dtype), yaw)
     quat = quat_mul(quat_from_axis_angle(axis, tilt), q_yaw)
-    v_world = jax.random.uniform(k_vel, (3,), dtype, -config.vel_range, config.vel_range)
+    v_world = jax.random.uniform(k_vel, (3,), dtype, -spread.vel_range, spread.vel_range)
     v_body = quat_to_rotmat(quat).T @ v_world
-    rates = jax.random.uniform(k_rate, (3,), dtype, -config.rate_range, config.rate_range)
+    rates = jax.random.uniform(k_rate, (3,), dtype, -spread.rate_range, spread.rate_range)
     return _pose(pos, quat, v_body, rates, params)
 
 
 def observation(state: EnvState, config: HoverConfig, key=None):
     """Observation vector (18 + n + extras); Gaussian noise added when ``key`` is given."""
-    x = observed_state(state, config)
+    x = observed_state(state.plant, state.x, config.plant)
     R = quat_to_rotmat(x[QUAT])
     err = x[0:3] - state.ref
-    parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.last_action]
+    parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.plant.last_action]
     obs = jnp.concatenate(parts + extra_observation(state, config))
-    if key is not None and option_active(config.obs_noise):
-        obs = obs + config.obs_noise * jax.random.normal(key, obs.shape, obs.dtype)
+    noise = config.observation.obs_noise
+    if key is not None and option_active(noise):
+        obs = obs + noise * jax.random.normal(key, obs.shape, obs.dtype)
     return obs
 
 
@@ -184,7 +189,7 @@ def reset(key, params: QuadParams, config: HoverConfig = HoverConfig(), nominal=
     k_at, k_pose, k_obs = jax.random.split(key, 3)
     target = jnp.asarray(config.target, dtype=params.mass.dtype)
     if config.start_state is None:
-        x = random_pose(k_pose, params, target, config)
+        x = random_pose(k_pose, params, target, config.initial)
     else:
         x = start_around(k_pose, params, target, config)
     at_target = jax.random.uniform(k_at, ()) < config.p_at_target
@@ -204,7 +209,7 @@ def terminated(err, config: HoverConfig):
 
 
 def step(key, state: EnvState, action, config: HoverConfig = HoverConfig()) -> StepResult:
-    """One control step (a :class:`~quadjax.envs.task.StepResult`).
+    """One control step (a :class:`~quadjax.tasks.task.StepResult`).
 
     On a non-finite state the episode terminates; the observation and reward are made
     finite (zeros and ``-crash_penalty``) so nothing downstream sees a NaN.

@@ -9,8 +9,8 @@ import pytest
 
 from quadjax.dynamics import hover_omega, hover_state
 from quadjax.envs import QuadEnv
-from quadjax.envs.actions import omega_to_command
-from quadjax.envs.actuators import (
+from quadjax.plant.actions import omega_to_command
+from quadjax.plant.actuators import (
     CRAZYFLIE_THRUST_STAND,
     BatteryConfig,
     battery_current,
@@ -57,7 +57,7 @@ def test_fractional_latency_acts_at_the_sub_step():
     """Latency 15 ms at 100 Hz, 2 sub-steps: the new action reaches the second half-step."""
     env = QuadEnv("hover", max_pos_error=10.0, actuator={"latency": [0.015, 0.015]})
     a = _pulse(env.action_size, steps=4, at=0)
-    omegas = _fly(env, a).last_omega  # the last sub-step's command of each period
+    omegas = _fly(env, a).plant.last_omega  # the last sub-step's command of each period
     hover = hover_omega(env.params)
     # step 0: old (hover) in both halves; step 1: t = 10 ms, the half at 15 ms gets it
     np.testing.assert_allclose(omegas[0], hover, rtol=1e-6)
@@ -74,10 +74,10 @@ def test_fractional_latency_acts_at_the_sub_step():
 def test_latency_is_drawn_per_episode_within_its_range():
     env = QuadEnv("hover", actuator={"latency": [0.0, 0.03]})
     _, states = env.reset_batch(jax.random.PRNGKey(0), 2000)
-    lat = np.asarray(states.actuator.latency)
+    lat = np.asarray(states.plant.actuator.latency)
     assert lat.min() >= 0 and lat.max() <= 0.03
     assert abs(lat.mean() - 0.015) < 0.001 and lat.std() > 0.008
-    assert states.actuator.queue.shape == (2000, 4, 4)  # 3 steps of 10 ms + the newest
+    assert states.plant.actuator.queue.shape == (2000, 4, 4)  # 3 steps of 10 ms + the newest
 
 
 def test_action_history_observes_the_actions_before_the_last():
@@ -100,7 +100,7 @@ def test_motor_noise_has_the_configured_spread():
     out = jax.vmap(env.step)(
         jax.random.split(jax.random.PRNGKey(1), 4000), states, jnp.zeros((4000, 4))
     )
-    dev = np.asarray(out.state.last_omega - states.u_hover)
+    dev = np.asarray(out.state.plant.last_omega - states.plant.u_hover)
     assert abs(dev.std() / sigma - 1) < 0.03 and abs(dev.mean()) < 1.5
     # independent per rotor
     assert abs(np.corrcoef(dev[:, 0], dev[:, 1])[0, 1]) < 0.05
@@ -116,15 +116,18 @@ def test_motor_noise_has_the_configured_spread():
 def test_motor_noise_range_is_drawn_per_episode():
     env = QuadEnv("hover", actuator={"motor_noise": [10.0, 30.0]})
     _, states = env.reset_batch(jax.random.PRNGKey(0), 4000)
-    level = np.asarray(states.actuator.noise)
+    level = np.asarray(states.plant.actuator.noise)
     assert level.min() >= 10.0 and level.max() <= 30.0 and abs(level.mean() - 20.0) < 0.5
     out = jax.vmap(env.step)(
         jax.random.split(jax.random.PRNGKey(1), 4000), states, jnp.zeros((4000, 4))
     )
-    dev = np.asarray(out.state.last_omega - states.u_hover)
+    dev = np.asarray(out.state.plant.last_omega - states.plant.u_hover)
     # each drone's spread is its own episode's level: normalised, unit variance
     assert abs((dev / level[:, None]).std() - 1) < 0.03
-    assert QuadEnv("hover", actuator={"motor_noise": 5.0}).config.actuator.motor_noise == (5, 5)
+    assert QuadEnv("hover", actuator={"motor_noise": 5.0}).config.plant.actuator.motor_noise == (
+        5,
+        5,
+    )
 
 
 def test_thrust_curve_and_power_fit_reproduce_the_thrust_stand():
@@ -173,8 +176,8 @@ def test_battery_discharges_and_the_thrust_limit_falls():
     steps = 400
     full = jnp.ones((steps, 4))  # full thrust: the highest current
     states = _fly(env, full)
-    charge = np.asarray(states.actuator.charge)
-    volts = np.asarray(states.actuator.voltage)
+    charge = np.asarray(states.plant.actuator.charge)
+    volts = np.asarray(states.plant.actuator.voltage)
     assert np.all(np.diff(charge) < 0) and np.all(np.diff(volts) < 1e-6)
     # the charge drawn is the integral of the current
     ocv = np.asarray(open_circuit_voltage(jnp.asarray(charge)))
@@ -182,26 +185,26 @@ def test_battery_discharges_and_the_thrust_limit_falls():
     drawn = np.sum(current[1:]) * 0.01 / 3600 / 0.25
     np.testing.assert_allclose(charge[0] - charge[-1], drawn, rtol=0.02)
     # the rotor speed at full command follows the sagging voltage
-    omega = np.asarray(states.last_omega[:, 0])
+    omega = np.asarray(states.plant.last_omega[:, 0])
     assert omega[-1] < omega[0] and np.all(np.diff(omega) <= 1e-3)
 
 
 def test_pwm_actions_hover_at_the_duty_the_curve_gives():
     env = QuadEnv("hover", action_mode="pwm", powertrain={}, max_pos_error=10.0)
     p = env.params
-    a_hover = omega_to_command(hover_omega(p), p, env.config)
+    a_hover = omega_to_command(hover_omega(p), p, env.config.plant)
     assert np.all(np.abs(a_hover) < 1)
     states = _fly(env, jnp.tile(a_hover, (100, 1)))
     assert float(jnp.max(jnp.abs(states.x[:, 0:3] - states.ref))) < 1e-3
     # a lower bus voltage needs a larger duty for the same thrust
     low = QuadEnv("hover", action_mode="pwm", powertrain={"voltage": 3.4})
-    assert np.all(omega_to_command(hover_omega(p), p, low.config) > a_hover)
+    assert np.all(omega_to_command(hover_omega(p), p, low.config.plant) > a_hover)
 
 
 def test_off_by_default_and_bad_input_is_named():
     env = QuadEnv("hover")
     _, state = env.reset(jax.random.PRNGKey(0))
-    assert state.actuator is None and state.controller is None
+    assert state.plant.actuator is None and state.plant.controller is None
     for options, name in [
         ({"actuator": {"latency": [-0.01, 0.01]}}, "actuator.latency"),
         ({"actuator": {"latency": [0.0, 0.05], "buffer_steps": 3}}, "actuator.buffer_steps"),

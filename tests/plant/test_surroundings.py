@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import jax
@@ -12,7 +11,7 @@ import pytest
 
 import quadjax as qj
 from quadjax.envs import QuadEnv
-from quadjax.envs.surroundings import (
+from quadjax.plant.surroundings import (
     DisturbanceConfig,
     WindConfig,
     _step_push,
@@ -98,7 +97,7 @@ def test_mean_wind_and_gusts():
 def test_pushes_arrive_at_the_rate_and_hold_their_magnitude():
     cfg = DisturbanceConfig(rate=2.0, force=(0.3, 0.3), torque=(1e-3, 2e-3), duration=0.05)
     dt, weight, drones, steps = 0.01, 0.3, 256, 500
-    from quadjax.envs.surroundings import _no_push
+    from quadjax.plant.surroundings import _no_push
 
     p0 = jax.vmap(lambda _: _no_push(jnp.float32))(jnp.arange(drones))
 
@@ -136,8 +135,8 @@ def test_pushes_arrive_at_the_rate_and_hold_their_magnitude():
 def test_off_by_default_carries_nothing():
     env = QuadEnv("hover")
     _, s = env.reset(jax.random.PRNGKey(0))
-    assert s.surroundings is None
-    quiet = dataclasses.replace(env.config, wind=WindConfig())  # all ranges at 0
+    assert s.plant.surroundings is None
+    quiet = env.config.replace(wind=WindConfig()).plant  # all ranges at 0
     assert new_surroundings(jax.random.PRNGKey(0), quiet, env.params, jnp.float32) is None
 
 
@@ -158,14 +157,14 @@ def test_wind_pushes_the_drone_downwind_and_the_push_accelerates_it():
         return s0, jax.jit(lambda s: jax.lax.scan(body, s, keys)[0])(s0)
 
     s0, s = fly(30, wind={"speed": [4.0, 4.0]})
-    mean = np.asarray(s0.surroundings.wind.mean)
+    mean = np.asarray(s0.plant.surroundings.wind.mean)
     drift = np.asarray(s.x[0:3])
     assert np.dot(drift[:2], mean[:2]) > 0.0 and np.linalg.norm(drift[:2]) > 0.002
     _, c = fly(30)
     assert np.linalg.norm(np.asarray(c.x[0:2])) < 1e-5
     # a push that arrives at once (rate x dt >= 1) and holds for the first step
     s0, s = fly(1, disturbance={"rate": 1000.0, "force": [0.3, 0.3], "duration": 0.01})
-    force = np.asarray(s0.surroundings.push.force)
+    force = np.asarray(s0.plant.surroundings.push.force)
     weight = float(s0.params.mass * s0.params.gravity)
     np.testing.assert_allclose(np.linalg.norm(force), 0.3 * weight, rtol=1e-5)
     v_world = np.asarray(qj.world_velocity(s.x))
@@ -200,11 +199,14 @@ def test_randomization_file_carries_wind_and_pushes():
             "disturbance": {"rate": 1.0, "force": [0.1, 0.2]},
         },
     )
-    assert env.config.wind.speed == (0.0, 2.0) and env.config.disturbance.rate == 1.0
+    assert env.config.plant.wind.speed == (0.0, 2.0) and env.config.plant.disturbance.rate == 1.0
     out = jax.jit(env.step_autoreset)(
         jax.random.PRNGKey(0), env.reset(jax.random.PRNGKey(1))[1], jnp.zeros(4)
     )
-    assert out.state.surroundings.wind is not None and out.state.surroundings.push is not None
+    assert (
+        out.state.plant.surroundings.wind is not None
+        and out.state.plant.surroundings.push is not None
+    )
 
 
 def test_gymnax_adapter_carries_the_wind_as_a_static_option():
@@ -220,7 +222,7 @@ def test_gymnax_adapter_carries_the_wind_as_a_static_option():
     assert "wind" not in numeric_options(env.quad_env.config)
     p = env.default_params
     _, s = env.reset(jax.random.PRNGKey(0), p)
-    assert s.surroundings.wind is not None
+    assert s.plant.surroundings.wind is not None
     out = jax.jit(env.step)(jax.random.PRNGKey(1), s, jnp.zeros(4), p)
     assert np.isfinite(float(out[2]))
 

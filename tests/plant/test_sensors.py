@@ -11,7 +11,8 @@ import pytest
 
 from quadjax.dynamics import hover_omega, hover_state
 from quadjax.envs import QuadEnv
-from quadjax.envs.sensors import (
+from quadjax.params import load_params
+from quadjax.plant.sensors import (
     BMI088,
     ImuConfig,
     SensorConfig,
@@ -19,7 +20,6 @@ from quadjax.envs.sensors import (
     read_imu,
     step_sensors,
 )
-from quadjax.params import load_params
 from quadjax.schema import ConfigError
 from quadjax.training.evaluation import baseline_action, evaluate
 
@@ -62,10 +62,10 @@ def _bias_run(imu, steps, drones):
     x, u = hover_state(P), hover_omega(P)
 
     def one(key):
-        s = new_sensor_state(jax.random.fold_in(key, 1), x, u, P, env.config)
+        s = new_sensor_state(jax.random.fold_in(key, 1), x, u, P, env.config.plant)
 
         def body(s, k):
-            s = step_sensors(k, s, x, u, P, env.config)
+            s = step_sensors(k, s, x, u, P, env.config.plant)
             return s, (s.gyro, s.gyro_bias)
 
         return jax.lax.scan(body, s, jax.random.split(key, steps))[1]
@@ -113,7 +113,7 @@ def test_mocap_noise_latency_and_dropouts():
     for i in range(6):
         state = env.step(jax.random.PRNGKey(i), state, jnp.full(4, 0.3)).state
         xs.append(np.asarray(state.x[0:7]))
-        readings.append(np.asarray(state.sensors.mocap))
+        readings.append(np.asarray(state.plant.sensors.mocap))
     np.testing.assert_allclose(readings[5], xs[2], atol=1e-7)  # 3 periods old
     np.testing.assert_allclose(readings[4], xs[1], atol=1e-7)
 
@@ -122,13 +122,13 @@ def test_mocap_noise_latency_and_dropouts():
     out = jax.vmap(noisy.step)(
         jax.random.split(jax.random.PRNGKey(1), 2000), states, jnp.zeros((2000, 4))
     )
-    s = out.state.sensors
+    s = out.state.plant.sensors
     fresh = np.asarray(s.fresh)
     assert abs(fresh.mean() - 0.75) < 0.03
     err = np.asarray(s.mocap[:, 0:3] - out.state.x[:, 0:3])[fresh]
     assert abs(err.std() / 0.002 - 1) < 0.03
     np.testing.assert_array_equal(  # a dropped frame keeps the reading before it
-        np.asarray(s.mocap)[~fresh], np.asarray(states.sensors.mocap)[~fresh]
+        np.asarray(s.mocap)[~fresh], np.asarray(states.plant.sensors.mocap)[~fresh]
     )
 
 
@@ -154,7 +154,7 @@ def test_the_estimator_tracks_the_state_and_learns_the_gyro_bias():
     states = jax.jit(
         lambda s: jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(1), 300))
     )(states)[0]
-    s = states.sensors
+    s = states.plant.sensors
     err = np.asarray(s.bias_estimate - s.gyro_bias)
     assert np.sqrt(np.mean(err**2)) < 0.1 * bias
     pos_err = np.asarray(s.position - states.x[:, 0:3])
@@ -168,8 +168,13 @@ def test_sensor_observation_replaces_the_true_state():
     key = jax.random.PRNGKey(2)
     _, state = env.reset(key)
     out = env.step(key, state, jnp.zeros(4))
-    true_obs = base.task.step(key, out.state._replace(sensors=None), jnp.zeros(4), base.config)
-    s = out.state.sensors
+    true_obs = base.task.step(
+        key,
+        out.state._replace(plant=out.state.plant._replace(sensors=None)),
+        jnp.zeros(4),
+        base.config,
+    )
+    s = out.state.plant.sensors
     # position error from the estimate, accelerometer from the IMU
     np.testing.assert_allclose(out.obs[0:3], s.position - out.state.ref, atol=1e-6)
     np.testing.assert_allclose(out.obs[-3:], s.accel, atol=1e-6)
@@ -218,7 +223,7 @@ def test_the_estimator_is_stable_at_any_bandwidth_and_period(bandwidth):
 
 
 def test_gains_reduce_to_the_continuous_ones_and_unstable_bias_gains_are_refused():
-    from quadjax.envs.sensors import EstimatorConfig, estimator_gains
+    from quadjax.plant.sensors import EstimatorConfig, estimator_gains
 
     est = EstimatorConfig()
     l_pos, l_vel, g = estimator_gains(est, 1e-4)
@@ -231,7 +236,8 @@ def test_gains_reduce_to_the_continuous_ones_and_unstable_bias_gains_are_refused
 def test_a_non_finite_estimate_ends_the_episode_and_never_reaches_the_policy():
     env = QuadEnv("hover", sensors={})
     _, s = env.reset(jax.random.PRNGKey(0))
-    bad = s._replace(sensors=s.sensors._replace(velocity=s.sensors.velocity.at[0].set(jnp.inf)))
+    sensors = s.plant.sensors._replace(velocity=s.plant.sensors.velocity.at[0].set(jnp.inf))
+    bad = s._replace(plant=s.plant._replace(sensors=sensors))
     out = env.step(jax.random.PRNGKey(1), bad, jnp.zeros(4))
     assert bool(out.terminated) and bool(out.metrics["nonfinite"])
     assert bool(jnp.all(jnp.isfinite(out.obs))) and bool(jnp.isfinite(out.reward))
