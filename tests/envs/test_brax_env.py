@@ -25,8 +25,10 @@ def test_registered_and_steps(name, obs_size):
 
 
 def test_training_wrappers_autoreset_draws_new_states():
+    from quadjax.envs.brax_env import wrap_for_training
+
     env = envs.get_environment("quadjax_hover", randomization="default")
-    wrapped = brax_training.wrap(env, episode_length=3)
+    wrapped = wrap_for_training(env, episode_length=3)
     state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 16))
     first_x = state.pipeline_state.x
     first_mass = state.pipeline_state.params.mass
@@ -34,24 +36,29 @@ def test_training_wrappers_autoreset_draws_new_states():
     for _ in range(3):
         state = step(state, jnp.zeros((16, 4)))
     assert np.all(state.done == 1) and np.all(state.info["truncation"] == 1)
-    # After the auto-reset: fresh initial states and physics, not the cached first ones.
+    # After the auto-reset: fresh initial states and physics, not the first ones.
     assert not np.allclose(state.pipeline_state.x, first_x)
     assert not np.allclose(state.pipeline_state.params.mass, first_mass)
     assert np.all(state.pipeline_state.t == 0)
     np.testing.assert_allclose(
         state.obs[:, :3], state.pipeline_state.x[:, :3] - state.pipeline_state.ref, atol=1e-6
     )
+    # Brax's own wrapping runs too; its auto-reset restarts from each drone's first start.
+    theirs = brax_training.wrap(env, episode_length=3)
+    state = jax.jit(theirs.reset)(jax.random.split(jax.random.PRNGKey(0), 16))
+    for _ in range(3):
+        state = jax.jit(theirs.step)(state, jnp.zeros((16, 4)))
+    np.testing.assert_array_equal(state.pipeline_state.x, first_x)
 
 
-def test_quadjax_autoreset_gives_brax_episodes():
-    """wrap_for_training = Brax's wrap, drawing starts only where an episode ends.
+def test_quadjax_autoreset_draws_only_where_episodes_end():
+    """AutoResetWrapper = drawing every drone's next start at every step and selecting.
 
-    The same episodes: the same keys, step counts, ends and, up to float32 rounding,
-    states. A start is computed in another program, which XLA may fuse differently (1
-    ulp in the privileged factors; at this suite's -O0 also in the rotation matrix);
-    the shipped hover_brax runs, at the trainers' level, came out byte-identical.
+    The same episodes, whether the starts come in batches of 2 (no start, one batch,
+    several batches on one step) or all at once: each drone's depends only on its key.
     """
-    from quadjax.envs.brax_env import AutoResetWrapper, wrap_for_training
+    from quadjax.envs.autoreset import where_rows
+    from quadjax.envs.brax_env import RESET_KEY, AutoResetWrapper, wrap_for_training
 
     # Starts that leave the 0.3 m box at different steps (crashes) plus time limits.
     env = envs.get_environment(
@@ -63,30 +70,32 @@ def test_quadjax_autoreset_gives_brax_episodes():
         vel_range=2.0,
     )
     n = 16
-    theirs = brax_training.wrap(env, episode_length=8)
     ours = wrap_for_training(env, episode_length=8)
     assert isinstance(ours, AutoResetWrapper)
-    ours.max_resets = 2  # no start, one batch of starts, several batches
+    ours.max_resets = 2
+    inner = ours.env  # Episode(Vmap(env)): no auto-reset
+
+    def reference_step(state, action):
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = inner.step(state, action)
+        fresh = jax.vmap(env.fresh_start)(state.info[RESET_KEY])
+        obs, ps = where_rows(state.done != 0, fresh, (state.obs, state.pipeline_state))
+        return state.replace(obs=obs, pipeline_state=ps)
+
+    def reference(state, action):  # the step count restarts, as in the wrapper
+        steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
+        state.info.update(steps=steps)
+        return reference_step(state, action)
+
     keys = jax.random.split(jax.random.PRNGKey(3), n)
-    a, b = jax.jit(theirs.reset)(keys), jax.jit(ours.reset)(keys)
-    step_a, step_b = jax.jit(theirs.step), jax.jit(ours.step)
+    a = b = jax.jit(ours.reset)(keys)
+    step_a, step_b = jax.jit(reference), jax.jit(ours.step)
     ended = set()
     for i in range(30):
         act = jax.random.uniform(jax.random.PRNGKey(100 + i), (n, 4), minval=-1, maxval=1)
         a, b = step_a(a, act), step_b(b, act)
         ended.add(min(int(b.done.sum()), 3))
-        for x, y in zip(
-            jax.tree.leaves((a.info["steps"], a.info["truncation"], a.info["rng"], a.done)),
-            jax.tree.leaves((b.info["steps"], b.info["truncation"], b.info["rng"], b.done)),
-            strict=True,
-        ):
-            np.testing.assert_array_equal(x, y)
-        np.testing.assert_array_equal(a.pipeline_state.t, b.pipeline_state.t)
-        for x, y in zip(
-            jax.tree.leaves((a.obs, a.pipeline_state, a.reward, a.metrics)),
-            jax.tree.leaves((b.obs, b.pipeline_state, b.reward, b.metrics)),
-            strict=True,
-        ):
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
             np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5)
     assert ended == {0, 1, 2, 3}  # 3: more than max_resets ended on one step (a loop)
     assert "first_obs" not in b.info  # no fresh start carried along
@@ -146,16 +155,11 @@ def test_ppo_train_smoke():
         )
         for wrap in ({}, {"wrap_env_fn": wrap_for_training})
     ]
-    (make_policy, params, metrics), (_, params_ours, metrics_ours) = runs
+    (_, _, metrics), (make_policy, params, metrics_ours) = runs
+    # Both wrappings train (Brax's restarts drones from their first starts, quadjax's
+    # from fresh ones: other episodes, so other weights).
     assert np.isfinite(float(metrics["eval/episode_reward"]))
-    # quadjax's auto-reset trains the same policy as Brax's: the same episodes, up to the
-    # float32 rounding of a start computed in another program (XLA may fuse its
-    # arithmetic differently; the shipped hover_brax run came out bit-identical)
-    for x, y in zip(jax.tree.leaves(params), jax.tree.leaves(params_ours), strict=True):
-        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(
-        metrics["eval/episode_reward"], metrics_ours["eval/episode_reward"], rtol=1e-4
-    )
+    assert np.isfinite(float(metrics_ours["eval/episode_reward"]))
     policy = make_policy(params, deterministic=True)
     state = env.reset(jax.random.PRNGKey(1))
     action, _ = policy(state.obs, jax.random.PRNGKey(2))

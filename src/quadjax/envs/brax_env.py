@@ -11,15 +11,15 @@ Importing this module registers one name per task of :mod:`quadjax.registry`
     env = envs.get_environment("quadjax_hover", randomization="default")
     make_policy, params, metrics = ppo.train(environment=env, num_timesteps=..., ...)
 
-The env works unchanged with ``ppo.train``'s default wrapping (Vmap, Episode, AutoReset):
-Brax's ``AutoResetWrapper`` restores ``info['first_pipeline_state']`` / ``info['first_obs']``
-when an episode ends, so every ``step`` here refreshes those two entries with a NEW
-random initial state and newly sampled physics. Auto-resets therefore draw fresh
-episodes, not a cached first state. That draws a start for every drone at every step;
-:func:`wrap_for_training` (``ppo.train(wrap_env_fn=...)``, what quadjax's trainer
-passes) gives the same episodes, drawing starts only for the drones whose episode ended
-(:class:`AutoResetWrapper`). Time limits come from ``ppo.train(episode_length=...)``
-(Brax's ``EpisodeWrapper`` sets ``info['truncation']``); ``done`` here means termination.
+Train with :func:`wrap_for_training` (``ppo.train(wrap_env_fn=wrap_for_training)``, what
+quadjax's trainer passes): its :class:`AutoResetWrapper` is quadjax's one auto-reset
+(:func:`~quadjax.envs.autoreset.auto_reset`), and starts each drone's next episode from a
+NEW random state with newly sampled physics, drawn with the key the env leaves in
+``info['reset_key']`` at every step, only for the drones whose episode ended. The env
+works with ``ppo.train``'s default wrapping too; Brax's ``AutoResetWrapper`` then
+restarts every drone from its first start, as it does any Brax env. Time limits come
+from ``ppo.train(episode_length=...)`` (Brax's ``EpisodeWrapper`` sets
+``info['truncation']``); ``done`` here means termination.
 
 With ``privileged_obs=True`` the observation is a dict: ``"state"``, what the policy sees,
 and ``"privileged_state"``, the same followed by the factors the episode's physics were
@@ -30,12 +30,11 @@ needed only in training, knows the vehicle; the policy still flies from the obse
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 
-from quadjax.envs.core import QuadEnv
+from quadjax.envs.autoreset import auto_reset
+from quadjax.envs.core import QuadEnv, as_quad_env
 from quadjax.optional import require
 from quadjax.plant.randomization import drawn_factors
 from quadjax.registry import brax_name, task_names
@@ -54,8 +53,8 @@ __all__ = [
 ]
 
 RESET_KEY = "reset_key"
-"""``info`` entry of the key each drone's next fresh start is drawn with (quadjax's
-:class:`AutoResetWrapper`)."""
+"""``info`` entry of the key a drone's next episode is drawn with, should this one end
+(:class:`AutoResetWrapper` reads it)."""
 
 
 class QuadjaxBraxEnv(Env):
@@ -63,13 +62,14 @@ class QuadjaxBraxEnv(Env):
 
     ``pipeline_state`` is the quadjax :class:`~quadjax.envs.EnvState` (drone state, its
     physics, task reference), so domain-randomised parameters live in the env state.
-    Keyword arguments go to :class:`~quadjax.envs.QuadEnv`; ``privileged_obs`` adds the
-    critic's observation (module docstring).
+    ``task`` is a task name, with keyword arguments for :class:`~quadjax.envs.QuadEnv`,
+    or a ready ``QuadEnv`` (:func:`~quadjax.envs.core.as_quad_env`); ``privileged_obs``
+    adds the critic's observation (module docstring).
     """
 
-    def __init__(self, task: str = "hover", privileged_obs: bool = False, **kwargs):
+    def __init__(self, task: str | QuadEnv = "hover", privileged_obs: bool = False, **kwargs):
         check("privileged_obs", privileged_obs, bool)
-        self.quad_env = QuadEnv(task, **kwargs)
+        self.quad_env = as_quad_env(task, **kwargs)
         self.privileged_obs = privileged_obs
 
     @property
@@ -122,24 +122,15 @@ class QuadjaxBraxEnv(Env):
             reward=zero,
             done=zero,
             metrics=metrics,
-            info={"rng": k_next},
+            info={"rng": k_next, RESET_KEY: k_next},
         )
 
     def step(self, state: State, action: jax.Array) -> State:
-        """One control step; refreshes the auto-reset state Brax's wrapper will use."""
+        """One control step; ``info['reset_key']`` is the key of the next episode's start."""
         info = dict(state.info)
-        refresh = "first_obs" in info  # wrapped by brax's AutoResetWrapper
-        deferred = RESET_KEY in info  # wrapped by quadjax's: it draws the start itself
-        # Split keys only for what consumes randomness (splitting costs at 64k drones).
-        k_step = k_reset = info["rng"]
-        if refresh or deferred or self.quad_env.config.observation.obs_noise > 0:
-            info["rng"], k_step, k_reset = jax.random.split(info["rng"], 3)
+        info["rng"], k_step, info[RESET_KEY] = jax.random.split(info["rng"], 3)
         out = self.quad_env.step(k_step, state.pipeline_state, action)
         obs, s = out.obs, out.state
-        if refresh:
-            info["first_obs"], info["first_pipeline_state"] = self.fresh_start(k_reset)
-        if deferred:
-            info[RESET_KEY] = k_reset
         return state.replace(
             pipeline_state=s,
             obs=self._obs(obs, s),
@@ -165,16 +156,13 @@ class QuadjaxBraxEnv(Env):
 
 
 class AutoResetWrapper(Wrapper):
-    """Brax's auto-reset over a batch of quadjax drones, drawing only the starts it uses.
+    """quadjax's auto-reset (:func:`~quadjax.envs.autoreset.auto_reset`) as a Brax wrapper.
 
-    Gives the same episodes as ``brax.envs.wrappers.training.AutoResetWrapper`` (the
-    next episode of a drone starts from the state drawn with the same key), but Brax's
-    wrapper needs the env to draw a fresh start for every drone at every step, and that
-    was most of an env step's cost (the start's random draws, and a second copy of the
-    state carried along). Here the env hands over each drone's key and this wrapper
-    draws starts for the drones whose episode ended, ``max_resets`` at a time in a
-    loop: none on a step where no episode ends, one small batch on most others, and
-    several on a step where many end (the synchronised time limits early in training).
+    Where a drone's episode ended, its next starts from a fresh state and physics drawn
+    with the key the env left in ``info['reset_key']``. Starts are drawn only for those
+    drones, ``max_resets`` at a time in a loop: none on a step where no episode ends,
+    one small batch on most others, and several on a step where many end (the
+    synchronised time limits early in training).
 
     Args:
         env: an :class:`~brax.envs.wrappers.training.EpisodeWrapper` over a vmapped
@@ -186,12 +174,6 @@ class AutoResetWrapper(Wrapper):
         super().__init__(env)
         self.max_resets = None if max_resets is None else check("max_resets", max_resets, Count)
 
-    def reset(self, rng: jax.Array) -> State:
-        """Start every drone's episode; the info gains the reset keys' slot."""
-        state = self.env.reset(rng)
-        state.info[RESET_KEY] = state.info["rng"]  # overwritten at every step
-        return state
-
     def step(self, state: State, action: jax.Array) -> State:
         """Step every drone; those whose episode ended start their next one."""
         if "steps" in state.info:  # as Brax's wrapper: the step count restarts
@@ -199,23 +181,12 @@ class AutoResetWrapper(Wrapper):
             state.info.update(steps=steps)
         state = state.replace(done=jnp.zeros_like(state.done))
         state = self.env.step(state, action)
-        keys = state.info[RESET_KEY]
-        fresh_start = jax.vmap(self.env.unwrapped.fresh_start)
-        n = state.done.shape[0]
-        k = min(self.max_resets or math.ceil(n / 16), n)
-
-        def more(carry):
-            return jnp.any(carry[0])
-
-        def next_few(carry):  # the first k drones still waiting for a start
-            waiting, pair = carry
-            rows = jnp.nonzero(waiting, size=k, fill_value=n)[0]  # n: no row (dropped)
-            new = fresh_start(keys[jnp.minimum(rows, n - 1)])
-            pair = jax.tree.map(lambda x, y: x.at[rows].set(y, mode="drop"), pair, new)
-            return waiting.at[rows].set(False, mode="drop"), pair
-
-        _, (obs, pipeline_state) = jax.lax.while_loop(
-            more, next_few, (state.done != 0, (state.obs, state.pipeline_state))
+        obs, pipeline_state = auto_reset(
+            state.done != 0,
+            (state.obs, state.pipeline_state),
+            self.env.unwrapped.fresh_start,
+            state.info[RESET_KEY],
+            self.max_resets,
         )
         return state.replace(pipeline_state=pipeline_state, obs=obs)
 

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quadjax.envs.autoreset import auto_reset
 from quadjax.params import QuadParams, load_params
 from quadjax.plant.actions import action_size
 from quadjax.plant.randomization import Randomization, load_randomization, sample_params
@@ -31,9 +32,8 @@ __all__ = [
     "batch_functions",
     "check_num_envs",
     "checked_actions",
+    "as_quad_env",
     "make",
-    "reset_where",
-    "where_rows",
 ]
 
 
@@ -206,7 +206,8 @@ class QuadEnv:
         """
         k_step, k_reset = jax.random.split(key)
         out = self.step(k_step, state, action)
-        obs, state = reset_where(out.terminated | out.truncated, self.reset(k_reset), out)
+        done = out.terminated | out.truncated
+        obs, state = auto_reset(done, (out.obs, out.state), self.reset, k_reset)
         return out._replace(obs=obs, state=state)
 
     # -- batched helpers (for vector-env adapters) ---------------------------------------
@@ -215,7 +216,7 @@ class QuadEnv:
         return jax.vmap(self.reset)(jax.random.split(key, num_envs))
 
     def step_autoreset_batch(self, key, states, actions, needs_reset=None) -> StepResult:
-        """Step a batch (leading axis) with auto-reset: the one auto-reset of quadjax.
+        """Step a batch (leading axis) with the one auto-reset (:mod:`quadjax.envs.autoreset`).
 
         Two modes, as Gymnasium names them:
 
@@ -226,17 +227,15 @@ class QuadEnv:
           ended on the PREVIOUS call are reset now instead (their action is ignored,
           reward 0, not done, metrics 0); the others step.
 
-        Resets are computed only on steps where some drone needs one (a ``lax.cond``).
+        Starts are drawn only for the drones that need one; drone ``i``'s with the
+        ``i``-th key of the step's reset key, as :meth:`reset_batch` would draw it.
         """
         n = actions.shape[0]
         k_step, k_reset = jax.random.split(key)
         out = jax.vmap(self.step)(jax.random.split(k_step, n), states, actions)
         mask = out.terminated | out.truncated if needs_reset is None else needs_reset
-
-        def with_resets(pair):
-            return reset_where(mask, self.reset_batch(k_reset, n), pair)
-
-        obs, states = jax.lax.cond(mask.any(), with_resets, lambda p: p, (out.obs, out.state))
+        keys = jax.random.split(k_reset, n)
+        obs, states = auto_reset(mask, (out.obs, out.state), self.reset, keys)
         out = out._replace(obs=obs, state=states)
         if needs_reset is None:
             return out
@@ -323,24 +322,25 @@ def batch_functions(env: QuadEnv, num_envs: int):
     return jax.jit(reset_all), jax.jit(step_all)
 
 
-def reset_where(done, reset_pair, stepped):
-    """Auto-reset select: ``(obs, state)`` of ``reset_pair`` where ``done``, else of ``stepped``.
-
-    ``stepped`` is a :class:`~quadjax.tasks.task.StepResult` or an ``(obs, state)`` pair;
-    ``done`` a scalar (one drone) or a per-row mask (a batch).
-    """
-    return where_rows(done, tuple(reset_pair), (stepped[0], stepped[1]))
-
-
-def where_rows(mask, a, b):
-    """Per-row select over pytrees with a leading batch axis."""
-
-    def pick(x, y):
-        return jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y)
-
-    return jax.tree_util.tree_map(pick, a, b)
-
-
 def make(task: str = "hover", **kwargs: Any) -> QuadEnv:
     """Build a :class:`QuadEnv` (``make("track", trajectory="circle", params="quad450_x")``)."""
+    return QuadEnv(task, **kwargs)
+
+
+def as_quad_env(task: Any = "hover", **kwargs: Any) -> QuadEnv:
+    """The :class:`QuadEnv` an adapter drives: ``task`` itself if it is one, else a new one.
+
+    Every adapter takes either a ready env (``QuadjaxBraxEnv(make_env(cfg))``) or what
+    builds one (``QuadjaxBraxEnv("hover", params=...)``), through this one factory.
+
+    Raises:
+        ValueError: a ready env with options besides it (they would be ignored).
+    """
+    if isinstance(task, QuadEnv):
+        if kwargs:
+            raise ValueError(
+                f"options {sorted(kwargs)}: a ready QuadEnv takes no options; build it "
+                "with them (quadjax.envs.make(task, **options))"
+            )
+        return task
     return QuadEnv(task, **kwargs)

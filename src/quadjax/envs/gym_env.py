@@ -11,9 +11,10 @@ Registered ids (``import quadjax`` registers them when gymnasium is installed):
     venv = gym.make_vec("quadjax/Hover-v0", num_envs=4096)      # one jitted call per step
     venv = gym.make_vec("quadjax/Track-v0", num_envs=64, autoreset_mode="SameStep")
 
-Keyword arguments go to :class:`quadjax.envs.QuadEnv` (task options, ``params``,
-``randomization``, ``motor_dynamics``). The vector env supports Gymnasium 1.x's
-``NextStep`` (default) and ``SameStep`` autoreset modes, declared in
+Both take a task name and keyword arguments for :class:`quadjax.envs.QuadEnv` (task
+options, ``params``, ``randomization``, ``motor_dynamics``), or a ready ``QuadEnv``
+(:func:`~quadjax.envs.core.as_quad_env`, the one factory of every adapter). The vector
+env supports Gymnasium 1.x's ``NextStep`` (default) and ``SameStep`` autoreset modes, declared in
 ``metadata["autoreset_mode"]``; in ``SameStep`` mode ``info["final_obs"]`` /
 ``info["final_info"]`` (with their ``_`` masks) carry the ended episodes' last step.
 Non-finite actions are replaced by 0 (hover) and actions clipped to [-1, 1]; a wrong
@@ -41,6 +42,7 @@ from quadjax.envs.core import (
     BatchFunctions,
     CompiledFunctions,
     QuadEnv,
+    as_quad_env,
     check_num_envs,
     checked_actions,
 )
@@ -76,10 +78,12 @@ class QuadjaxGymEnv(CompiledFunctions, gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
-    def __init__(self, task: str = "hover", render_mode: str | None = None, **kwargs: Any):
+    def __init__(
+        self, task: str | QuadEnv = "hover", render_mode: str | None = None, **kwargs: Any
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
-        self.quad_env = QuadEnv(task, **kwargs)
+        self.quad_env = as_quad_env(task, **kwargs)
         self.render_mode = render_mode
         self.observation_space, self.action_space = env_spaces(self.quad_env)
         self._key = None
@@ -156,7 +160,7 @@ class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
 
     def __init__(
         self,
-        task: str = "hover",
+        task: str | QuadEnv = "hover",
         num_envs: int = 1,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
@@ -174,7 +178,7 @@ class QuadjaxVectorEnv(BatchFunctions, VectorEnv):
             raise ValueError("autoreset_mode: 'Disabled' is not supported; use NextStep/SameStep")
         if array_backend not in ("numpy", "jax"):
             raise ValueError(f"array_backend: expected 'numpy' or 'jax', got {array_backend!r}")
-        self.quad_env = env = QuadEnv(task, **kwargs)
+        self.quad_env = env = as_quad_env(task, **kwargs)
         self.num_envs = num_envs
         self.render_mode = check_render_mode(render_mode)
         self.array_backend = array_backend

@@ -22,8 +22,8 @@ config's own rules.
 Transitions are differentiable (``supports_transition_gradients``):
 ``env.with_transition_gradients()`` lets gradients flow through ``step`` (dynamics,
 reward, observation); by default observation and state are detached, as gymnax's base
-class does. Auto-reset is quadjax's own (:func:`~quadjax.envs.core.reset_where`, the one
-every adapter uses), same step as gymnax's: ``info["final_observation"]`` holds the ended
+class does. Auto-reset is quadjax's own (:func:`~quadjax.envs.autoreset.auto_reset`, the
+one every adapter uses), same step as gymnax's: ``info["final_observation"]`` holds the ended
 episode's last observation. Raw ``PRNGKey`` and typed ``jax.random.key`` keys both work.
 """
 
@@ -37,7 +37,8 @@ import jax
 import jax.numpy as jnp
 from pydantic import ValidationError
 
-from quadjax.envs.core import QuadEnv, reset_where
+from quadjax.envs.autoreset import auto_reset
+from quadjax.envs.core import QuadEnv, as_quad_env
 from quadjax.optional import require
 from quadjax.params import QuadParams
 from quadjax.plant.randomization import sample_params
@@ -97,16 +98,17 @@ class QuadjaxGymnaxEnv(environment.Environment):
     """A quadjax task as a gymnax environment (one drone; vmap for many).
 
     Args:
-        task: a registered task name (``"hover"``, ``"track"``, ``"reach"``).
+        task: a registered task name (``"hover"``, ``"track"``, ``"reach"``), or a ready
+            :class:`~quadjax.envs.QuadEnv` (:func:`~quadjax.envs.core.as_quad_env`).
         **kwargs: as for :class:`~quadjax.envs.QuadEnv` (``params``, ``randomization``,
             ``motor_dynamics``, task options); they set the defaults and static options.
     """
 
     _supports_transition_gradients = True
 
-    def __init__(self, task: str = "hover", **kwargs: Any):
+    def __init__(self, task: str | QuadEnv = "hover", **kwargs: Any):
         super().__init__()
-        self.quad_env = QuadEnv(task, **kwargs)
+        self.quad_env = as_quad_env(task, **kwargs)
 
     # -- gymnax interface ------------------------------------------------------------------
     @property
@@ -203,7 +205,9 @@ class QuadjaxGymnaxEnv(environment.Environment):
         obs, new, reward, terminated, info = self.step_env(key_step, state, action, params)
         truncated = self.is_truncated(new, params) & ~terminated
         done = terminated | truncated
-        obs_next, state_next = reset_where(done, self.reset_env(key_reset, params), (obs, new))
+        obs_next, state_next = auto_reset(
+            done, (obs, new), lambda k: self.reset_env(k, params), key_reset
+        )
         info = {
             **info,
             "terminated": terminated,
@@ -292,7 +296,7 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params)
 
 
-def make(task: str = "hover", **kwargs: Any) -> tuple[QuadjaxGymnaxEnv, EnvParams]:
+def make(task: str | QuadEnv = "hover", **kwargs: Any) -> tuple[QuadjaxGymnaxEnv, EnvParams]:
     """``(env, env.default_params)``, as ``gymnax.make`` returns them."""
     env = QuadjaxGymnaxEnv(task, **kwargs)
     return env, env.default_params

@@ -6,6 +6,10 @@
     venv = QuadjaxVecEnv("hover", num_envs=256, randomization="default")
     PPO("MlpPolicy", venv).learn(100_000)
 
+The first argument is a task name (keyword arguments build its
+:class:`~quadjax.envs.QuadEnv`) or a ready ``QuadEnv``
+(:func:`~quadjax.envs.core.as_quad_env`).
+
 One jitted, vmapped call per step for all drones, one transfer to the device (the actions)
 and one back (observations, rewards, flags, terminal observations). Auto-reset happens in
 the same step, as SB3 expects: where an episode ended, ``obs`` is already the new episode's
@@ -25,7 +29,13 @@ from typing import Any
 import jax
 import numpy as np
 
-from quadjax.envs.core import BatchFunctions, QuadEnv, check_num_envs, checked_actions
+from quadjax.envs.core import (
+    BatchFunctions,
+    QuadEnv,
+    as_quad_env,
+    check_num_envs,
+    checked_actions,
+)
 from quadjax.optional import require
 from quadjax.schema import NonNegativeInt, check
 
@@ -47,7 +57,7 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
 
     def __init__(
         self,
-        task: str = "hover",
+        task: str | QuadEnv = "hover",
         num_envs: int = 1,
         seed: int = 0,
         render_mode: str | None = None,
@@ -56,7 +66,7 @@ class QuadjaxVecEnv(BatchFunctions, VecEnv):
         check_num_envs(num_envs)
         check("seed", seed, NonNegativeInt)
         self.render_mode = check_render_mode(render_mode)
-        self.quad_env = env = QuadEnv(task, **kwargs)
+        self.quad_env = env = as_quad_env(task, **kwargs)
         obs_space, act_space = env_spaces(env)
         super().__init__(num_envs, obs_space, act_space)
         self._compile()

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from quadjax.envs.core import where_rows
+from quadjax.envs.autoreset import auto_reset
 from quadjax.optional import require
 from quadjax.training.bptt import BPTTFunctions, learning_rate
 from quadjax.training.checkpoint import read_file, write_checkpoint
@@ -270,7 +270,7 @@ class _Functions:
                 jax.random.split(k_env, a.num_envs), env_state, self.dist.postprocess(raw)
             )
             ended = out.terminated | out.truncated
-            nxt = where_rows(ended, fresh, (out.obs, out.state))
+            nxt = auto_reset(ended, (out.obs, out.state), fresh)
             per_step = (
                 jax.lax.stop_gradient(obs),
                 out.reward * a.reward_scaling,

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import optax
 
 from quadjax.dynamics import QUAT, RATE, VEL
-from quadjax.envs.core import where_rows
+from quadjax.envs.autoreset import auto_reset, where_rows
 from quadjax.optional import require
 from quadjax.rotations import quat_to_rotmat
 
@@ -223,7 +223,7 @@ class BPTTFunctions:
         broken = ~jnp.all(jnp.isfinite(s.x), axis=1)
         redraw = far | broken | (s.t >= self.a.redraw_steps)
         # (with random_phase a start at step k lives redraw_steps - k steps)
-        obs, s = where_rows(redraw, fresh, (obs, s))
+        obs, s = auto_reset(redraw, (obs, s), fresh)
         seen = jax.lax.stop_gradient(seen).reshape(-1, obs.shape[-1])
         norm = running_statistics.update(st.norm, seen)
         metrics = {

@@ -55,14 +55,7 @@ def train_brax(cfg, run_dir, resume: bool = False, show_progress: bool = True) -
         done = run.meta["step"]
     quad_env = make_env(cfg)
     privileged = cfg.network.value_obs == "privileged"
-    env = brax_env.QuadjaxBraxEnv(
-        cfg.task,
-        config=quad_env.config,
-        privileged_obs=privileged,
-        params=cfg.env.params,
-        randomization=cfg.env.randomization,
-        motor_dynamics=cfg.env.motor_dynamics,
-    )
+    env = brax_env.QuadjaxBraxEnv(quad_env, privileged_obs=privileged)
     # (the policy's observation size; the critic's is added below)
     meta = run.meta_for(quad_env.observation_size, env.action_size, quad_env.params)
     if privileged:

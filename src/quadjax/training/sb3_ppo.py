@@ -139,20 +139,12 @@ def build_model(cfg, ckpt=None):
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quadjax.envs.sb3_env import QuadjaxVecEnv
-    from quadjax.training.config import check_config, ppo_arguments
+    from quadjax.training.config import check_config, make_env, ppo_arguments
 
     if not isinstance(cfg, BaseModel):  # the plain config a checkpoint records
         cfg = check_config(cfg)
     ppo = cfg.ppo
-    raw = QuadjaxVecEnv(
-        cfg.task,
-        num_envs=ppo.num_envs,
-        seed=cfg.seed,
-        params=cfg.env.params,
-        randomization=cfg.env.randomization,
-        motor_dynamics=cfg.env.motor_dynamics,
-        **cfg.env.options,
-    )
+    raw = QuadjaxVecEnv(make_env(cfg), num_envs=ppo.num_envs, seed=cfg.seed)
     venv = VecMonitor(raw)  # episode returns and lengths for the progress log
     if _wrapped(cfg):  # running mean / variance of observations, as Brax's PPO does
         venv = VecNormalize(
