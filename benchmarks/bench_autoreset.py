@@ -1,12 +1,13 @@
-"""Brax training wrappers: Brax's own auto-reset against quadjax's, same run, same episodes.
+"""Brax training auto-reset: every start drawn at every step against quadjax's, same episodes.
 
     python benchmarks/bench_autoreset.py [--num-envs 512] [--steps 20] [--episode-length 200]
         [--repeats 15]
 
 What ``ppo.train`` steps: the hover env (``hover_brax``'s options: thrust + torque
-actions, the precision bonus) under ``brax.envs.training.wrap`` (Brax's
-``AutoResetWrapper``: the env draws a fresh start for every drone at every step) and
-under ``quadjax.envs.brax_env.wrap_for_training`` (starts drawn only for the drones whose
+actions, the precision bonus) under a wrapper that draws a fresh start for every drone
+at every step and selects the ended drones' (what Brax's ``AutoResetWrapper`` costs when
+an env hands it fresh starts) and under ``quadjax.envs.brax_env.wrap_for_training``
+(:func:`~quadjax.envs.autoreset.auto_reset`: starts drawn only for the drones whose
 episode ended). Each is a jitted ``lax.scan`` of ``--steps`` wrapped steps with an
 action from the observation, from states whose episode counters are spread over the
 episode (as in training, where about ``num_envs / episode_length`` drones reach the time
@@ -39,16 +40,24 @@ def main() -> int:
 
     print(f"NumPy reference: {numpy_reference():.2f} s")
 
-    from brax.envs.wrappers import training as brax_training
+    from quadjax.envs.autoreset import auto_reset
+    from quadjax.envs.brax_env import RESET_KEY, AutoResetWrapper, HoverBraxEnv, wrap_for_training
 
-    from quadjax.envs.brax_env import HoverBraxEnv, wrap_for_training
+    class DrawEveryStart(AutoResetWrapper):
+        """The baseline: every drone's next start drawn at every step, then selected."""
+
+        def step(self, state, action):
+            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
+            state.info.update(steps=steps)
+            state = self.env.step(state.replace(done=jnp.zeros_like(state.done)), action)
+            fresh = jax.vmap(self.env.unwrapped.fresh_start)(state.info[RESET_KEY])
+            pair = auto_reset(state.done != 0, (state.obs, state.pipeline_state), fresh)
+            return state.replace(obs=pair[0], pipeline_state=pair[1])
 
     env = HoverBraxEnv(w_pos_fine=1.0, action_mode="thrust_torque")
     n, length = args.num_envs, args.episode_length
-    wrappers = {
-        "Brax AutoResetWrapper": brax_training.wrap(env, episode_length=length),
-        "quadjax AutoResetWrapper": wrap_for_training(env, episode_length=length),
-    }
+    ours = wrap_for_training(env, episode_length=length)
+    wrappers = {"every start drawn": DrawEveryStart(ours.env), "quadjax AutoResetWrapper": ours}
     runs, states = {}, {}
     for name, wrapped in wrappers.items():
         state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), n))
@@ -91,8 +100,8 @@ def main() -> int:
             f"{name:<26} compile {compile_s:5.1f} s   {1e3 * median:7.2f} ms per scan   "
             f"{rates[name] / 1e3:7.0f} k env-steps/s"
         )
-    brax, ours = rates.values()
-    print(f"ratio quadjax / Brax: {ours / brax:.2f}x")
+    every, only = rates.values()
+    print(f"ratio quadjax / every start drawn: {only / every:.2f}x")
     return 0 if same else 1
 
 

@@ -78,3 +78,13 @@ def test_traced_config_puts_arrays_in_every_section():
     assert float(view.reward.w_pos) == 3.0 and float(view.initial.pos_range) == 0.25
     assert view.plant is not cfg.plant and view.plant.control_dt == cfg.plant.control_dt
     assert type(view.plant) is PlantConfig and cfg.reward.w_pos == 2.0
+
+
+def test_the_sections_table_in_the_docs_matches_the_code():
+    from pathlib import Path
+
+    text = (Path(__file__).parents[2] / "docs" / "environments.md").read_text()
+    for name, base in SECTIONS.items():
+        row = next(line for line in text.splitlines() if line.startswith(f"| `{name}` | "))
+        documented = row.split(" | ")[1].strip(" |").replace("`", "").split(", ")
+        assert documented == [f.name for f in dataclasses.fields(base)], name

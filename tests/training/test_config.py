@@ -21,7 +21,7 @@ def test_every_shipped_config_exists_and_validates():
 def test_overrides_parse_yaml_values_and_nest(tiny_config):
     cfg = apply_overrides(tiny_config(), ["ppo.learning_rate=3e-4", "env.options.pos_range=0.1"])
     assert cfg["ppo"]["learning_rate"] == 3e-4
-    assert cfg["env"]["options"]["pos_range"] == 0.1
+    assert cfg["env"]["options"]["initial"]["pos_range"] == 0.1  # the short form's section
     assert check_config(cfg).ppo.learning_rate == 3e-4
     # Brax's enum-valued argument takes its names.
     cfg = apply_overrides(tiny_config(), ["ppo.learning_rate_schedule=ADAPTIVE_KL"])
@@ -112,7 +112,7 @@ def test_load_config_errors(tmp_path):
         ("ppo.episode_length=-3", "ppo.episode_length: must be >= 1"),
         ("ppo.discounting=2.0", "ppo.discounting: must be <= 1"),
         ("ppo.entropy_cost=-0.1", "ppo.entropy_cost: must be >= 0"),
-        ("env.options.crash_penalty=.nan", "env.options.crash_penalty: must be finite"),
+        ("env.options.crash_penalty=.nan", "env.options.reward.crash_penalty: must be finite"),
         ("env.options.target=[.nan,0,0]", r"env.options.target\[0\]: must be finite"),
         ("env.options.target=[0,0]", r"env.options.target\[2\]: required"),
         ("seed=-1", "seed: must be >= 0"),

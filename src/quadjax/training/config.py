@@ -541,8 +541,13 @@ def list_train_configs() -> list[str]:
 
 
 def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply ``section.key=value`` overrides (values parsed as YAML) to a raw config."""
+    """Apply ``section.key=value`` overrides (values parsed as YAML) to a raw config.
+
+    A task option's short form (``env.options.action_mode``) sets it in its section
+    (``env.options.plant.action_mode``), where the shipped files keep it.
+    """
     from quadjax.resources import load_yaml
+    from quadjax.tasks.config import TaskConfig
 
     cfg = copy.deepcopy(cfg)
     for item in overrides:
@@ -552,6 +557,11 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
         value = load_yaml(text, f"override {item!r}: value")
         node = cfg
         parts = key.strip().split(".")
+        if parts[:2] == ["env", "options"] and len(parts) > 2:
+            # the short form of a section's option lands in its section (as in the file)
+            section = TaskConfig.section_of().get(parts[2])
+            if section is not None:
+                parts = parts[:2] + [section] + parts[2:]
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
