@@ -10,7 +10,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 LAYERS = [
-    ("core", {"optional", "errors", "files", "schema", "resources", "rotations", "params",
+    ("core", {"optional", "errors", "files", "schema", "resources", "rotations", "params", "swarm",
               "dynamics", "integrators", "sim", "render"}),
     ("controllers", {"controllers"}),
     ("plant", {"plant"}),

@@ -130,6 +130,7 @@ def test_privileged_observation_adds_the_physics_for_the_critic():
         envs.get_environment("quadjax_hover", privileged_obs="yes")
 
 
+@pytest.mark.slow
 def test_ppo_train_smoke():
     from quadjax.envs.brax_env import wrap_for_training
 

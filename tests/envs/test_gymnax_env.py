@@ -221,6 +221,7 @@ def test_preset_vehicle_by_name_equals_loaded():
     np.testing.assert_allclose(env.default_params.vehicle.mass, load_params("quad450_x").mass)
 
 
+@pytest.mark.slow
 def test_evolution_strategy_improves_the_return():
     """End to end with a library that consumes gymnax envs: evosax's OpenAI-ES through
     gymnax's RolloutWrapper. The policy sets the collective thrust (altitude hold) from a

@@ -53,13 +53,22 @@ class PlantStep(NamedTuple):
 
 
 def step(
-    key, plant: PlantState, x, action, params: QuadParams, config: PlantConfig, t
+    key,
+    plant: PlantState,
+    x,
+    action,
+    params: QuadParams,
+    config: PlantConfig,
+    t,
+    ext_force=None,
 ) -> PlantStep:
     """Check and map ``action``, then fly one control period from ``x``.
 
     ``t`` is the control step the period starts at (the wind's gusts and the pushes'
     schedule run on it). The episode's wind and push act over the period; ``key`` then
-    advances them; ``key`` may be None only when no option draws noise.
+    advances them; ``key`` may be None only when no option draws noise. ``ext_force``
+    (3,), world frame, N, is held over the period too (other drones' contact and
+    downwash in a swarm), added to any push.
     """
     p = params
     n = action_size(config, p.num_rotors)
@@ -68,6 +77,9 @@ def step(
     a = sanitize_action(action, x.dtype)
     s = plant.surroundings
     forcing = surroundings_forcing(s, config.wind, t * config.control_dt)
+    if ext_force is not None:
+        push = forcing.get("ext_force")
+        forcing["ext_force"] = ext_force if push is None else push + ext_force
     if _plain(config):
         u = command_to_omega(a, p, config, action_hover(plant))
         new_x = advance(x, u, p, config.control_dt, config.substeps, **forcing)

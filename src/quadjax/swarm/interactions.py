@@ -1,0 +1,180 @@
+"""Pairwise interactions between the drones of one world, as pure functions.
+
+- **Contact** (:func:`contact_force`): each drone a sphere of ``radius``. A smooth
+  repulsion ``k s softplus((2r - d) / s)`` along the line between the centres, plus a
+  damping ``c w (v_rel . n)`` on the approach speed weighted by the same smooth overlap,
+  so its gradient is finite everywhere; equal and opposite on the two drones, so a
+  contact conserves momentum.
+- **Crash** (:func:`overlapping`): the event an environment ends an episode on: two
+  spheres overlap (``d < 2r``), or a drone below ``ground_z + radius``.
+- **Downwash** (:func:`downwash_force`): the empirical model of gym-pybullet-drones
+  ("Learning to Fly: a Gym Environment with PyBullet Physics for Reinforcement Learning
+  of Multi-agent Quadcopter Control", Panerati et al., IROS 2021; ``BaseAviary._downwash``,
+  from experiments at the Dynamic Systems Lab), with its Crazyflie 2.x coefficients: a
+  drone ``dz > 0`` below another and ``d_xy`` beside it is pushed down by
+  ``alpha exp(-(d_xy / beta)^2 / 2)``, ``alpha = c1 (R_prop / (4 dz))^2``,
+  ``beta = c2 dz + c3``. Below ``min_dz`` the distance is held at ``min_dz`` (the
+  source's force grows without bound as ``dz`` goes to 0, where the spheres collide
+  anyway), and the force is bounded smoothly by ``max_force``, the momentum flux of the
+  wake above (the source's is not: 3 times a Crazyflie's weight 30 cm below another).
+- **Ground** (:func:`ground_force`): a smooth floor at ``ground_z``, as the contact.
+
+Forces are in the world frame, N, at the centre of mass (``ext_force`` of
+:func:`quadjax.dynamics.dynamics`).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+
+from quadjax.schema import Count, Finite, NonNegative, Positive, config_dataclass
+
+__all__ = [
+    "SwarmConfig",
+    "contact_force",
+    "downwash_force",
+    "ground_force",
+    "interaction_force",
+    "min_separation",
+    "overlapping",
+]
+
+
+@config_dataclass
+class SwarmConfig:
+    """Which interactions act between the drones of a world, and their constants."""
+
+    contact: bool = False
+    """Smooth contact forces between drones (and the ground, with ``ground_z``)."""
+    downwash: bool = False
+    """The empirical downwash of drones above on drones below."""
+    radius: Positive = 0.06
+    """Sphere radius of one airframe, m (gym-pybullet-drones' Crazyflie 2.x
+    ``collision_r``)."""
+    stiffness: Positive = 100.0
+    """Contact stiffness k, N/m."""
+    damping: NonNegative = 1.0
+    """Contact damping c on the approach speed, N s/m."""
+    smoothing: Positive = 0.005
+    """Length s over which the contact force rises from 0 (softplus), m."""
+    ground_z: Finite | None = None
+    """Height of a floor, m; None: no floor."""
+    prop_radius: Positive = 0.0231
+    """Propeller radius R_prop of the downwash model, m (Crazyflie 2.x)."""
+    dw_coeff: tuple[Finite, Finite, Finite] = (2267.18, 0.16, -0.11)
+    """Downwash coefficients (c1, c2, c3): c1 in N, c2 dimensionless, c3 in m."""
+    min_dz: Positive = 0.05
+    """Smallest vertical distance the downwash model is evaluated at, m."""
+    max_force: Positive | None = 0.265
+    """Bound of the downwash force, N, approached smoothly (``F tanh(f / F)``): the wake
+    carries the momentum flux of the drone above, its thrust (momentum theory), here its
+    hover thrust (the Crazyflie's weight). The source's formula has no bound (30 N at
+    5 cm below a Crazyflie, over 100 times its weight); None keeps it unbounded."""
+    cutoff: Positive = 2.0
+    """Pairs farther apart than this (m) do not interact (the grid's cell size). The
+    Crazyflie's downwash 2 m below another is 7 % of its weight."""
+    neighbours: Literal["all", "grid"] = "all"
+    """Pair search: every pair ("all", O(N^2)), or a sort-based grid ("grid")."""
+    per_cell: Count = 8
+    """The grid's most drones per cell (raise it for dense swarms)."""
+
+    @property
+    def active(self) -> bool:
+        """Whether any interaction is on."""
+        return self.contact or self.downwash
+
+
+def _softplus(x):
+    return jnp.logaddexp(x, 0.0)
+
+
+def contact_force(d_pos, d_vel, config: SwarmConfig):
+    """Force on a drone from one other: ``d_pos = p_self - p_other``, ``d_vel`` likewise.
+
+    Shapes ``(..., 3)``; world frame, N. Zero where the pair is beyond the cutoff.
+    """
+    s, k = config.smoothing, config.stiffness
+    dist = jnp.sqrt(jnp.sum(d_pos * d_pos, axis=-1) + 1e-12)
+    normal = d_pos / dist[..., None]
+    push = k * s * _softplus((2.0 * config.radius - dist) / s)
+    weight = jax.nn.sigmoid((2.0 * config.radius - dist) / s)
+    approach = jnp.sum(d_vel * normal, axis=-1)  # < 0: closing in
+    magnitude = push - config.damping * weight * approach
+    magnitude = jnp.where(dist < config.cutoff, magnitude, 0.0)
+    return magnitude[..., None] * normal
+
+
+def downwash_force(d_pos, config: SwarmConfig):
+    """Downwash on a drone from one other above it: ``d_pos = p_self - p_other``.
+
+    World frame, N: ``(0, 0, -alpha exp(-(d_xy / beta)^2 / 2))`` where the other is
+    higher (``dz = -d_pos_z > 0``) and within the cutoff, else 0 (the source cuts off at
+    10 m horizontally and not vertically; here one distance cuts off every pair term, so
+    the grid search finds them all).
+    """
+    c1, c2, c3 = config.dw_coeff
+    dz_raw = -d_pos[..., 2]
+    dz = jnp.maximum(dz_raw, config.min_dz)
+    d_xy2 = jnp.sum(d_pos[..., 0:2] ** 2, axis=-1)
+    alpha = c1 * (config.prop_radius / (4.0 * dz)) ** 2
+    beta = c2 * dz + c3
+    beta2 = jnp.maximum(beta * beta, 1e-12)
+    push = alpha * jnp.exp(-0.5 * d_xy2 / beta2)
+    if config.max_force is not None:
+        push = config.max_force * jnp.tanh(push / config.max_force)
+    fz = -push
+    near = d_xy2 + dz_raw * dz_raw < config.cutoff**2
+    fz = jnp.where((dz_raw > 0) & near, fz, 0.0)
+    zero = jnp.zeros_like(fz)
+    return jnp.stack([zero, zero, fz], axis=-1)
+
+
+def ground_force(pos, vel, config: SwarmConfig):
+    """The floor's push on each drone ``(..., 3)`` (zero without ``ground_z``)."""
+    if config.ground_z is None:
+        return jnp.zeros_like(pos)
+    s, k = config.smoothing, config.stiffness
+    depth = config.ground_z + config.radius - pos[..., 2]
+    fz = k * s * _softplus(depth / s) - config.damping * jax.nn.sigmoid(depth / s) * vel[..., 2]
+    zero = jnp.zeros_like(fz)
+    return jnp.stack([zero, zero, fz], axis=-1)
+
+
+def interaction_force(pos, vel, config: SwarmConfig, pairs):
+    """Total interaction force on each drone of one world: ``(N, 3)``, world frame, N.
+
+    ``pos``, ``vel``: ``(N, 3)``; ``pairs``: ``(idx, valid)`` from
+    :mod:`~quadjax.swarm.neighbours`.
+    """
+    idx, valid = pairs[0], pairs[1]
+    d_pos = pos[:, None, :] - pos[idx]
+    d_vel = vel[:, None, :] - vel[idx]
+    force = jnp.zeros_like(pos)
+    if config.contact:
+        f = contact_force(d_pos, d_vel, config)
+        force = force + jnp.sum(jnp.where(valid[..., None], f, 0.0), axis=1)
+        force = force + ground_force(pos, vel, config)
+    if config.downwash:
+        f = downwash_force(d_pos, config)
+        force = force + jnp.sum(jnp.where(valid[..., None], f, 0.0), axis=1)
+    return force
+
+
+def min_separation(pos):
+    """The smallest distance between two drones of one world ``(N, 3)``, m (all pairs)."""
+    n = pos.shape[0]
+    d = jnp.sqrt(jnp.sum((pos[:, None] - pos[None]) ** 2, axis=-1) + 1e-12)
+    return jnp.min(jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d))
+
+
+def overlapping(pos, config: SwarmConfig):
+    """The crash event per drone ``(N,)``: its sphere overlaps another's, or the floor."""
+    n = pos.shape[0]
+    d = jnp.sqrt(jnp.sum((pos[:, None] - pos[None]) ** 2, axis=-1))
+    hit = jnp.any((d < 2.0 * config.radius) & ~jnp.eye(n, dtype=bool), axis=1)
+    if config.ground_z is not None:
+        hit = hit | (pos[:, 2] < config.ground_z + config.radius)
+    return hit

@@ -1,0 +1,83 @@
+"""The world step: off is sim.step bit for bit; a contact conserves momentum and bounces."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax import swarm
+from quadjax.dynamics import hover_omega, hover_state
+from quadjax.params import load_params
+from quadjax.sim import step as sim_step
+
+P = load_params("crazyflie_x")
+
+
+def _line(n, spacing, worlds=(), params=P):
+    x = jnp.stack([hover_state(params, jnp.array([spacing * i, 0.0, 1.0])) for i in range(n)])
+    return jnp.broadcast_to(x, worlds + x.shape)
+
+
+def test_off_is_sim_step_bit_for_bit():
+    x = _line(4, 0.3, (2,))
+    x = x.at[..., 7].set(jax.random.normal(jax.random.PRNGKey(0), x.shape[:-1]))
+    u = jnp.broadcast_to(hover_omega(P) * 1.01, x.shape[:-1] + (4,))
+    want = sim_step(x, u, P, 0.005)
+    for config in (None, swarm.SwarmConfig()):
+        np.testing.assert_array_equal(swarm.step(x, u, P, 0.005, config), want)
+
+
+def test_far_apart_the_interacting_step_is_the_plain_one():
+    x = _line(3, 3.0)  # 3 m apart: beyond the 1 m cutoff
+    u = jnp.broadcast_to(hover_omega(P) * 1.02, (3, 4))
+    got = swarm.step(x, u, P, 0.005, swarm.SwarmConfig(contact=True, downwash=True))
+    np.testing.assert_allclose(got, sim_step(x, u, P, 0.005), rtol=1e-6, atol=1e-7)
+
+
+def test_a_head_on_contact_conserves_momentum_and_bounces():
+    cfg = swarm.SwarmConfig(contact=True, damping=0.0)
+    x = _line(2, 0.3)
+    x = x.at[0, 7].set(1.0).at[1, 7].set(-1.0)  # level: body x is world x
+    u = jnp.broadcast_to(hover_omega(P), (2, 4))
+
+    def body(x, _):
+        x = swarm.step(x, u, P, 0.001, cfg)
+        return x, x
+
+    _, xs = jax.jit(lambda x: jax.lax.scan(body, x, None, length=300))(x)
+    vx = np.asarray(xs[:, :, 7])
+    np.testing.assert_allclose(vx.sum(axis=1), 0.0, atol=1e-4)  # equal masses
+    assert vx[-1, 0] < -0.9 and vx[-1, 1] > 0.9  # an elastic bounce without damping
+    gap = np.asarray(xs[:, 1, 0] - xs[:, 0, 0])
+    assert gap.min() < 0.12 and gap.min() > 0.05  # they touched, and did not pass
+
+
+def test_downwash_pushes_the_lower_drone_down():
+    cfg = swarm.SwarmConfig(downwash=True, max_force=None)
+    top = hover_state(P, jnp.array([0.0, 0.0, 1.4]))
+    low = hover_state(P, jnp.array([0.0, 0.0, 1.0]))
+    x = jnp.stack([top, low])
+    u = jnp.broadcast_to(hover_omega(P), (2, 4))
+    out = swarm.step(x, u, P, 0.01, cfg)
+    assert float(out[1, 9]) < -1e-3 and abs(float(out[0, 9])) < 1e-6
+    f = swarm.world.forces(x, cfg)
+    c1, c2, c3 = cfg.dw_coeff
+    np.testing.assert_allclose(float(f[1, 2]), -c1 * (cfg.prop_radius / 1.6) ** 2, rtol=1e-5)
+
+
+def test_gradient_through_a_contact_matches_finite_differences(x64):
+    cfg = swarm.SwarmConfig(contact=True, downwash=True)
+    p64 = load_params("crazyflie_x")  # float64 in this context
+    x = _line(2, 0.14, params=p64)
+    u = jnp.broadcast_to(hover_omega(p64), (2, 4))
+    assert x.dtype == jnp.float64
+
+    def final_gap(v):
+        s = x.at[0, 7].set(v).at[1, 7].set(-v)
+        s = jax.lax.fori_loop(0, 10, lambda _, s: swarm.step(s, u, p64, 0.004, cfg), s)
+        return s[1, 0] - s[0, 0]
+
+    final_gap = jax.jit(final_gap)
+    g = float(jax.grad(final_gap)(0.5))
+    fd = (final_gap(0.5 + 1e-6) - final_gap(0.5 - 1e-6)) / 2e-6
+    assert np.isfinite(g) and g < 0
+    np.testing.assert_allclose(g, float(fd), rtol=1e-5)

@@ -1,0 +1,76 @@
+"""Multi-drone tasks: layouts, collision counting, and the avoidance baseline on a swap."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadjax.params import load_params
+from quadjax.tasks import swarm
+from quadjax.tasks.swarm import SwarmTaskConfig
+
+P = load_params("crazyflie_x")
+
+
+@pytest.mark.parametrize("task", swarm.SWARM_TASKS)
+def test_layouts_start_apart_with_one_target_each(task):
+    cfg = SwarmTaskConfig(task=task, num_drones=6)
+    start, goal = swarm.targets(jax.random.PRNGKey(1), cfg)
+    for pts in (start, goal):
+        d = np.linalg.norm(np.asarray(pts)[:, None] - np.asarray(pts)[None], axis=-1)
+        assert np.min(d + 10 * np.eye(6)) > 2 * cfg.interactions.radius
+    if task == "swap":
+        np.testing.assert_allclose(goal[:, :2], -start[:, :2], atol=1e-6)
+    obs, state = swarm.reset(jax.random.PRNGKey(0), P, cfg)
+    assert obs.shape == (6, swarm.observation_size(4, cfg)) == (6, 43)
+    assert state.plant.last_action.shape == (6, 4)
+
+
+def test_neighbours_in_the_observation_are_nearest_first_and_masked():
+    cfg = SwarmTaskConfig(num_drones=3, neighbours=4)
+    obs, state = swarm.reset(jax.random.PRNGKey(0), P, cfg)
+    others = np.asarray(obs[:, 22:]).reshape(3, 4, 7)
+    np.testing.assert_array_equal(others[:, :, 6], [[1, 1, 0, 0]] * 3)  # 2 others, 2 empty
+    d = np.linalg.norm(others[:, :2, 0:3], axis=-1)
+    assert np.all(d[:, 0] <= d[:, 1])
+    pos = np.asarray(state.x[:, 0:3])
+    mine = np.linalg.norm(pos[0] - pos[1:], axis=-1)
+    np.testing.assert_allclose(d[0], np.sort(mine), rtol=1e-5)
+
+
+def test_a_collision_is_counted_ends_the_episode_and_costs_the_pair():
+    cfg = SwarmTaskConfig(num_drones=4, radius=0.5)
+    _, state = swarm.reset(jax.random.PRNGKey(0), P, cfg)
+    x = state.x.at[1, 0:3].set(state.x[0, 0:3] + jnp.array([0.05, 0.0, 0.0]))
+    step = jax.jit(swarm.step, static_argnums=3)
+    out = step(jax.random.PRNGKey(1), state._replace(x=x), jnp.zeros((4, 4)), cfg)
+    assert bool(out.terminated) and int(out.metrics["collisions"]) == 1
+    r = np.asarray(out.reward)
+    np.testing.assert_allclose(r[:2], -cfg.reward.crash_penalty)
+    assert np.all(r[2:] > -cfg.reward.crash_penalty)
+    assert float(out.metrics["min_separation"]) < 0.12 and not bool(out.metrics["is_success"])
+    with pytest.raises(ValueError, match=r"actions: expected shape \(4, 4\)"):
+        swarm.step(jax.random.PRNGKey(1), state, jnp.zeros((3, 4)), cfg)
+
+
+def test_bad_layouts_are_refused():
+    with pytest.raises(ValueError, match="start in contact"):
+        SwarmTaskConfig(num_drones=40, radius=0.3)
+    with pytest.raises(ValueError, match="at least 2 drones"):
+        SwarmTaskConfig(num_drones=1)
+
+
+def test_the_baseline_swaps_8_drones_and_without_avoidance_they_collide():
+    cfg = SwarmTaskConfig(num_drones=8, episode_seconds=6.0)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+
+    def run(avoid):
+        act = lambda obs, s: swarm.baseline_actions(s, cfg, avoid)  # noqa: E731
+        return jax.jit(jax.vmap(lambda k: swarm.rollout(k, P, cfg, act)))(keys)
+
+    ok = run(swarm.AVOID)
+    assert np.all(ok["success"]) and not np.any(ok["collided"])
+    assert np.all(ok["min_separation"] > 2 * cfg.interactions.radius)
+    assert float(np.max(ok["final_pos_error"])) < cfg.arrive_radius
+    blind = run(None)
+    assert np.all(blind["collided"]) and np.all(blind["terminated"])
