@@ -57,7 +57,7 @@ $(NEWEST_STAMP): pyproject.toml
 	$(NEWEST)/bin/python -m pip install --quiet --upgrade pip
 	$(NEWEST)/bin/python -m pip install --quiet torch==2.13.0
 	$(NEWEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager \
-		-e ".[sb3,gymnasium,gymnax,viz,dev]"
+		-e ".[sb3,gymnasium,gymnax,viz,marl,dev]"
 	$(NEWEST)/bin/python -m pip list --format=freeze | grep -iE '^(jax|jaxlib|flax|gymnax|gymnasium|numpy|optax|pydantic|stable.baselines3)=='
 	touch $(NEWEST_STAMP)
 

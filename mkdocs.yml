@@ -11,6 +11,7 @@ nav:
   - Model and conventions: model.md
   - Environments: environments.md
   - Training: training.md
+  - Swarms: swarms.md
   - System identification: sysid.md
   - Optimal control: control.md
   - Benchmarks: benchmarks.md

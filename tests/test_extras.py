@@ -23,6 +23,8 @@ ADAPTERS = {
     "quadjax.envs.sb3_env": "sb3",
     "quadjax.envs.gym_env": "gymnasium",
     "quadjax.envs.gymnax_env": "gymnax",
+    "quadjax.envs.jaxmarl_env": "marl",
+    "quadjax.envs.pettingzoo_env": "marl",
 }
 
 CHECK_ABSENT = """
@@ -88,6 +90,17 @@ venv = QuadjaxVecEnv("hover", num_envs=4)
 venv.reset()
 venv.step(np.zeros((4, venv.action_space.shape[0]), np.float32))
 """,
+    "marl": """
+import jax, numpy as np
+from quadjax.envs.pettingzoo_env import QuadjaxSwarmParallelEnv
+from quadjax.envs.jaxmarl_env import QuadjaxSwarmEnv
+env = QuadjaxSwarmParallelEnv(num_drones=3, radius=0.5)
+env.reset(seed=0)
+env.step({a: np.zeros(4, np.float32) for a in env.agents})
+marl = QuadjaxSwarmEnv(num_drones=3, radius=0.5)
+obs, state = marl.reset(jax.random.PRNGKey(0))
+marl.step(jax.random.PRNGKey(1), state, {a: np.zeros(4, np.float32) for a in marl.agents})
+""",
     "viz": """
 import quadjax as qj
 from quadjax.render import render_frame
@@ -104,6 +117,7 @@ PRESENT = {
     "brax": {"brax"},
     "sb3": {"sb3", "gymnasium"},  # SB3 depends on gymnasium
     "viz": set(),
+    "marl": {"marl", "gymnasium"},  # PettingZoo's spaces are gymnasium's
 }
 
 

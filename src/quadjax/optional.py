@@ -21,12 +21,21 @@ EXTRAS = {
     "tqdm": "brax",
     "matplotlib": "viz",
     "PIL": "viz",
+    "jaxmarl": "marl",
+    "pettingzoo": "marl",
 }
 """Top-level module -> the quadjax extra that installs it (``pip install 'quadjax[X]'``)."""
 
-# MuJoCo MJX, which ``import brax`` loads, prints these two lines to stdout when the
-# optional NVIDIA Warp backend is absent; on a CPU it never is there.
-_IMPORT_NOISE = ("Failed to import warp:", "Failed to import mujoco_warp:")
+# MuJoCo MJX, which ``import brax`` loads, prints the first two lines to stdout when the
+# optional NVIDIA Warp backend is absent (on a CPU it never is there); JaxMARL prints the
+# other two whenever its git-submodule environments are absent (a pip install never has
+# them).
+_IMPORT_NOISE = (
+    "Failed to import warp:",
+    "Failed to import mujoco_warp:",
+    "Importing submoduled environments...",
+    "Submoduled environments not found. Skipping import.",
+)
 
 
 class MissingExtraError(ModuleNotFoundError):
@@ -45,8 +54,8 @@ def require(module: str, purpose: str = "this feature"):
         return sys.modules[module]
     extra = EXTRAS.get(top, "all")
     try:
-        if top == "brax" and "brax" not in sys.modules:
-            _import_quietly("brax")
+        if top in ("brax", "jaxmarl") and top not in sys.modules:
+            _import_quietly(top)
         return importlib.import_module(module)
     except ModuleNotFoundError as err:
         if err.name is None or err.name.split(".")[0] != top:

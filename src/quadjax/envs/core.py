@@ -34,6 +34,7 @@ __all__ = [
     "checked_actions",
     "as_quad_env",
     "make",
+    "make_swarm",
 ]
 
 
@@ -344,3 +345,26 @@ def as_quad_env(task: Any = "hover", **kwargs: Any) -> QuadEnv:
             )
         return task
     return QuadEnv(task, **kwargs)
+
+
+def make_swarm(config: Any = None, params: Any = "crazyflie_x", **options: Any):
+    """``(SwarmTaskConfig, QuadParams)`` of a multi-drone task, for the swarm adapters.
+
+    Args:
+        config: a ready :class:`~quadjax.tasks.swarm.SwarmTaskConfig`; otherwise
+            ``**options`` build one (``task="swap", num_drones=8``, sections as mappings).
+        params: the vehicle every drone flies: a preset name, a YAML path or QuadParams.
+
+    Raises:
+        ValueError: options beside a ready config, or invalid ones (naming the key).
+    """
+    from quadjax.schema import validate
+    from quadjax.tasks.swarm import SwarmTaskConfig
+
+    if config is not None and options:
+        raise ValueError("options: pass either config= or keyword options, not both")
+    if config is None:
+        config = validate(SwarmTaskConfig, options)
+    if not isinstance(config, SwarmTaskConfig):
+        raise ValueError(f"config: expected SwarmTaskConfig, got {type(config).__name__}")
+    return config, _resolve_params(params, None)
