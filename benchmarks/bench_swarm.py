@@ -40,7 +40,7 @@ def main() -> int:
         "off": None,
         "all pairs": swarm.SwarmConfig(contact=True, downwash=True, cutoff=0.5),
         "grid": swarm.SwarmConfig(
-            contact=True, downwash=True, cutoff=0.5, neighbours="grid", per_cell=16
+            contact=True, downwash=True, cutoff=0.5, neighbours="grid", per_cell=8
         ),
     }
     rows = [(1, 16), (1, 256), (1, 4096), (1000, 16)]

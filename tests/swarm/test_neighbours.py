@@ -31,12 +31,20 @@ def test_grid_finds_every_pair_within_the_cutoff(n, box):
     cfg = SwarmConfig(contact=True, downwash=True, cutoff=0.5)
     vel = jnp.zeros_like(pos)
     a = interaction_force(pos, vel, cfg, all_pairs(n))
+    dense = interaction_force(pos, vel, cfg)  # every pair, without the index table
+    np.testing.assert_allclose(np.asarray(dense), np.asarray(a), rtol=1e-5, atol=1e-6)
     b = interaction_force(pos, vel, cfg, (idx, valid))
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+    # the compact neighbour list (each drone's nearest 12) gives the same forces
+    idx, valid, overflow = grid_pairs(pos, 0.5, per_cell=16, keep=12)
+    assert idx.shape == (n, 12) and not bool(overflow)
+    c = interaction_force(pos, vel, cfg, (idx, valid))
+    np.testing.assert_allclose(np.asarray(a), np.asarray(c), rtol=1e-5, atol=1e-6)
 
 
 def test_a_crowded_cell_says_so():
     pos = jnp.zeros((10, 3)) + 0.01 * jnp.arange(10)[:, None]
     assert bool(grid_pairs(pos, 1.0, per_cell=4)[2])
-    with pytest.raises(ValueError, match="span >= 3"):
+    assert bool(grid_pairs(pos, 1.0, per_cell=16, keep=5)[2])  # 9 others within reach
+    with pytest.raises(ValueError, match="span >= 3, per_cell >= 1 and keep >= 1"):
         grid_pairs(pos, 1.0, span=2)

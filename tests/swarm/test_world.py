@@ -27,10 +27,24 @@ def test_off_is_sim_step_bit_for_bit():
 
 
 def test_far_apart_the_interacting_step_is_the_plain_one():
-    x = _line(3, 3.0)  # 3 m apart: beyond the 1 m cutoff
+    x = _line(3, 3.0)  # 3 m apart: beyond the 2 m cutoff
     u = jnp.broadcast_to(hover_omega(P) * 1.02, (3, 4))
-    got = swarm.step(x, u, P, 0.005, swarm.SwarmConfig(contact=True, downwash=True))
-    np.testing.assert_allclose(got, sim_step(x, u, P, 0.005), rtol=1e-6, atol=1e-7)
+    for search in ("all", "grid"):
+        cfg = swarm.SwarmConfig(contact=True, downwash=True, neighbours=search)
+        got = swarm.step(x, u, P, 0.005, cfg)
+        np.testing.assert_allclose(got, sim_step(x, u, P, 0.005), rtol=1e-6, atol=1e-7)
+
+
+def test_grid_and_all_pairs_fly_a_cluster_alike():
+    key = jax.random.PRNGKey(4)
+    pos = jax.random.uniform(key, (30, 3), minval=-0.6, maxval=0.6) + jnp.array([0, 0, 1.0])
+    x = jax.vmap(lambda c: hover_state(P, c))(pos)
+    u = jnp.broadcast_to(hover_omega(P), (30, 4))
+    a = swarm.step(x, u, P, 0.005, swarm.SwarmConfig(contact=True, downwash=True, cutoff=0.5))
+    grid = swarm.SwarmConfig(
+        contact=True, downwash=True, cutoff=0.5, neighbours="grid", max_neighbours=29
+    )
+    np.testing.assert_allclose(swarm.step(x, u, P, 0.005, grid), a, rtol=1e-5, atol=1e-6)
 
 
 def test_a_head_on_contact_conserves_momentum_and_bounces():

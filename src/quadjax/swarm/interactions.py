@@ -80,6 +80,12 @@ class SwarmConfig:
     """Pair search: every pair ("all", O(N^2)), or a sort-based grid ("grid")."""
     per_cell: Count = 8
     """The grid's most drones per cell (raise it for dense swarms)."""
+    max_neighbours: Count = 16
+    """The grid's neighbour list: each drone's nearest this many within the cutoff (plus
+    ``skin``), found once per step; the pair terms are evaluated on it at every stage."""
+    skin: NonNegative = 0.1
+    """Margin added to the cutoff for the per-step neighbour list, m: a pair closing in
+    by less than this within one step is not missed."""
 
     @property
     def active(self) -> bool:
@@ -143,15 +149,21 @@ def ground_force(pos, vel, config: SwarmConfig):
     return jnp.stack([zero, zero, fz], axis=-1)
 
 
-def interaction_force(pos, vel, config: SwarmConfig, pairs):
+def interaction_force(pos, vel, config: SwarmConfig, pairs=None):
     """Total interaction force on each drone of one world: ``(N, 3)``, world frame, N.
 
     ``pos``, ``vel``: ``(N, 3)``; ``pairs``: ``(idx, valid)`` from
-    :mod:`~quadjax.swarm.neighbours`.
+    :mod:`~quadjax.swarm.neighbours`, or None for every pair (evaluated densely on
+    ``(N, N)``, without gathers: the faster form for small worlds).
     """
-    idx, valid = pairs[0], pairs[1]
-    d_pos = pos[:, None, :] - pos[idx]
-    d_vel = vel[:, None, :] - vel[idx]
+    if pairs is None:
+        d_pos = pos[:, None, :] - pos[None, :, :]
+        d_vel = vel[:, None, :] - vel[None, :, :]
+        valid = ~jnp.eye(pos.shape[0], dtype=bool)
+    else:
+        idx, valid = pairs[0], pairs[1]
+        d_pos = pos[:, None, :] - pos[idx]
+        d_vel = vel[:, None, :] - vel[idx]
     force = jnp.zeros_like(pos)
     if config.contact:
         f = contact_force(d_pos, d_vel, config)

@@ -17,28 +17,55 @@ from quadjax.params import QuadParams
 from quadjax.rotations import quat_rotate
 from quadjax.sim import step as sim_step
 from quadjax.swarm.interactions import SwarmConfig, interaction_force
-from quadjax.swarm.neighbours import all_pairs, grid_pairs
+from quadjax.swarm.neighbours import grid_pairs
 
-__all__ = ["forces", "step"]
+__all__ = ["forces", "neighbour_lists", "step"]
 
 
-def forces(x, config: SwarmConfig):
-    """Interaction force on each drone, ``(..., N, 3)``, world frame, N."""
+def neighbour_lists(x, config: SwarmConfig):
+    """Each world's candidate pairs ``(idx, valid)``, ``(..., N, K)``, from states ``x``.
+
+    None for all pairs (evaluated densely); with the grid, its neighbour list (cell:
+    cutoff plus skin; the nearest ``max_neighbours`` of each drone).
+    """
+    if config.neighbours != "grid":
+        return None
+    pos = x[..., 0:3]
+    n = pos.shape[-2]
+    batch = pos.shape[:-2]
+
+    def one_world(p):
+        idx, valid, _ = grid_pairs(
+            p, config.cutoff + config.skin, config.per_cell, keep=config.max_neighbours
+        )
+        return idx, valid
+
+    idx, valid = jax.vmap(one_world)(pos.reshape((-1, n, 3)))
+    return idx.reshape(batch + idx.shape[1:]), valid.reshape(batch + idx.shape[1:])
+
+
+def forces(x, config: SwarmConfig, pairs=None):
+    """Interaction force on each drone, ``(..., N, 3)``, world frame, N.
+
+    ``pairs``: :func:`neighbour_lists` of these or nearby states (default: found now).
+    """
+    if pairs is None:
+        pairs = neighbour_lists(x, config)
     pos = x[..., 0:3]
     vel = quat_rotate(x[..., 3:7], x[..., 7:10])
-
-    def one_world(pos, vel):
-        if config.neighbours == "grid":
-            idx, valid, _ = grid_pairs(pos, config.cutoff, config.per_cell)
-        else:
-            idx, valid = all_pairs(pos.shape[0])
-        return interaction_force(pos, vel, config, (idx, valid))
-
-    batch = pos.shape[:-2]
-    flat = jax.vmap(one_world)(
-        pos.reshape((-1,) + pos.shape[-2:]), vel.reshape((-1,) + pos.shape[-2:])
-    )
-    return flat.reshape(batch + pos.shape[-2:])
+    world = pos.shape[-2:]
+    flat_pos, flat_vel = pos.reshape((-1,) + world), vel.reshape((-1,) + world)
+    if pairs is None:
+        flat = jax.vmap(lambda p, v: interaction_force(p, v, config))(flat_pos, flat_vel)
+    else:
+        k = pairs[0].shape[-1]
+        flat = jax.vmap(lambda p, v, i, ok: interaction_force(p, v, config, (i, ok)))(
+            flat_pos,
+            flat_vel,
+            pairs[0].reshape((-1, world[0], k)),
+            pairs[1].reshape((-1, world[0], k)),
+        )
+    return flat.reshape(pos.shape)
 
 
 def step(x, u, params: QuadParams, dt, config: SwarmConfig | None = None):
@@ -60,8 +87,10 @@ def step(x, u, params: QuadParams, dt, config: SwarmConfig | None = None):
     if config is None or not config.active:
         return sim_step(x, u, params, dt)
 
+    pairs = neighbour_lists(x, config)  # once per step: the stages move little
+
     def f(s):
-        return dynamics(s, u, params, ext_force=forces(s, config))
+        return dynamics(s, u, params, ext_force=forces(s, config, pairs))
 
     k1 = f(x)
     k2 = f(x + 0.5 * dt * k1)
