@@ -54,6 +54,7 @@ def test_converges_on_the_figure_eight():
     assert rmse < 0.02, rmse
 
 
+@pytest.mark.slow
 def test_vmapped_over_initial_states():
     solve = make_solver(P, H, DT, iters=40)
     keys = jax.random.split(jax.random.PRNGKey(0), 6)

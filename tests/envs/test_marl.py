@@ -7,8 +7,11 @@ import pytest
 
 from quadjax.tasks.swarm import SWARM_TASKS
 
+# swap in make test; the other two tasks in make test-all
+TASKS = [t if t == "swap" else pytest.param(t, marks=pytest.mark.slow) for t in SWARM_TASKS]
 
-@pytest.mark.parametrize("task", SWARM_TASKS)
+
+@pytest.mark.parametrize("task", TASKS)
 def test_pettingzoo_parallel_api(task):
     from pettingzoo.test import parallel_api_test
 
@@ -28,7 +31,7 @@ def test_pettingzoo_parallel_api(task):
         env.step({a: np.zeros(3) for a in env.possible_agents})
 
 
-@pytest.mark.parametrize("task", SWARM_TASKS)
+@pytest.mark.parametrize("task", TASKS)
 def test_jaxmarl_env_steps_resets_and_vmaps(task):
     from quadjax.envs.jaxmarl_env import QuadjaxSwarmEnv
 

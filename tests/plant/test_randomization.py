@@ -27,21 +27,21 @@ def test_default_ranges_load_and_sample_within_bounds():
 def test_randomisation_changes_physics_per_drone_and_on_autoreset():
     env = QuadEnv("hover", randomization="default", p_at_target=1.0, episode_seconds=0.02)
     keys = jax.random.split(jax.random.PRNGKey(0), 8)
-    obs, s = jax.vmap(env.reset)(keys)
+    reset = jax.jit(jax.vmap(env.reset))
+    obs, s = reset(keys)
     assert len(np.unique(np.asarray(s.params.mass))) == 8
     # Same zero action, same start, different physics -> different motion.
-    obs, s1, *_ = jax.vmap(env.step)(keys, s, jnp.zeros((8, 4)))
+    obs, s1, *_ = jax.jit(jax.vmap(env.step))(keys, s, jnp.zeros((8, 4)))
     assert np.std(np.asarray(s1.x[:, 9])) > 1e-4
     # The action mapping stays on the nominal vehicle (as a flight controller would).
     np.testing.assert_allclose(s.plant.u_hover, jnp.broadcast_to(hover_omega(env.params), (8, 4)))
     masses = []
+    step = jax.jit(jax.vmap(env.step_autoreset))
     for i in range(2):  # episodes of 2 steps: every second step is an auto-reset
-        out = jax.vmap(env.step_autoreset)(
-            jax.random.split(jax.random.PRNGKey(10 + i), 8), s, jnp.zeros((8, 4))
-        )
+        out = step(jax.random.split(jax.random.PRNGKey(10 + i), 8), s, jnp.zeros((8, 4)))
         s = out[1]
         masses.append(np.asarray(s.params.mass))
-    assert not np.allclose(masses[1], np.asarray(jax.vmap(env.reset)(keys)[1].params.mass))
+    assert not np.allclose(masses[1], np.asarray(reset(keys)[1].params.mass))
 
 
 def test_edge_probability_draws_the_corners_of_the_box():

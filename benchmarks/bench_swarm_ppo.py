@@ -1,0 +1,105 @@
+"""Parameter-shared Brax PPO on the swap task, against the potential-field baseline.
+
+    python benchmarks/bench_swarm_ppo.py [--seeds 0 1 2] [--steps 20000000]
+        [--drones 8] [--episodes 64]
+
+Every drone is a batch row of one shared policy (``quadjax.envs.swarm_brax``). After
+training, the deterministic policy and the baseline fly the same ``--episodes`` swap
+episodes (``quadjax.tasks.swarm.rollout``): success (no collision, every drone within
+10 cm of its target and slower than 0.1 m/s at the end), the share of episodes with a
+collision, the median final distance to the target over every drone, and the smallest
+separation. Prints the wall-clock of each run with a NumPy reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--steps", type=int, default=20_000_000)
+    ap.add_argument("--drones", type=int, default=8)
+    ap.add_argument("--worlds", type=int, default=64)
+    ap.add_argument("--episodes", type=int, default=64)
+    args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_apg_gradients import numpy_reference
+
+    from quadjax.optional import require
+
+    ppo = require("brax.training.agents.ppo.train", "this benchmark")
+    networks = require("brax.training.agents.ppo.networks", "this benchmark")
+    from quadjax.envs.swarm_brax import SwarmRowsEnv, wrap_swarm_for_training
+    from quadjax.tasks import swarm
+
+    print(f"NumPy reference: {numpy_reference():.2f} s")
+    options = dict(
+        task="swap",
+        num_drones=args.drones,
+        episode_seconds=6.0,
+        plant={"control_dt": 0.02, "substeps": 4, "action_mode": "thrust_torque"},
+        reward={"w_pos_fine": 1.0},
+    )
+    env = SwarmRowsEnv(**options)
+    cfg, params = env.config, env.params
+    keys = jax.random.split(jax.random.PRNGKey(1000), args.episodes)
+
+    def evaluate(act):
+        out = jax.jit(jax.vmap(lambda k: swarm.rollout(k, params, cfg, act)))(keys)
+        return {
+            "success": float(np.mean(out["success"])),
+            "collided": float(np.mean(out["collided"])),
+            "median_error_cm": 100 * float(np.median(out["final_pos_error"])),
+            "min_separation_m": float(np.min(out["min_separation"])),
+        }
+
+    base = evaluate(lambda obs, s: swarm.baseline_actions(s, cfg))
+    print(f"baseline: {base}")
+
+    def make_net(*a, **k):
+        return networks.make_ppo_networks(
+            *a, policy_hidden_layer_sizes=(64, 64), value_hidden_layer_sizes=(64, 64), **k
+        )
+
+    for seed in args.seeds:
+        t0 = time.perf_counter()
+        make_policy, ppo_params, metrics = ppo.train(
+            environment=env,
+            num_timesteps=args.steps,
+            episode_length=env.episode_length,
+            num_envs=args.worlds * args.drones,
+            batch_size=args.worlds * args.drones,
+            num_minibatches=8,
+            unroll_length=20,
+            num_updates_per_batch=4,
+            learning_rate=3e-4,
+            entropy_cost=1e-3,
+            discounting=0.99,
+            reward_scaling=0.1,
+            normalize_observations=True,
+            max_grad_norm=1.0,
+            num_evals=2,
+            num_eval_envs=args.worlds * args.drones,
+            network_factory=make_net,
+            wrap_env_fn=wrap_swarm_for_training,
+            seed=seed,
+        )
+        wall = time.perf_counter() - t0
+        policy = make_policy(ppo_params, deterministic=True)
+        key = jax.random.PRNGKey(7)
+        res = evaluate(lambda obs, s, policy=policy, key=key: policy(obs, key)[0])
+        print(f"seed {seed}: {wall:.1f} s, {args.steps:,} drone-steps: {res}")
+    print(f"NumPy reference at the end: {numpy_reference():.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
