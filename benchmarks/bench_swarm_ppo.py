@@ -46,7 +46,6 @@ def main() -> int:
         num_drones=args.drones,
         episode_seconds=6.0,
         plant={"control_dt": 0.02, "substeps": 4, "action_mode": "thrust_torque"},
-        reward={"w_pos_fine": 1.0},
     )
     env = SwarmRowsEnv(**options)
     cfg, params = env.config, env.params

@@ -83,6 +83,23 @@ class SwarmInitial(InitialConfig):
 
 
 @config_dataclass
+class SwarmReward(RewardConfig):
+    """The shared reward, weighted so that staying in the episode always pays.
+
+    A drone starts metres from its target (2 m across a swap): with hover's weights the
+    reward there is negative at every step, and ending the episode early (a crash) would
+    pay better than flying; here the position terms ``alive_bonus - w_pos d`` stay
+    positive within ``max_pos_error``, and the precision bonus rewards the last
+    decimetre.
+    """
+
+    w_pos: NonNegative = 0.5
+    alive_bonus: NonNegative = 2.0
+    w_pos_fine: NonNegative = 1.0
+    pos_fine_scale: Positive = 0.1
+
+
+@config_dataclass
 class SwarmTaskConfig:
     """One multi-drone task: its layout, interactions, plant, reward and episode."""
 
@@ -117,8 +134,8 @@ class SwarmTaskConfig:
     """Each drone's plant (:class:`~quadjax.plant.config.PlantConfig`)."""
     initial: section(SwarmInitial, optional=False) = SwarmInitial()
     """Spread of each drone's start around its start point."""
-    reward: section(RewardConfig, optional=False) = RewardConfig()
-    """Per-drone reward weights (:class:`~quadjax.tasks.config.RewardConfig`)."""
+    reward: section(SwarmReward, optional=False) = SwarmReward()
+    """Per-drone reward weights (:class:`SwarmReward`)."""
 
     def __post_init__(self):
         if self.num_drones < 2:
