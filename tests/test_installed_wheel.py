@@ -108,6 +108,7 @@ def test_installed_package_outside_the_repo(installed):
     assert "INSTALLED-OK" in res.stdout, res.stderr[-3000:]
 
 
+@pytest.mark.slow
 def test_installed_tiny_training_from_a_config_name(installed):
     py, scripts, work, _ = installed
     tiny = [

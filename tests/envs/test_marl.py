@@ -41,7 +41,7 @@ def test_jaxmarl_env_steps_resets_and_vmaps(task):
     assert obs["drone_2"].shape == (4, 43) and env.agents == ["drone_0", "drone_1", "drone_2"]
     assert env.observation_space("drone_0").shape == (43,)
     actions = {a: jnp.zeros((4, 4)) for a in env.agents}
-    step = jax.vmap(env.step)
+    step = jax.jit(jax.vmap(env.step))
     for i in range(5):  # the 5-step episodes end on the 5th: every world starts anew
         obs, state, rewards, dones, infos = step(keys + i, state, actions)
     assert bool(jnp.all(dones["__all__"])) and bool(jnp.all(state.t == 0))

@@ -30,13 +30,15 @@ def test_action_zero_holds_hover_for_any_plant(options):
 def test_a_task_step_is_the_plant_step_plus_the_task():
     env = QuadEnv("hover", sensors={}, wind={"speed": [1.0, 2.0]}, params="crazyflie_x_aero")
     key = jax.random.PRNGKey(3)
-    _, s = env.reset(key)
+    _, s = jax.jit(env.reset)(key)
     action = jnp.array([0.3, -0.2, 0.1, 0.0])
-    out = env.step(key, s, action)
-    plant = step(key, s.plant, s.x, action, s.params, env.config.plant, s.t)
-    np.testing.assert_array_equal(out.state.x, plant.x)
+    out = jax.jit(env.step)(key, s, action)
+    fly = jax.jit(lambda s: step(key, s.plant, s.x, action, s.params, env.config.plant, s.t))
+    plant = fly(s)
+    # (two compiled programs: equal up to float32 rounding)
+    np.testing.assert_allclose(out.state.x, plant.x, rtol=1e-6, atol=1e-6)
     for a, b in zip(jax.tree.leaves(out.state.plant), jax.tree.leaves(plant.plant), strict=True):
-        np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
     assert int(out.state.t) == 1
 
 

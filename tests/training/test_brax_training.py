@@ -86,6 +86,7 @@ def test_resume_continues_and_existing_folder_is_refused(brax_run, tmp_path, tin
         train_brax(tiny_config("brax", task="track"), copy, resume=True)
 
 
+@pytest.mark.slow
 def test_stages_continue_the_run_with_their_own_settings(tmp_path, tiny_config):
     # ppo.episode_length shortens the training episodes (hover_dr_brax: 2 s of the env's 5).
     # (run_evals: Brax's evaluator reports the episode lengths checked below)
@@ -111,6 +112,7 @@ def test_stages_continue_the_run_with_their_own_settings(tmp_path, tiny_config):
     assert again["message"] == "budget already trained"
 
 
+@pytest.mark.slow
 def test_privileged_critic_trains_and_the_policy_flies_from_the_observation(tmp_path, tiny_config):
     cfg = tiny_config("brax")
     cfg["env"]["randomization"] = "corners"
