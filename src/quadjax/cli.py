@@ -49,10 +49,14 @@ def exit_cleanly_on_sigterm() -> None:
 
     from quadjax.files import run_abort_cleanups
 
+    def last_resort(code):
+        run_abort_cleanups()  # whatever a writer thread left since
+        os._exit(code)
+
     def handler(signum, frame):
         run_abort_cleanups()  # now: the SystemExit below may land where it is swallowed
         # (JAX's garbage-collection callback ignores exceptions); then exit anyway.
-        timer = threading.Timer(ABORT_GRACE_S, os._exit, (128 + signum,))
+        timer = threading.Timer(ABORT_GRACE_S, last_resort, (128 + signum,))
         timer.daemon = True
         timer.start()
         raise SystemExit(128 + signum)

@@ -35,13 +35,24 @@ def forget_on_abort(token: int) -> None:
     _ABORT_CLEANUPS.pop(token, None)
 
 
-def run_abort_cleanups() -> None:
-    """Remove every folder registered with :func:`on_abort` (a signal handler calls it)."""
-    import shutil
+def run_abort_cleanups(attempts: int = 20) -> None:
+    """Remove every folder registered with :func:`on_abort` (a signal handler calls it).
 
-    for path in list(_ABORT_CLEANUPS.values()):
-        shutil.rmtree(path, ignore_errors=True)
-    _ABORT_CLEANUPS.clear()
+    Another thread may still be writing into a folder (JAX's compilation cache): a
+    folder that reappears or is not empty yet is removed again, up to ``attempts``
+    times 50 ms apart. Folders that could not be removed stay registered, for the next
+    call.
+    """
+    import shutil
+    import time
+
+    for token, path in list(_ABORT_CLEANUPS.items()):
+        for _ in range(attempts):
+            shutil.rmtree(path, ignore_errors=True)
+            if not path.exists():
+                _ABORT_CLEANUPS.pop(token, None)
+                break
+            time.sleep(0.05)
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

@@ -132,6 +132,7 @@ def test_mocap_noise_latency_and_dropouts():
     )
 
 
+@pytest.mark.slow
 def test_the_estimator_tracks_the_state_and_learns_the_gyro_bias():
     bias = 0.0175  # rad/s: the BMI088's largest zero-rate offset
     env = QuadEnv("hover", sensors={"imu": {"gyro_bias": bias}})

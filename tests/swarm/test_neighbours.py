@@ -18,7 +18,7 @@ def test_all_pairs_lists_every_other_drone():
     assert _pair_set(idx, valid) == {(i, j) for i in range(4) for j in range(4) if i != j}
 
 
-@pytest.mark.parametrize("n,box", [(40, 3.0), (200, 6.0)])
+@pytest.mark.parametrize("n,box", [(40, 3.0), pytest.param(200, 6.0, marks=pytest.mark.slow)])
 def test_grid_finds_every_pair_within_the_cutoff(n, box):
     pos = jax.random.uniform(jax.random.PRNGKey(n), (n, 3), minval=-box / 2, maxval=box / 2)
     idx, valid, overflow = grid_pairs(pos, 0.5, per_cell=16)
