@@ -50,6 +50,7 @@ NEWEST_TESTS  := tests --ignore=tests/training/test_apg.py --ignore=tests/traini
 	--ignore=tests/training/test_recover.py --ignore=tests/training/test_brax_training.py \
 	--ignore=tests/training/test_selection.py --ignore=tests/test_demo.py \
 	--ignore=tests/test_installed_wheel.py --ignore=tests/envs/test_brax_env.py \
+	--ignore=tests/envs/test_swarm_brax.py \
 	--ignore=tests/training/test_success_slow.py
 
 $(NEWEST_STAMP): pyproject.toml

@@ -117,7 +117,7 @@ PRESENT = {
     "brax": {"brax"},
     "sb3": {"sb3", "gymnasium"},  # SB3 depends on gymnasium
     "viz": set(),
-    "marl": {"marl", "gymnasium"},  # PettingZoo's spaces are gymnasium's
+    "marl": {"marl", "gymnasium", "gymnax"},  # PettingZoo's spaces; jaxmarl needs gymnax
 }
 
 
