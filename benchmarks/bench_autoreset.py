@@ -41,15 +41,19 @@ def main() -> int:
     print(f"NumPy reference: {numpy_reference():.2f} s")
 
     from quadjax.envs.autoreset import auto_reset
-    from quadjax.envs.brax_env import RESET_KEY, AutoResetWrapper, HoverBraxEnv, wrap_for_training
+    from quadjax.envs.brax_env import (
+        RESET_KEY,
+        AutoResetWrapper,
+        HoverBraxEnv,
+        restart_counts,
+        wrap_for_training,
+    )
 
     class DrawEveryStart(AutoResetWrapper):
         """The baseline: every drone's next start drawn at every step, then selected."""
 
         def step(self, state, action):
-            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
-            state.info.update(steps=steps)
-            state = self.env.step(state.replace(done=jnp.zeros_like(state.done)), action)
+            state = self.env.step(restart_counts(state), action)
             fresh = jax.vmap(self.env.unwrapped.fresh_start)(state.info[RESET_KEY])
             pair = auto_reset(state.done != 0, (state.obs, state.pipeline_state), fresh)
             return state.replace(obs=pair[0], pipeline_state=pair[1])

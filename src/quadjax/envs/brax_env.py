@@ -49,6 +49,7 @@ __all__ = [
     "QuadjaxBraxEnv",
     "HoverBraxEnv",
     "TrackBraxEnv",
+    "restart_counts",
     "wrap_for_training",
 ]
 
@@ -176,11 +177,7 @@ class AutoResetWrapper(Wrapper):
 
     def step(self, state: State, action: jax.Array) -> State:
         """Step every drone; those whose episode ended start their next one."""
-        if "steps" in state.info:  # as Brax's wrapper: the step count restarts
-            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
-            state.info.update(steps=steps)
-        state = state.replace(done=jnp.zeros_like(state.done))
-        state = self.env.step(state, action)
+        state = self.env.step(restart_counts(state), action)
         obs, pipeline_state = auto_reset(
             state.done != 0,
             (state.obs, state.pipeline_state),
@@ -189,6 +186,14 @@ class AutoResetWrapper(Wrapper):
             self.max_resets,
         )
         return state.replace(pipeline_state=pipeline_state, obs=obs)
+
+
+def restart_counts(state: State) -> State:
+    """Before an auto-reset step, as Brax's wrapper: ended rows restart their step count."""
+    if "steps" in state.info:
+        steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
+        state.info.update(steps=steps)
+    return state.replace(done=jnp.zeros_like(state.done))
 
 
 def wrap_for_training(

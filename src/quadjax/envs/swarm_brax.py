@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from quadjax.envs.autoreset import auto_reset
+from quadjax.envs.brax_env import restart_counts
 from quadjax.envs.core import make_swarm
 from quadjax.optional import require
 from quadjax.plant.actions import action_size
@@ -123,11 +124,7 @@ class SwarmAutoReset(Wrapper):
 
     def step(self, state: State, action: jax.Array) -> State:
         """Step; the rows of an ended world hold its next episode's start."""
-        if "steps" in state.info:
-            steps = jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"])
-            state.info.update(steps=steps)
-        state = state.replace(done=jnp.zeros_like(state.done))
-        state = self.env.step(state, action)
+        state = self.env.step(restart_counts(state), action)
         env = self.env.unwrapped
         n = env.num_drones
         ended = state.done.reshape(-1, n)[:, 0] != 0

@@ -40,6 +40,7 @@ __all__ = [
     "interaction_force",
     "min_separation",
     "overlapping",
+    "separations",
 ]
 
 
@@ -175,18 +176,25 @@ def interaction_force(pos, vel, config: SwarmConfig, pairs=None):
     return force
 
 
-def min_separation(pos):
-    """The smallest distance between two drones of one world ``(N, 3)``, m (all pairs)."""
+def separations(pos):
+    """Distances between the drones of one world ``(N, N)``, m; ``inf`` on the diagonal."""
     n = pos.shape[0]
     d = jnp.sqrt(jnp.sum((pos[:, None] - pos[None]) ** 2, axis=-1) + 1e-12)
-    return jnp.min(jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d))
+    return jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d)
 
 
-def overlapping(pos, config: SwarmConfig):
-    """The crash event per drone ``(N,)``: its sphere overlaps another's, or the floor."""
-    n = pos.shape[0]
-    d = jnp.sqrt(jnp.sum((pos[:, None] - pos[None]) ** 2, axis=-1))
-    hit = jnp.any((d < 2.0 * config.radius) & ~jnp.eye(n, dtype=bool), axis=1)
+def min_separation(pos):
+    """The smallest distance between two drones of one world ``(N, 3)``, m (all pairs)."""
+    return jnp.min(separations(pos))
+
+
+def overlapping(pos, config: SwarmConfig, sep=None):
+    """The crash event per drone ``(N,)``: its sphere overlaps another's, or the floor.
+
+    ``sep``: :func:`separations` of ``pos``, when the caller has it already.
+    """
+    sep = separations(pos) if sep is None else sep
+    hit = jnp.any(sep < 2.0 * config.radius, axis=1)
     if config.ground_z is not None:
         hit = hit | (pos[:, 2] < config.ground_z + config.radius)
     return hit

@@ -82,8 +82,3 @@ def grid_pairs(pos, cell: float, per_cell: int = 8, span: int = 1024, keep: int 
     near, pick = jax.lax.top_k(-d2, keep)
     overflow = overflow | jnp.any(jnp.sum(jnp.isfinite(d2), axis=1) > keep)
     return jnp.take_along_axis(idx, pick, axis=1), jnp.isfinite(near), overflow
-
-
-def pair_rows(x, idx):
-    """``x[idx]``: the other drone of each candidate pair, ``(N, K, ...)``."""
-    return jax.tree.map(lambda a: a[idx], x)

@@ -47,9 +47,9 @@ from quadjax.plant.sensors import observed_state
 from quadjax.plant.state import PlantState, action_hover, new_plant
 from quadjax.plant.step import is_finite
 from quadjax.plant.step import step as plant_step
-from quadjax.rotations import quat_to_rotmat
+from quadjax.rotations import quat_rotate, quat_to_rotmat
 from quadjax.schema import Count, NonNegative, Positive, config_dataclass, section
-from quadjax.swarm.interactions import SwarmConfig, min_separation, overlapping
+from quadjax.swarm.interactions import SwarmConfig, min_separation, overlapping, separations
 from quadjax.swarm.world import forces
 from quadjax.tasks.config import InitialConfig, RewardConfig
 from quadjax.tasks.hover import random_pose
@@ -238,7 +238,7 @@ def observation_size(num_rotors: int, config: SwarmTaskConfig) -> int:
 def _nearest(x, config: SwarmTaskConfig):
     """Each drone's ``k`` nearest others: ``(relative pos, relative vel, mask, index)``."""
     pos = x[:, 0:3]
-    vel = jnp.einsum("nij,nj->ni", quat_to_rotmat(x[:, QUAT]), x[:, VEL])
+    vel = quat_rotate(x[:, QUAT], x[:, VEL])
     n = pos.shape[0]
     d = jnp.sum((pos[None] - pos[:, None]) ** 2, axis=-1)
     d = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d)
@@ -313,7 +313,8 @@ def step(key, state: SwarmState, actions, config: SwarmTaskConfig):
     err = pos - state.targets
     dist = jnp.linalg.norm(err, axis=-1)
     speed = jnp.linalg.norm(x[:, VEL], axis=-1)
-    hit = overlapping(pos, config.interactions)
+    sep = separations(pos)
+    hit = overlapping(pos, config.interactions, sep)
     finite = out.finite & jax.vmap(is_finite)(out.plant)
     away = dist > config.max_pos_error
     crashed = away | ~finite | (hit if config.collision_ends else jnp.zeros_like(hit))
@@ -328,8 +329,6 @@ def step(key, state: SwarmState, actions, config: SwarmTaskConfig):
         + w.w_action * jnp.sum(out.action**2, axis=-1)
     )
     bonus = w.alive_bonus + w.w_pos_fine * jnp.exp(-dist / w.pos_fine_scale)
-    sep = jnp.sqrt(jnp.sum((pos[None] - pos[:, None]) ** 2, axis=-1) + 1e-12)
-    sep = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, sep)
     gap = jnp.min(sep, axis=1) - 2.0 * config.interactions.radius
     near = jnp.clip(1.0 - gap / config.near_distance, 0.0, None) ** 2
     reward = bonus - cost - config.w_near * near
