@@ -14,6 +14,7 @@ separation. Prints the wall-clock of each run with a NumPy reference.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,15 @@ def main() -> int:
     ap.add_argument("--drones", type=int, default=8)
     ap.add_argument("--worlds", type=int, default=64)
     ap.add_argument("--episodes", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--action-mode", default="thrust_torque")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a swap task option, e.g. reward.w_progress=20 (repeatable)",
+    )
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_apg_gradients import numpy_reference
@@ -45,13 +55,18 @@ def main() -> int:
         task="swap",
         num_drones=args.drones,
         episode_seconds=6.0,
-        plant={"control_dt": 0.02, "substeps": 4, "action_mode": "thrust_torque"},
+        plant={"control_dt": 0.02, "substeps": 4, "action_mode": args.action_mode},
     )
+    for item in args.set:
+        key, _, value = item.partition("=")
+        section, _, name = key.rpartition(".")
+        target = options.setdefault(section, {}) if section else options
+        target[name] = yaml_value(value)
     env = SwarmRowsEnv(**options)
     cfg, params = env.config, env.params
     keys = jax.random.split(jax.random.PRNGKey(1000), args.episodes)
 
-    def evaluate(act):
+    def evaluate(act, cfg=cfg):
         out = jax.jit(jax.vmap(lambda k: swarm.rollout(k, params, cfg, act)))(keys)
         return {
             "success": float(np.mean(out["success"])),
@@ -60,7 +75,10 @@ def main() -> int:
             "min_separation_m": float(np.min(out["min_separation"])),
         }
 
-    base = evaluate(lambda obs, s: swarm.baseline_actions(s, cfg))
+    # the baseline commands rotor speeds: it flies the same episodes in thrust-torque mode
+    plant = dataclasses.replace(cfg.plant, action_mode="thrust_torque")
+    base_cfg = dataclasses.replace(cfg, plant=plant)
+    base = evaluate(lambda obs, s: swarm.baseline_actions(s, base_cfg), base_cfg)
     print(f"baseline: {base}")
 
     def make_net(*a, **k):
@@ -79,7 +97,7 @@ def main() -> int:
             num_minibatches=8,
             unroll_length=20,
             num_updates_per_batch=4,
-            learning_rate=3e-4,
+            learning_rate=args.lr,
             entropy_cost=1e-3,
             discounting=0.99,
             reward_scaling=0.1,
@@ -98,6 +116,13 @@ def main() -> int:
         print(f"seed {seed}: {wall:.1f} s, {args.steps:,} drone-steps: {res}")
     print(f"NumPy reference at the end: {numpy_reference():.2f} s")
     return 0
+
+
+def yaml_value(text: str):
+    """A ``--set`` value as YAML reads it (numbers, booleans, strings)."""
+    from ruamel.yaml import YAML
+
+    return YAML(typ="safe").load(text)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The Crazyflie firmware's rate and attitude loops, and the CTBR / attitude action modes."""
+"""The Crazyflie firmware's rate and attitude loops, and the CTBR / attitude / velocity modes."""
 
 from __future__ import annotations
 
@@ -19,7 +19,9 @@ from quadjax.controllers.rate_pid import (
 )
 from quadjax.dynamics import hover_state
 from quadjax.envs import QuadEnv
-from quadjax.plant.actions import inner_loop_scales, omega_to_command
+from quadjax.plant.actions import inner_loop_scales, omega_to_command, velocity_setpoint
+from quadjax.plant.config import PlantConfig
+from quadjax.rotations import quat_from_axis_angle, quat_rotate
 
 
 def _at_hover(env, key=0):
@@ -98,6 +100,37 @@ def test_attitude_mode_holds_a_commanded_tilt():
     )
     np.testing.assert_allclose(rpy[-20:, 0], 15.0, atol=1.0)
     np.testing.assert_allclose(rpy[-20:, 1], -9.0, atol=1.0)
+
+
+def test_velocity_mode_reaches_the_commanded_world_velocity():
+    env = QuadEnv("hover", action_mode="velocity", max_pos_error=50.0)
+    assert env.action_size == 4
+    state = _at_hover(env)
+    a = jnp.array([0.5, -0.3, 0.2, 0.0])  # (0.5, -0.3, 0.2) m/s at max_velocity 1
+
+    def body(s, k):
+        out = env.step(k, s, a)
+        return out.state, quat_rotate(out.state.x[3:7], out.state.x[7:10])
+
+    v = np.asarray(jax.lax.scan(body, state, jax.random.split(jax.random.PRNGKey(1), 300))[1])
+    np.testing.assert_allclose(v[-50:], np.tile([0.5, -0.3, 0.2], (50, 1)), atol=0.02)
+    assert np.all(np.abs(v[:5]) < 0.2)  # a first-order response, not a jump
+
+
+def test_velocity_setpoint_tilts_toward_the_commanded_acceleration():
+    cfg = PlantConfig(action_mode="velocity", velocity_gain=2.0, max_velocity=1.0)
+    g = 9.81
+    yaw = 0.7  # heading: the setpoints are in the yaw frame
+    x = jnp.zeros(13).at[3:7].set(quat_from_axis_angle(jnp.array([0.0, 0.0, 1.0]), yaw))
+    collective, (roll, pitch) = velocity_setpoint(jnp.array([0.5, 0.0, 0.0]), x, g, cfg)
+    ax, ay = 2.0 * 0.5 * math.cos(yaw), -2.0 * 0.5 * math.sin(yaw)  # world +x, yaw frame
+    np.testing.assert_allclose(pitch, math.atan2(ax, g), rtol=1e-5)
+    np.testing.assert_allclose(roll, math.atan2(-ay, math.hypot(ax, g)), rtol=1e-5)
+    np.testing.assert_allclose(collective, math.sqrt(1.0 + g**2) / g - 1.0, rtol=1e-5)
+    stiff = PlantConfig(action_mode="velocity", velocity_gain=20.0)  # 20 m/s^2 sideways
+    level = jnp.zeros(13).at[3].set(1.0)
+    _, angles = velocity_setpoint(jnp.array([0.0, 5.0, 0.0]), level, g, stiff)  # clipped to 1
+    np.testing.assert_allclose(angles, [-math.radians(stiff.max_tilt_cmd_deg), 0.0], atol=1e-6)
 
 
 def test_ctbr_zero_command_hovers_and_out_of_range_commands_clip():

@@ -16,7 +16,12 @@ P = load_params("crazyflie_x")
 
 
 @pytest.mark.parametrize(
-    "options", [{}, {"action_mode": "ctbr", "actuator": {"latency": [0.01, 0.01]}}]
+    "options",
+    [
+        {},
+        {"action_mode": "ctbr", "actuator": {"latency": [0.01, 0.01]}},
+        {"action_mode": "velocity"},
+    ],
 )
 def test_action_zero_holds_hover_for_any_plant(options):
     config = PlantConfig(**options)

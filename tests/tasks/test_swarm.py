@@ -53,6 +53,25 @@ def test_a_collision_is_counted_ends_the_episode_and_costs_the_pair():
         swarm.step(jax.random.PRNGKey(1), state, jnp.zeros((3, 4)), cfg)
 
 
+def test_the_progress_reward_pays_the_distance_closed_in_the_step():
+    base = SwarmTaskConfig(num_drones=4)
+    shaped = SwarmTaskConfig(num_drones=4, reward={"w_progress": 50.0})
+    _, state = swarm.reset(jax.random.PRNGKey(0), P, base)
+    toward = state.targets - state.x[:, 0:3]
+    vel = 0.5 * toward / jnp.linalg.norm(toward, axis=-1, keepdims=True)  # 0.5 m/s to it
+    level = jnp.array([1.0, 0.0, 0.0, 0.0])  # body frame = world frame
+    state = state._replace(x=state.x.at[:, 3:7].set(level).at[:, 7:10].set(vel))
+    key, a = jax.random.PRNGKey(1), jnp.zeros((4, 4))
+    out = swarm.step(key, state, a, base)
+    out_shaped = swarm.step(key, state, a, shaped)
+    before = np.linalg.norm(np.asarray(state.x[:, 0:3] - state.targets), axis=-1)
+    after = np.linalg.norm(np.asarray(out.state.x[:, 0:3] - state.targets), axis=-1)
+    assert np.all(before - after > 0.004)  # 0.5 m/s for 10 ms
+    np.testing.assert_allclose(
+        np.asarray(out_shaped.reward - out.reward), 50.0 * (before - after), rtol=1e-3
+    )
+
+
 def test_bad_layouts_are_refused():
     with pytest.raises(ValueError, match="start in contact"):
         SwarmTaskConfig(num_drones=40, radius=0.3)

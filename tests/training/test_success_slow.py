@@ -19,3 +19,4 @@ def test_hover_brax_config_reaches_95_percent_success(tmp_path):
     train_brax(cfg, tmp_path / "run", show_progress=False)
     report = evaluate_run(tmp_path / "run", episodes=1000, plots=False, gif=False)
     assert report["success_rate"] >= 0.95, report
+    assert report["final_pos_error_median_m"] <= 0.01, report

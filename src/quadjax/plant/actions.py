@@ -10,11 +10,12 @@ import jax.numpy as jnp
 from quadjax.controllers.rate_pid import (
     PIDState,
     attitude_rate_setpoint,
+    euler_rpy,
     firmware_rate_gains,
     new_pid_state,
     rate_pid,
 )
-from quadjax.dynamics import RATE, allocation_matrix, hover_omega
+from quadjax.dynamics import RATE, VEL, allocation_matrix, hover_omega
 from quadjax.params import QuadParams
 from quadjax.plant.actuators import motor_thrust, motor_voltage_for_thrust
 from quadjax.plant.config import ACTION_MODES, INNER_LOOP_MODES
@@ -25,6 +26,7 @@ from quadjax.plant.mixer import (
     thrust_torque_basis,
     thrust_torque_to_omega,
 )
+from quadjax.rotations import quat_rotate
 from quadjax.sim import step as sim_step
 
 __all__ = [
@@ -40,6 +42,7 @@ __all__ = [
     "omega_to_command",
     "pwm_to_omega",
     "omega_limit",
+    "velocity_setpoint",
 ]
 
 
@@ -125,13 +128,16 @@ def omega_to_command(omega, params: QuadParams, config, u_hover=None, volts=None
 
 
 class InnerLoop(NamedTuple):
-    """The onboard PID loops of one drone ("ctbr" and "attitude" action modes)."""
+    """The onboard PID loops of one drone ("ctbr", "attitude", "velocity" modes)."""
 
     pid: PIDState
     """The loops' memory."""
     accel_to_action: jax.Array
     """Thrust-torque action entries (roll, pitch, yaw) per rad/s^2 of body angular
     acceleration on the NOMINAL vehicle (what the firmware knows), (3,)."""
+    gravity: jax.Array | None = None
+    """The nominal vehicle's gravitational acceleration (m/s^2) in the "velocity" mode,
+    which commands accelerations; None in the others."""
 
 
 def inner_loop_scales(x, nominal: QuadParams, config):
@@ -150,21 +156,32 @@ def inner_loop_scales(x, nominal: QuadParams, config):
         (M[1:] / nominal.k_thrust) @ (config.thrust_range * f_hover[:, None] * G[:, 1:])
     )
     pid = new_pid_state(x[RATE], x.dtype)
-    return InnerLoop(pid, (nominal.inertia / torque_per_action).astype(x.dtype))
+    gravity = None
+    if config.action_mode == "velocity":
+        gravity = jnp.asarray(nominal.gravity, x.dtype)
+    return InnerLoop(pid, (nominal.inertia / torque_per_action).astype(x.dtype), gravity)
 
 
 def inner_loop_action(loop: InnerLoop, action, x, config, dt):
     """One tick of the onboard loops: ``(new loop, thrust-torque action (4,))``.
 
     "ctbr": body-rate setpoint ``action[1:] * max_rate``; "attitude": roll and pitch
-    setpoints ``action[1:3] * max_tilt_cmd_deg`` and yaw rate ``action[3] * max_rate[2]``.
+    setpoints ``action[1:3] * max_tilt_cmd_deg`` and yaw rate ``action[3] * max_rate[2]``;
+    "velocity": world velocity setpoint ``action[:3] * max_velocity`` and yaw rate
+    ``action[3] * max_rate[2]``, through :func:`velocity_setpoint` to the attitude loop.
     The collective passes through; the torque entries are clipped to [-1, 1] (the mixer
     then saturates them in its order).
     """
     gains = firmware_rate_gains()
     max_rate = jnp.asarray(config.max_rate, x.dtype)
     pid = loop.pid
-    if config.action_mode == "attitude":
+    if config.action_mode == "velocity":
+        collective, angles = velocity_setpoint(action[:3], x, loop.gravity, config)
+        pid, rate_cmd = attitude_rate_setpoint(
+            pid, angles, action[3] * max_rate[2], x[3:7], gains, dt
+        )
+        action = jnp.concatenate([collective[None], action[1:]])
+    elif config.action_mode == "attitude":
         tilt = jnp.deg2rad(config.max_tilt_cmd_deg)
         pid, rate_cmd = attitude_rate_setpoint(
             pid, action[1:3] * tilt, action[3] * max_rate[2], x[3:7], gains, dt
@@ -174,6 +191,32 @@ def inner_loop_action(loop: InnerLoop, action, x, config, dt):
     pid, accel = rate_pid(pid, rate_cmd, x[RATE], gains, dt)
     torque = jnp.clip(accel * loop.accel_to_action, -1.0, 1.0)
     return loop._replace(pid=pid), jnp.concatenate([action[:1], torque])
+
+
+def velocity_setpoint(action, x, gravity, config):
+    """The velocity mode's outer loop: ``(collective action, roll and pitch setpoints)``.
+
+    The commanded acceleration ``a = velocity_gain (action * max_velocity - v) + g e_z``
+    (v: the world velocity, g: ``gravity``) sets the thrust direction, tilted at most
+    ``max_tilt_cmd_deg``, and the collective thrust ``|a| / g`` times the hover thrust:
+    the command is relative to hover, so the loop needs no mass, and a zero command holds
+    the drone still.
+    """
+    g = gravity
+    v = quat_rotate(x[3:7], x[VEL])
+    v_cmd = jnp.clip(action, -1.0, 1.0) * config.max_velocity
+    acc = config.velocity_gain * (v_cmd - v) + jnp.array([0.0, 0.0, 1.0], x.dtype) * g
+    yaw = euler_rpy(x[3:7])[2]
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    ax = c * acc[0] + s * acc[1]  # in the yaw frame
+    ay = -s * acc[0] + c * acc[1]
+    az = jnp.maximum(acc[2], 0.1 * g)  # never ask to fly upside down
+    tilt = jnp.deg2rad(config.max_tilt_cmd_deg)
+    pitch = jnp.clip(jnp.arctan2(ax, az), -tilt, tilt)
+    roll = jnp.clip(jnp.arctan2(-ay, jnp.sqrt(ax**2 + az**2)), -tilt, tilt)
+    thrust = jnp.sqrt(ax**2 + ay**2 + az**2) / g
+    collective = jnp.clip((thrust - 1.0) / config.thrust_range, -1.0, 1.0)
+    return collective, jnp.stack([roll, pitch])
 
 
 def advance(x, u, params: QuadParams, control_dt: float, substeps: int, **forcing):

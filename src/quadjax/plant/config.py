@@ -17,12 +17,12 @@ from quadjax.schema import Count, NonNegative, Positive, config_dataclass, tripl
 
 __all__ = ["ACTION_MODES", "INNER_LOOP_MODES", "MAX_BUFFER_STEPS", "PlantConfig"]
 
-ActionMode = Literal["rotors", "thrust_torque", "ctbr", "attitude", "pwm"]
+ActionMode = Literal["rotors", "thrust_torque", "ctbr", "attitude", "velocity", "pwm"]
 ACTION_MODES = get_args(ActionMode)
 """Action parameterisations: one entry per rotor (rotor speeds, or PWM duties), collective
-thrust + body torques, collective thrust + body rates (CTBR), or collective thrust + roll
-and pitch angles + yaw rate."""
-INNER_LOOP_MODES = ("ctbr", "attitude")
+thrust + body torques, collective thrust + body rates (CTBR), collective thrust + roll
+and pitch angles + yaw rate, or a world-frame velocity + yaw rate."""
+INNER_LOOP_MODES = ("ctbr", "attitude", "velocity")
 """Action modes flown through the onboard PID loops (:mod:`quadjax.controllers.rate_pid`)."""
 
 ThrustRange = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
@@ -60,7 +60,9 @@ class PlantConfig:
     "ctbr": (collective, body rates), the rates times ``max_rate``, flown by the
     Crazyflie firmware's rate PID at every physics sub-step; "attitude": (collective,
     roll and pitch angles times ``max_tilt_cmd_deg``, yaw rate), through the firmware's
-    attitude loop too; "pwm": one PWM duty per rotor ((a + 1) / 2), through the
+    attitude loop too; "velocity": (world velocity times ``max_velocity``, yaw rate),
+    through a velocity loop on top of the attitude loop, as gym-pybullet-drones' VEL
+    action type; "pwm": one PWM duty per rotor ((a + 1) / 2), through the
     powertrain's voltage-dependent thrust curve (needs ``powertrain``). A command beyond
     the vehicle's limits is clipped: actions to [-1, 1], torques and thrusts by the
     mixer (yaw first, then collective, then roll/pitch), rotor speeds to their range."""
@@ -68,7 +70,13 @@ class PlantConfig:
     """Body rates (x, y, z) of a CTBR action of 1, rad/s (also the yaw rate of the
     attitude mode)."""
     max_tilt_cmd_deg: TiltDegrees = 30.0
-    """Roll or pitch angle of an attitude action of 1, degrees."""
+    """Roll or pitch angle of an attitude action of 1, degrees (also the tilt limit of
+    the velocity mode)."""
+    max_velocity: Positive = 1.0
+    """World velocity of a velocity action of 1 (each axis), m/s."""
+    velocity_gain: Positive = 3.0
+    """Gain of the velocity mode's loop: commanded acceleration per m/s of velocity
+    error, 1/s (a first-order response of time constant 1 / gain)."""
     hover_estimator_tau: NonNegative = 0.0
     """Time constant (s) of an online hover-thrust estimate from the accelerometer
     (:func:`~quadjax.plant.state.estimate_hover_scale`) that re-centres the action

@@ -53,6 +53,7 @@ from quadjax.swarm.interactions import SwarmConfig, min_separation, overlapping,
 from quadjax.swarm.world import forces
 from quadjax.tasks.config import InitialConfig, RewardConfig
 from quadjax.tasks.hover import random_pose
+from quadjax.tasks.step import option_active
 
 __all__ = [
     "SWARM_TASKS",
@@ -97,6 +98,11 @@ class SwarmReward(RewardConfig):
     alive_bonus: NonNegative = 2.0
     w_pos_fine: NonNegative = 1.0
     pos_fine_scale: Positive = 0.1
+    w_progress: NonNegative = 0.0
+    """Reward per metre that a drone closes on its target in a step, 1/m: the
+    potential-based shaping ``w_progress (d_before - d_after)`` (Ng, Harada and Russell,
+    "Policy invariance under reward transformations", 1999), which pays for heading to
+    the target from the first step, where the distance terms alone change little."""
 
 
 @config_dataclass
@@ -329,6 +335,9 @@ def step(key, state: SwarmState, actions, config: SwarmTaskConfig):
         + w.w_action * jnp.sum(out.action**2, axis=-1)
     )
     bonus = w.alive_bonus + w.w_pos_fine * jnp.exp(-dist / w.pos_fine_scale)
+    if option_active(w.w_progress):
+        before = jnp.linalg.norm(state.x[:, 0:3] - state.targets, axis=-1)
+        bonus = bonus + w.w_progress * (before - dist)
     gap = jnp.min(sep, axis=1) - 2.0 * config.interactions.radius
     near = jnp.clip(1.0 - gap / config.near_distance, 0.0, None) ** 2
     reward = bonus - cost - config.w_near * near
