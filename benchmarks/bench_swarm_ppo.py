@@ -72,6 +72,10 @@ def main() -> int:
             "success": float(np.mean(out["success"])),
             "collided": float(np.mean(out["collided"])),
             "median_error_cm": 100 * float(np.median(out["final_pos_error"])),
+            "error_quartiles_cm": [
+                round(100 * float(q), 1) for q in np.quantile(out["final_pos_error"], [0.25, 0.75])
+            ],
+            "ended_early": float(np.mean(out["terminated"])),
             "min_separation_m": float(np.min(out["min_separation"])),
         }
 

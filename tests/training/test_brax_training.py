@@ -156,6 +156,14 @@ def test_evaluate_run_writes_report_with_baseline(brax_run, tmp_path):
     assert report["task"] == "hover"
     with pytest.raises(FileExistsError, match="--force"):
         evaluate_run(run, episodes=6, json_path=path)
+    # the nominal evaluation lands in the run's summary: success beside precision
+    summary = json.loads((run / "train_summary.json").read_text())["evaluation"]
+    for key in ("success_rate", "final_pos_error_median_m", "within_1cm_rate", "within_2cm_rate"):
+        assert summary[key] == data[key]
+    assert summary["episodes"] == 6 and summary["report"] == str(path)
+    heavy = tmp_path / "heavy.json"
+    evaluate_run(run, episodes=4, json_path=heavy, perturb={"mass": 1.2}, plots=False, gif=False)
+    assert json.loads((run / "train_summary.json").read_text())["evaluation"] == summary
 
 
 def test_corrupt_or_missing_checkpoints_are_clear_errors(brax_run, tmp_path):

@@ -5,7 +5,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -185,7 +187,45 @@ def evaluate_run(
     report.update(_pictures(learned, classic, env, stem, plots, gif))
     write_json(json_path, report)
     report["json"] = str(json_path)
+    if not (perturb or params or surroundings):
+        record_evaluation(Path(policy.meta["path"]), report)
     return report
+
+
+SUMMARY_KEYS = (
+    "episodes",
+    "seed",
+    "success_rate",
+    "crash_rate",
+    "final_pos_error_median_m",
+    "within_1cm_rate",
+    "within_2cm_rate",
+    "rmse_m",
+)
+"""The report's numbers that :func:`record_evaluation` copies into the run's summary."""
+
+
+def record_evaluation(checkpoint: Path, report: dict[str, Any]) -> None:
+    """Add a nominal evaluation to its run's ``train_summary.json`` (``"evaluation"``).
+
+    The summary then shows the success rate beside the median final error and the
+    within-1/2-cm rates. A checkpoint outside a run folder, or a run without a summary,
+    is left alone; a summary that cannot be read is not replaced (a warning says so).
+    """
+    summary = checkpoint.parent.parent / "train_summary.json"
+    if checkpoint.parent.name != "checkpoints" or not summary.is_file():
+        return
+    try:
+        data = json.loads(summary.read_text())
+    except (OSError, ValueError) as e:
+        warnings.warn(f"{summary}: not updated with the evaluation ({e})", stacklevel=3)
+        return
+    data["evaluation"] = {
+        "checkpoint": checkpoint.name,
+        **{k: report[k] for k in SUMMARY_KEYS if k in report},
+        "report": report["json"],
+    }
+    write_json(summary, data)
 
 
 def _pictures(learned, classic, env, stem, plots: bool, gif: bool) -> dict:
