@@ -1,0 +1,60 @@
+"""Backpropagation through a swarm: the cost, its collision barrier, and a tiny training."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadjax.params import load_params
+from quadjax.tasks import swarm
+from quadjax.tasks.swarm import SwarmTaskConfig
+from quadjax.training.swarm_bptt import (
+    SwarmBPTTConfig,
+    evaluate_swarm,
+    swarm_cost,
+    train_swarm_bptt,
+)
+
+P = load_params("crazyflie_x")
+TASK = SwarmTaskConfig(
+    num_drones=3, episode_seconds=0.2, plant={"control_dt": 0.02, "substeps": 1}
+)
+
+
+def test_the_cost_is_distance_speed_action_and_a_barrier_that_pushes_pairs_apart():
+    w = SwarmBPTTConfig(w_vel=0.0, w_action=0.0)
+    _, state = swarm.reset(jax.random.PRNGKey(0), P, TASK)
+    a = jnp.zeros((3, 4))
+    far = swarm_cost(state, a, TASK, w)
+    dist = np.linalg.norm(np.asarray(state.x[:, 0:3] - state.targets), axis=-1)
+    np.testing.assert_allclose(far, np.sqrt(dist**2 + 1e-4), rtol=1e-5)  # no barrier apart
+    # drone 1 3 cm from drone 0's surface: the barrier's gradient moves them apart
+    gap = 0.03
+    x = state.x.at[1, 0:3].set(state.x[0, 0:3] + jnp.array([2 * 0.06 + gap, 0.0, 0.0]))
+    near = state._replace(x=x)
+
+    def barrier_only(pos):
+        return jnp.sum(
+            swarm_cost(near._replace(x=near.x.at[:, 0:3].set(pos)), a, TASK, w)
+            - w.w_pos * jnp.sqrt(jnp.sum((pos - near.targets) ** 2, axis=-1) + 1e-4)
+        )
+
+    g = jax.grad(barrier_only)(near.x[:, 0:3])
+    assert float(g[0, 0]) > 0 and float(g[1, 0]) < 0  # descent separates them along x
+    expected = 2 * w.w_gap * np.log1p(np.exp((w.margin - gap) / 0.01)) * 0.01 / w.margin
+    np.testing.assert_allclose(barrier_only(near.x[:, 0:3]), expected, rtol=1e-4)
+
+
+def test_a_tiny_training_runs_compiled_and_the_policy_flies_the_task():
+    cfg = SwarmBPTTConfig(num_worlds=2, horizon=4, updates=3, hidden=(8,))
+    layers, record = train_swarm_bptt(jax.random.PRNGKey(0), P, TASK, cfg)
+    assert record["losses"].shape == (3,) and np.all(np.isfinite(record["losses"]))
+    assert record["compile_s"] > 0 and record["train_s"] > 0
+    out = evaluate_swarm(layers, P, TASK, jax.random.split(jax.random.PRNGKey(1), 2))
+    assert out["final_pos_error"].shape == (2, 3) and out["success"].shape == (2,)
+    with pytest.raises(ValueError, match="horizon: 40 control steps are longer"):
+        train_swarm_bptt(jax.random.PRNGKey(0), P, TASK, dataclasses.replace(cfg, horizon=40))
+    with pytest.raises(ValueError, match="discount"):
+        SwarmBPTTConfig(discount=1.5)
