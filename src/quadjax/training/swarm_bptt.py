@@ -57,7 +57,7 @@ class SwarmBPTTConfig:
     """Worlds flown per update."""
     horizon: Count = 50
     """Control steps per window (the gradient's length)."""
-    updates: Count = 300
+    updates: Count = 400
     """Optimiser steps."""
     learning_rate: Positive = 3e-3
     """Adam's learning rate, cosine-decayed to a tenth over the updates."""
@@ -73,10 +73,14 @@ class SwarmBPTTConfig:
     """Weight of the squared world velocity, s^2/m^2."""
     w_action: NonNegative = 0.01
     """Weight of the squared action."""
-    w_gap: NonNegative = 2.0
+    w_gap: NonNegative = 5.0
     """Weight of the collision barrier ``softplus((margin - gap) / 1 cm)`` per pair."""
-    margin: NonNegative = 0.1
+    margin: NonNegative = 0.12
     """Gap between two airframe spheres (m) below which the barrier rises."""
+    contact: bool = False
+    """Fly the windows with the smooth contact force on (its gradient through the
+    collision); off, the windows fly the evaluation's dynamics and only the barrier
+    keeps the drones apart."""
 
     def __post_init__(self):
         if self.discount > 1:
@@ -148,9 +152,9 @@ class TrainState(NamedTuple):
     key: jax.Array
 
 
-def _learning_task(task: swarm.SwarmTaskConfig) -> swarm.SwarmTaskConfig:
-    """The task as the gradient sees it: smooth contact on, no crash ends a window."""
-    inter = dataclasses.replace(task.interactions, contact=True)
+def _learning_task(task: swarm.SwarmTaskConfig, contact: bool) -> swarm.SwarmTaskConfig:
+    """The task as the gradient sees it: no crash ends a window; the smooth contact."""
+    inter = dataclasses.replace(task.interactions, contact=contact)
     return dataclasses.replace(task, interactions=inter, collision_ends=False)
 
 
@@ -169,7 +173,7 @@ def train_swarm_bptt(
             f"horizon: {config.horizon} control steps are longer than the task's episode "
             f"({task.episode_steps})"
         )
-    learn = _learning_task(task)
+    learn = _learning_task(task, config.contact)
     n_act = action_size(learn.plant, params.num_rotors)
     n_obs = swarm.observation_size(params.num_rotors, learn)
     k_init, k_run = jax.random.split(key)
