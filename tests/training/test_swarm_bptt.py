@@ -48,13 +48,14 @@ def test_the_cost_is_distance_speed_action_and_a_barrier_that_pushes_pairs_apart
 
 
 def test_a_tiny_training_runs_compiled_and_the_policy_flies_the_task():
-    cfg = SwarmBPTTConfig(num_worlds=2, horizon=4, updates=3, hidden=(8,))
-    layers, record = train_swarm_bptt(jax.random.PRNGKey(0), P, TASK, cfg)
+    task = dataclasses.replace(TASK, num_drones=2, neighbours=1)
+    cfg = SwarmBPTTConfig(num_worlds=2, horizon=3, updates=3, hidden=(8,))
+    layers, record = train_swarm_bptt(jax.random.PRNGKey(0), P, task, cfg)
     assert record["losses"].shape == (3,) and np.all(np.isfinite(record["losses"]))
     assert record["compile_s"] > 0 and record["train_s"] > 0
-    out = evaluate_swarm(layers, P, TASK, jax.random.split(jax.random.PRNGKey(1), 2))
-    assert out["final_pos_error"].shape == (2, 3) and out["success"].shape == (2,)
+    out = evaluate_swarm(layers, P, task, jax.random.split(jax.random.PRNGKey(1), 2))
+    assert out["final_pos_error"].shape == (2, 2) and out["success"].shape == (2,)
     with pytest.raises(ValueError, match="horizon: 40 control steps are longer"):
-        train_swarm_bptt(jax.random.PRNGKey(0), P, TASK, dataclasses.replace(cfg, horizon=40))
+        train_swarm_bptt(jax.random.PRNGKey(0), P, task, dataclasses.replace(cfg, horizon=40))
     with pytest.raises(ValueError, match="discount"):
         SwarmBPTTConfig(discount=1.5)
