@@ -141,3 +141,19 @@ def test_a_numpy_policy_is_evaluated_on_the_same_episodes_by_the_same_rule():
     assert summarize(out, "hover").keys() == summarize(ref, "hover").keys()
     with pytest.raises(ValueError, match=r"policy: expected actions of shape \(6, 4\)"):
         evaluate_numpy(env, lambda obs: np.zeros((6, 3)), episodes=6, seed=4)
+
+
+def test_an_evaluation_in_wind_replaces_the_run_own_wind_in_its_section():
+    from quadjax.training.config import load_config
+    from quadjax.training.report import surroundings_options, with_surroundings
+
+    options = load_config("hover_wind_brax").env.options  # wind and pushes in `plant`
+    calm = surroundings_options(wind=0.0, push=0.0)
+    merged = with_surroundings(options, calm)
+    assert merged["plant"]["wind"] == calm["wind"] and "wind" not in merged
+    assert merged["plant"]["action_mode"] == options["plant"]["action_mode"]
+    assert merged["observation"] == options["observation"]
+    env = QuadEnv("hover", params="crazyflie_x_aero", **merged)  # the run's env, calm
+    assert env.config.plant.wind.speed == (0.0, 0.0)
+    short = with_surroundings({"wind": {"speed": [1.0, 2.0]}, "w_pos": 1.0}, calm)
+    assert short == {"w_pos": 1.0, "plant": calm}  # the short form moves into the section

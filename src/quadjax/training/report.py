@@ -82,6 +82,18 @@ PUSH_EVAL = {"rate": 1.0, "duration": 0.1, "until": 2.5}
 """The pushes of ``evaluate --push F``: 0.1 s each, 1 per second, none after 2.5 s."""
 
 
+def with_surroundings(options: dict[str, Any], surroundings: dict[str, Any]) -> dict[str, Any]:
+    """A run's task options with its wind and pushes replaced by ``surroundings``.
+
+    They belong to the plant section; the same option in the short form (at the top
+    level) is dropped, so the config never holds it both ways.
+    """
+    out = {k: v for k, v in options.items() if k not in surroundings}
+    plant = {k: v for k, v in (out.get("plant") or {}).items() if k not in surroundings}
+    out["plant"] = {**plant, **surroundings}
+    return out
+
+
 def surroundings_options(wind=None, turbulence=0.0, push=None) -> dict[str, Any]:
     """Task options for an evaluation in a fixed wind and/or under pushes.
 
@@ -157,7 +169,7 @@ def evaluate_run(
         overrides["params"] = params
     surroundings = surroundings_options(wind, turbulence, push)
     if surroundings:
-        overrides["options"] = {**cfg["env"].get("options", {}), **surroundings}
+        overrides["options"] = with_surroundings(cfg["env"].get("options", {}), surroundings)
     env = policy.make_env(**overrides)
     keep = 4 if (plots or gif) else 0
     learned = evaluate(env, lambda obs, s: policy(obs), episodes, seed, keep=keep)
