@@ -49,6 +49,7 @@ def main() -> int:
 
     from quadjax.training import load_policy
     from quadjax.training.evaluation import baseline_action, evaluate
+    from quadjax.training.report import with_surroundings
 
     policies = {"calm-air policy": load_policy(args.calm), "wind policy": load_policy(args.wind)}
     rows = []
@@ -56,10 +57,10 @@ def main() -> int:
     for label, speed, options in conditions(args.speeds, args.turbulence, args.push):
         row = {"condition": label, "speed": speed}
         for name, policy in policies.items():
-            opts = {**policy.meta["config"]["env"].get("options", {})}
-            opts.pop("wind", None)
-            opts.pop("disturbance", None)
-            env = policy.make_env(params="crazyflie_x_aero", options={**opts, **options})
+            # the condition's wind and pushes instead of the run's own (none: calm air)
+            here = {"wind": None, "disturbance": None, **options}
+            opts = with_surroundings(policy.meta["config"]["env"].get("options", {}), here)
+            env = policy.make_env(params="crazyflie_x_aero", options=opts)
             out = evaluate(env, lambda obs, s, p=policy: p(obs), args.episodes, args.seed)
             row[name] = (float(out["success"].mean()), float(out["crashed"].mean()))
             if name == "wind policy":  # the geometric controller on the same episodes
