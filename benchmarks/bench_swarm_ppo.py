@@ -32,7 +32,6 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=64)
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--action-mode", default="thrust_torque")
-    ap.add_argument("--noise-std", type=float, default=1.0, help="initial policy std")
     ap.add_argument(
         "--set",
         action="append",
@@ -91,7 +90,6 @@ def main() -> int:
             *a,
             policy_hidden_layer_sizes=(64, 64),
             value_hidden_layer_sizes=(64, 64),
-            init_noise_std=args.noise_std,
             **k,
         )
 
