@@ -3,7 +3,8 @@
 import threading
 import time
 
-from quadjax.files import on_abort, run_abort_cleanups
+from quadjax import files
+from quadjax.files import forget_on_abort, on_abort, run_abort_cleanups
 
 
 def test_a_folder_being_written_is_removed_on_abort(tmp_path):
@@ -26,5 +27,11 @@ def test_a_folder_being_written_is_removed_on_abort(tmp_path):
     time.sleep(0.05)
     run_abort_cleanups(attempts=40)
     thread.join()
-    run_abort_cleanups()  # a second call (the grace timer's) finds nothing left to do
     assert not folder.exists()
+    token = on_abort(folder)
+    forget_on_abort(token)  # an owner's finally after the signal: it stays registered
+    (folder / "late").mkdir(parents=True)  # a compile still running re-creates it
+    run_abort_cleanups()  # the last call before the exit (atexit, or the grace timer)
+    assert not folder.exists()
+    files._ABORTING[0] = False  # this process goes on: no abort in progress
+    files._ABORT_CLEANUPS.clear()

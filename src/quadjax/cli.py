@@ -44,6 +44,7 @@ def exit_cleanly_on_sigterm() -> None:
 
     Temporary compilation caches and partial files are then removed.
     """
+    import atexit
     import signal
     import threading
 
@@ -54,6 +55,7 @@ def exit_cleanly_on_sigterm() -> None:
         os._exit(code)
 
     def handler(signum, frame):
+        atexit.register(run_abort_cleanups)  # once more at the exit, after every finally
         run_abort_cleanups()  # now: the SystemExit below may land where it is swallowed
         # (JAX's garbage-collection callback ignores exceptions); then exit anyway.
         timer = threading.Timer(ABORT_GRACE_S, last_resort, (128 + signum,))

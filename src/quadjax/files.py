@@ -18,6 +18,9 @@ __all__ = [
 ]
 
 _ABORT_CLEANUPS: dict[int, object] = {}
+_ABORTING = [False]
+"""Set once :func:`run_abort_cleanups` ran: from then on owners cannot forget their
+folders, so the last call before the exit removes whatever a late writer re-created."""
 
 
 def on_abort(path: str | os.PathLike) -> int:
@@ -31,8 +34,12 @@ def on_abort(path: str | os.PathLike) -> int:
 
 
 def forget_on_abort(token: int) -> None:
-    """The folder of ``token`` is cleaned up by its owner: no longer on abort."""
-    _ABORT_CLEANUPS.pop(token, None)
+    """The folder of ``token`` is cleaned up by its owner: no longer on abort.
+
+    After an abort began (a signal), the folder stays registered all the same.
+    """
+    if not _ABORTING[0]:
+        _ABORT_CLEANUPS.pop(token, None)
 
 
 def run_abort_cleanups(attempts: int = 20) -> None:
@@ -40,17 +47,19 @@ def run_abort_cleanups(attempts: int = 20) -> None:
 
     Another thread may still be writing into a folder (JAX's compilation cache): a
     folder that reappears or is not empty yet is removed again, up to ``attempts``
-    times 50 ms apart. Folders that could not be removed stay registered, for the next
-    call.
+    times 50 ms apart. Every folder stays registered until its owner forgets it
+    (:func:`forget_on_abort`): a thread that re-creates one after this call (a compile
+    that was still running) has it removed again by the next call, the grace timer's
+    last one before the process exits.
     """
     import shutil
     import time
 
-    for token, path in list(_ABORT_CLEANUPS.items()):
+    _ABORTING[0] = True
+    for path in list(_ABORT_CLEANUPS.values()):
         for _ in range(attempts):
             shutil.rmtree(path, ignore_errors=True)
             if not path.exists():
-                _ABORT_CLEANUPS.pop(token, None)
                 break
             time.sleep(0.05)
 
