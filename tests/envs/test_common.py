@@ -32,7 +32,9 @@ def test_basis_columns_give_pure_collective_and_pure_torques(name):
         wr = _wrench(w, p)
         others = [j for j in range(1, 4) if j != k]
         assert wr[0] == pytest.approx(1.0, rel=1e-5)
-        assert wr[k] > 0 and np.all(np.abs(wr[others]) < 1e-5 * abs(wr[k]))
+        # the other torques vanish to float32 rounding of the rotor forces (the hex's
+        # 1e-5 of its torque is about one rounding step: 2.7e-7 N m in make test-newest)
+        assert wr[k] > 0 and np.all(np.abs(wr[others]) < 1e-4 * abs(wr[k]))
     if name == "crazyflie_x":
         np.testing.assert_allclose(np.abs(G), 1.0, rtol=1e-6)
 
