@@ -14,12 +14,10 @@ Prints compile and training time with a NumPy reference.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 import jax
-import numpy as np
 
 
 def main() -> int:
@@ -35,7 +33,7 @@ def main() -> int:
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_apg_gradients import numpy_reference
-    from bench_swarm_ppo import yaml_value
+    from bench_swarm_ppo import baseline_task, swap_summary, yaml_value
 
     from quadjax.params import load_params
     from quadjax.tasks import swarm
@@ -53,27 +51,14 @@ def main() -> int:
     config = SwarmBPTTConfig(**recipe)
     keys = jax.random.split(jax.random.PRNGKey(1000), args.episodes)
 
-    def summary(out):
-        return {
-            "success": float(np.mean(out["success"])),
-            "collided": float(np.mean(out["collided"])),
-            "median_error_cm": round(100 * float(np.median(out["final_pos_error"])), 2),
-            "error_quartiles_cm": [
-                round(100 * float(q), 1) for q in np.quantile(out["final_pos_error"], [0.25, 0.75])
-            ],
-            "min_separation_m": round(float(np.min(out["min_separation"])), 3),
-        }
-
-    base_task = dataclasses.replace(
-        task, plant=dataclasses.replace(task.plant, action_mode="thrust_torque")
-    )
+    base_task = baseline_task(task)
     act = lambda obs, s: swarm.baseline_actions(s, base_task)  # noqa: E731
     base = jax.jit(jax.vmap(lambda k: swarm.rollout(k, params, base_task, act)))(keys)
-    print(f"baseline: {summary(jax.device_get(base))}")
+    print(f"baseline: {swap_summary(jax.device_get(base))}")
     print(f"recipe: {config}")
     for seed in args.seeds:
         layers, record = train_swarm_bptt(jax.random.PRNGKey(seed), params, task, config)
-        res = summary(evaluate_swarm(layers, params, task, keys))
+        res = swap_summary(evaluate_swarm(layers, params, task, keys))
         print(
             f"seed {seed}: compile {record['compile_s']:.1f} s, training "
             f"{record['train_s']:.1f} s, loss {record['losses'][0]:.3f} -> "

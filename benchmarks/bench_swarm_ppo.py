@@ -68,20 +68,9 @@ def main() -> int:
 
     def evaluate(act, cfg=cfg):
         out = jax.jit(jax.vmap(lambda k: swarm.rollout(k, params, cfg, act)))(keys)
-        return {
-            "success": float(np.mean(out["success"])),
-            "collided": float(np.mean(out["collided"])),
-            "median_error_cm": 100 * float(np.median(out["final_pos_error"])),
-            "error_quartiles_cm": [
-                round(100 * float(q), 1) for q in np.quantile(out["final_pos_error"], [0.25, 0.75])
-            ],
-            "ended_early": float(np.mean(out["terminated"])),
-            "min_separation_m": float(np.min(out["min_separation"])),
-        }
+        return swap_summary(out)
 
-    # the baseline commands rotor speeds: it flies the same episodes in thrust-torque mode
-    plant = dataclasses.replace(cfg.plant, action_mode="thrust_torque")
-    base_cfg = dataclasses.replace(cfg, plant=plant)
+    base_cfg = baseline_task(cfg)
     base = evaluate(lambda obs, s: swarm.baseline_actions(s, base_cfg), base_cfg)
     print(f"baseline: {base}")
 
@@ -123,6 +112,28 @@ def main() -> int:
         print(f"seed {seed}: {wall:.1f} s, {args.steps:,} drone-steps: {res}")
     print(f"NumPy reference at the end: {numpy_reference():.2f} s")
     return 0
+
+
+def swap_summary(out) -> dict:
+    """The figures of :func:`quadjax.tasks.swarm.rollout`'s episodes that the tables give."""
+    return {
+        "success": float(np.mean(out["success"])),
+        "collided": float(np.mean(out["collided"])),
+        "median_error_cm": 100 * float(np.median(out["final_pos_error"])),
+        "error_quartiles_cm": [
+            round(100 * float(q), 1) for q in np.quantile(out["final_pos_error"], [0.25, 0.75])
+        ],
+        "ended_early": float(np.mean(out["terminated"])),
+        "min_separation_m": float(np.min(out["min_separation"])),
+    }
+
+
+def baseline_task(cfg):
+    """The task the baseline flies: it commands rotor speeds, so thrust-torque actions on
+    the same episodes."""
+    return dataclasses.replace(
+        cfg, plant=dataclasses.replace(cfg.plant, action_mode="thrust_torque")
+    )
 
 
 def yaml_value(text: str):

@@ -202,19 +202,18 @@ def velocity_setpoint(action, x, gravity, config):
     the command is relative to hover, so the loop needs no mass, and a zero command holds
     the drone still.
     """
-    g = gravity
     v = quat_rotate(x[3:7], x[VEL])
     v_cmd = jnp.clip(action, -1.0, 1.0) * config.max_velocity
-    acc = config.velocity_gain * (v_cmd - v) + jnp.array([0.0, 0.0, 1.0], x.dtype) * g
+    acc = config.velocity_gain * (v_cmd - v) + jnp.array([0.0, 0.0, 1.0], x.dtype) * gravity
     yaw = euler_rpy(x[3:7])[2]
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     ax = c * acc[0] + s * acc[1]  # in the yaw frame
     ay = -s * acc[0] + c * acc[1]
-    az = jnp.maximum(acc[2], 0.1 * g)  # never ask to fly upside down
+    az = jnp.maximum(acc[2], 0.1 * gravity)  # never ask to fly upside down
     tilt = jnp.deg2rad(config.max_tilt_cmd_deg)
     pitch = jnp.clip(jnp.arctan2(ax, az), -tilt, tilt)
     roll = jnp.clip(jnp.arctan2(-ay, jnp.sqrt(ax**2 + az**2)), -tilt, tilt)
-    thrust = jnp.sqrt(ax**2 + ay**2 + az**2) / g
+    thrust = jnp.sqrt(ax**2 + ay**2 + az**2) / gravity
     collective = jnp.clip((thrust - 1.0) / config.thrust_range, -1.0, 1.0)
     return collective, jnp.stack([roll, pitch])
 

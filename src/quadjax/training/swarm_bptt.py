@@ -7,12 +7,13 @@ neighbours). One update, for ``num_worlds`` worlds from where the last window le
 
 1. Fly ``horizon`` control steps and descend the mean discounted cost of the window,
    differentiated exactly through the dynamics, the onboard loops, the observations
-   (the neighbours' relative states too) and the interactions. Collisions are the
-   *smooth* contact force of :class:`~quadjax.swarm.SwarmConfig` (``contact=True``) plus
-   a barrier cost on the gap between airframes (:func:`swarm_cost`): no crash event cuts
-   a window, so no collision has a zero gradient.
+   (the neighbours' relative states too) and the interactions. Collisions cost a
+   barrier on the gap between airframes (:func:`swarm_cost`), optionally with the
+   *smooth* contact force of :class:`~quadjax.swarm.SwarmConfig` in the dynamics
+   (``contact``): no crash event cuts a window, so no collision has a zero gradient.
 2. Between windows a world whose episode is over (``episode_seconds``), or that holds a
-   drone far out or a non-finite state, restarts from the task's own start.
+   drone far out or a non-finite state, restarts from the task's own start
+   (:func:`~quadjax.envs.autoreset.auto_reset`: starts drawn only for those worlds).
 
 Evaluation (:func:`evaluate_swarm`) flies the task's own episodes with its crash events
 and success rule, as the PPO benchmark does. Sources: "Learning vision-based agile
@@ -32,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from quadjax.envs.autoreset import auto_reset
 from quadjax.params import QuadParams
 from quadjax.plant.actions import action_size
 from quadjax.rotations import quat_rotate
@@ -180,7 +182,10 @@ def train_swarm_bptt(
     layers = init_policy(k_init, n_obs, n_act, config.hidden)
     schedule = optax.cosine_decay_schedule(config.learning_rate, config.updates, alpha=0.1)
     optim = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(schedule))
-    reset = jax.vmap(lambda k: swarm.reset(k, params, learn))
+
+    def start(k):
+        return swarm.reset(k, params, learn)
+
     weights = config.discount ** jnp.arange(config.horizon)
     weights = weights / jnp.sum(weights)
 
@@ -209,10 +214,9 @@ def train_swarm_bptt(
         far = jnp.max(jnp.linalg.norm(worlds.x[..., 0:3] - worlds.targets, axis=-1), axis=-1)
         finite = jnp.all(jnp.isfinite(worlds.x), axis=(-1, -2))
         over = (worlds.t >= learn.episode_steps) | (far > learn.max_pos_error) | ~finite
-        fresh_obs, fresh = reset(jax.random.split(k_new, config.num_worlds))
-        pick = lambda a, b: jnp.where(over.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
-        obs = pick(fresh_obs, obs)
-        worlds = jax.tree.map(pick, fresh, worlds)
+        obs, worlds = auto_reset(
+            over, (obs, worlds), start, jax.random.split(k_new, config.num_worlds)
+        )
         return TrainState(layers, ts_opt, obs, worlds, key), loss
 
     @jax.jit
@@ -220,7 +224,7 @@ def train_swarm_bptt(
         return jax.lax.scan(update, ts, None, length=config.updates)
 
     k_reset, k_loop = jax.random.split(k_run)
-    obs, worlds = reset(jax.random.split(k_reset, config.num_worlds))
+    obs, worlds = jax.vmap(start)(jax.random.split(k_reset, config.num_worlds))
     ts = TrainState(layers, optim.init(layers), obs, worlds, k_loop)
     t0 = time.perf_counter()
     compiled = run.lower(ts).compile()
