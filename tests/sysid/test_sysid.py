@@ -163,6 +163,39 @@ def test_non_convergence_is_reported_not_hidden():
     assert np.isfinite(float(fp.k_thrust))
 
 
+def test_the_compiled_fit_steps_as_optax_does_and_compiles_once_per_layout():
+    """The fit's loop in one compile equals L-BFGS stepped by hand; a second log reuses it."""
+    import importlib
+
+    import optax
+
+    fit_module = importlib.import_module("quadjax.sysid.fit")
+    t, xs, us = _short()
+    _, rep = sysid.fit(t, xs, us, GUESS, max_iter=4, warn=False)
+    with jax.enable_x64(True):
+        guess64 = jax.tree_util.tree_map(
+            lambda a: jax.numpy.asarray(np.asarray(a), "float64"), GUESS
+        )
+        loss, theta = sysid.loss_function(t, xs, us, guess64)
+        opt = optax.lbfgs()
+        state, losses = opt.init(theta), [float(loss(theta))]
+        value_and_grad = optax.value_and_grad_from_state(loss)
+        for _ in range(4):
+            value, grad = value_and_grad(theta, state=state)
+            updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+            theta = optax.apply_updates(theta, updates)
+            losses.append(float(value))  # the loss of the iterate the step started from
+    assert rep.iterations == 4 and len(rep.loss_history) == len(rep.param_history) == 5
+    np.testing.assert_allclose(rep.loss_history, losses, rtol=1e-9)
+    np.testing.assert_allclose(
+        rep.param_history[-1]["k_thrust"], float(np.exp(theta["k_thrust"])), rtol=1e-9
+    )
+    solve = fit_module._solver((7, 8, 9, 10, 11, 12), 4)
+    assert solve._cache_size() == 1
+    sysid.fit(t, sysid.add_measurement_noise(xs, seed=3), us, GUESS, max_iter=4, warn=False)
+    assert solve._cache_size() == 1  # another log of the same layout: no new compile
+
+
 def test_excitation_signal_properties():
     t = np.arange(20000) / 200.0  # 100 s
     e = sysid.multisine(t)

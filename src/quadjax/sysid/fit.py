@@ -24,12 +24,14 @@ k_drag / Izz).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
 from typing import Annotated, Any, NamedTuple
 
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -151,7 +153,7 @@ def savgol_kernels(half_window: int, order: int, dt: float):
 
 
 def _filter(cols, kernel):
-    """Centred FIR filter of each column of (T, m) -> (T, m) ('same' length)."""
+    """Centred FIR filter of each column of (T, m) -> (T, m) ('same' length), in JAX."""
     kern = jnp.asarray(kernel[::-1], dtype=cols.dtype)
     return jax.vmap(lambda c: jnp.convolve(c, kern, mode="same"), in_axes=1, out_axes=1)(cols)
 
@@ -250,20 +252,63 @@ def _check_options(half_window=None, poly_order=3, max_iter=200, tol=1e-12, warn
     check("warn", warn, bool)
 
 
+class _Data(NamedTuple):
+    """The arrays a fit's loss reads: arguments of its compiled solver, not constants."""
+
+    X: Any
+    """(T-1, 13 [+ n]) interval midpoint states."""
+    W: Any
+    """(T-1, 3) known wind at the midpoints, m/s, or None."""
+    measured: Any
+    """(T-1, rows) filtered measured derivatives."""
+    weight: Any
+    """(T-1, rows) 1 / scale per row, 0 on unusable intervals."""
+    smooth: Any
+    """The Savitzky-Golay smoothing kernel."""
+    scale: Any
+    """The unit of the signed parameters (:func:`_inertia_scale`)."""
+    count: Any
+    """Usable intervals times rows: the mean's denominator."""
+
+
+def _residuals(theta, params0: QuadParams, data: _Data, U, rows: tuple):
+    """Weighted equation-error residuals (T-1, rows) of log-parameters ``theta``."""
+    p = _unpack(theta, params0, data.scale)
+    model = dynamics(data.X, U, p, wind=data.W)[:, list(rows)]
+    return (data.measured - _filter(model, data.smooth)) * data.weight
+
+
+@functools.partial(jax.jit, static_argnames=("rows",))
+def _loss(theta, params0: QuadParams, data: _Data, U, rows: tuple):
+    """The mean squared residual (jitted: the optimiser traces it once, not per use)."""
+    r = _residuals(theta, params0, data, U, rows)
+    return jnp.sum(r * r) / data.count
+
+
 class _Problem(NamedTuple):
     flight: Flight
     fit: tuple
     params0: QuadParams
-    residuals: Any
-    loss: Any
+    data: _Data
+    U: Any
+    """(T-1, n) the held rotor inputs per interval."""
     theta0: dict
     mask: np.ndarray
-    weight: Any
-    rows: list
+    rows: tuple
     noise_kernel: np.ndarray
     n_used: int
     scale: float
     """The unit of the signed parameters (:func:`_inertia_scale`)."""
+
+    @property
+    def weight(self):
+        return self.data.weight
+
+    def residuals(self, theta):
+        return _residuals(theta, self.params0, self.data, self.U, self.rows)
+
+    def loss(self, theta):
+        return _loss(theta, self.params0, self.data, self.U, self.rows)
 
 
 def _check_fit(flight: Flight, fit, params0: QuadParams):
@@ -321,7 +366,7 @@ def _usable_intervals(flight: Flight, k: int, n_fit: int) -> np.ndarray:
     return mask
 
 
-def _interval_data(flight: Flight, rows, dtype):
+def _interval_data(flight: Flight, rows):
     """Midpoint states, held inputs and measured (unfiltered) derivatives per interval.
 
     Rotor speeds are held over an interval, so the exact state change over it is
@@ -335,7 +380,7 @@ def _interval_data(flight: Flight, rows, dtype):
     x_mid[:, 3:7] /= np.linalg.norm(x_mid[:, 3:7], axis=1, keepdims=True)
     u_clean = np.where(flight.valid[:, None], flight.us, 0.0)
     diffs = np.diff(x_clean[:, rows], axis=0) / flight.dt
-    return jnp.asarray(x_mid, dtype), jnp.asarray(u_clean[:-1], dtype), jnp.asarray(diffs, dtype)
+    return x_mid, u_clean[:-1], diffs
 
 
 def _row_weights(measured, mask, n: int, rotor_states: bool):
@@ -347,17 +392,16 @@ def _row_weights(measured, mask, n: int, rotor_states: bool):
     group the flight did not move at all (e.g. rates in pure hover) from blowing
     rounding noise up into "information".
     """
-    mask_j = jnp.asarray(mask)
-    spread = jnp.std(jnp.where(mask_j[:, None], measured, 0.0), axis=0)
+    spread = np.std(np.where(mask[:, None], measured, 0.0), axis=0)
     groups = [slice(0, 3), slice(3, 6)] + ([slice(6, 6 + n)] if rotor_states else [])
     floors = (1e-3, 1e-2, 1.0)
-    scale = jnp.concatenate(
+    scale = np.concatenate(
         [
-            jnp.full(g.stop - g.start, jnp.maximum(spread[g].max(), floor))
+            np.full(g.stop - g.start, max(spread[g].max(), floor))
             for g, floor in zip(groups, floors, strict=False)
         ]
     )
-    return mask_j[:, None] / scale[None, :]
+    return mask[:, None] / scale[None, :]
 
 
 def _interval_wind(wind, n_samples: int, dtype):
@@ -386,33 +430,25 @@ def _setup(t, xs, us, params0, fit, half_window, poly_order, wind=None) -> _Prob
     # The measurement noise reaches the residual through (smoothing * first difference).
     noise_kernel = np.convolve(smooth, [1.0, -1.0]) / dt
     mask = _usable_intervals(flight, k, len(fit))
-    rows = list(range(7, 13)) + (list(range(13, 13 + n)) if rotor_states else [])
-    X, U, diffs = _interval_data(flight, rows, dtype)
+    rows = tuple(range(7, 13)) + (tuple(range(13, 13 + n)) if rotor_states else ())
+    X, U, diffs = _interval_data(flight, list(rows))
     W = _interval_wind(wind, len(flight.t), dtype)
-    measured = _filter(diffs, smooth)
+    measured = np.stack([np.convolve(c, smooth[::-1], mode="same") for c in diffs.T], axis=1)
     weight = _row_weights(measured, mask, n, rotor_states)
     n_used = int(mask.sum())
     scale = _inertia_scale(params0)
-
-    def residuals(theta):
-        p = _unpack(theta, params0, scale)
-        model = dynamics(X, U, p, wind=W)[:, rows]
-        return (measured - _filter(model, smooth)) * weight
-
-    def loss(theta):
-        r = residuals(theta)
-        return jnp.sum(r * r) / (n_used * len(rows))
-
+    data = _Data(*(
+        None if a is None else jnp.asarray(a, dtype)
+        for a in (X, W, measured, weight, smooth, scale, n_used * len(rows))
+    ))  # fmt: skip
+    U = jnp.asarray(U, dtype)
     theta0 = {
         name: jnp.asarray(getattr(params0, name), dtype) / scale
         if name in SIGNED
         else jnp.log(jnp.asarray(getattr(params0, name), dtype))
         for name in fit
     }
-    return _Problem(
-        flight, fit, params0, residuals, loss, theta0, mask, weight, rows, noise_kernel, n_used,
-        scale,
-    )  # fmt: skip
+    return _Problem(flight, fit, params0, data, U, theta0, mask, rows, noise_kernel, n_used, scale)
 
 
 def loss_function(
@@ -441,57 +477,133 @@ class _Optimum(NamedTuple):
     wall_s: float
 
 
-def _finite(tree) -> bool:
-    return all(bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(tree))
+_RUNNING, _DIVERGED, _CONVERGED, _VANISHED = 0, 1, 2, 3
+_MESSAGES = {
+    _RUNNING: "iteration limit reached",
+    _DIVERGED: "diverged: the loss or parameters became non-finite; best iterate kept",
+    _CONVERGED: "loss converged",
+    _VANISHED: "gradient vanished",
+}
+
+
+def _lbfgs(theta0, params0, data: _Data, U, tol, rows: tuple, max_iter: int):
+    """L-BFGS (optax) on the log-parameters in one ``lax.while_loop``; keeps the best iterate.
+
+    Stops when the loss changes by at most ``tol`` (relative) over 5 iterations, when the
+    gradient vanishes, when the loss or the parameters become non-finite (that step is
+    dropped), or after ``max_iter`` iterations. Returns the best iterate's flat
+    parameters and loss, the initial loss, the histories (``max_iter + 1`` rows, NaN past
+    the last), the iteration count and the stop reason.
+    """
+
+    def loss(theta):
+        return _loss(theta, params0, data, U, rows)
+
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+    flat0, unravel = jax.flatten_util.ravel_pytree(theta0)
+    dtype = flat0.dtype
+    initial = loss(theta0)
+    hist = jnp.full(max_iter + 1, jnp.nan, dtype).at[0].set(initial)
+    phist = jnp.full((max_iter + 1, flat0.size), jnp.nan, dtype).at[0].set(flat0)
+
+    def running(c):
+        return (c["status"] == _RUNNING) & (c["it"] < max_iter)
+
+    def body(c):
+        theta, state = unravel(c["flat"]), c["state"]
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+        new = jax.flatten_util.ravel_pytree(optax.apply_updates(theta, updates))[0]
+        bad = ~jnp.isfinite(value) | ~jnp.all(jnp.isfinite(new))
+        better = ~bad & (value < c["best"])
+        it = c["it"] + 1
+        hist = c["hist"].at[it].set(jnp.where(bad, jnp.nan, value))
+        changed = jnp.abs(hist[jnp.maximum(it - 5, 0)] - value) <= tol * jnp.maximum(value, 1e-30)
+        status = jnp.where(
+            bad,
+            _DIVERGED,
+            jnp.where((it >= 6) & changed, _CONVERGED, jnp.where(
+                optax.tree.norm(grad) < 1e-12, _VANISHED, _RUNNING
+            )),
+        )  # fmt: skip
+        return {
+            "it": it,
+            "flat": jnp.where(bad, c["flat"], new),
+            "state": state,
+            "best": jnp.where(better, value, c["best"]),
+            "best_flat": jnp.where(better, c["flat"], c["best_flat"]),
+            "hist": hist,
+            "phist": c["phist"].at[it].set(jnp.where(bad, jnp.nan, new)),
+            "status": status,
+        }
+
+    carry = {
+        "it": jnp.asarray(0),
+        "flat": flat0,
+        "state": opt.init(theta0),
+        "best": initial,
+        "best_flat": flat0,
+        "hist": hist,
+        "phist": phist,
+        "status": jnp.asarray(_RUNNING),
+    }
+    c = jax.lax.while_loop(running, body, carry)
+    last = loss(unravel(c["flat"]))  # the last iterate, whose loss no step evaluated
+    take = jnp.isfinite(last) & (last < c["best"])
+    return {
+        "flat": jnp.where(take, c["flat"], c["best_flat"]),
+        "final_loss": jnp.where(take, last, c["best"]),
+        "initial_loss": initial,
+        "history": c["hist"],
+        "param_history": c["phist"],
+        "iterations": c["it"],
+        "status": c["status"],
+    }
+
+
+@functools.lru_cache(maxsize=16)
+def _solver(rows: tuple, max_iter: int):
+    """The compiled :func:`_lbfgs`: one compile per problem layout, the data as arguments.
+
+    Fits of logs of one length and one set of names (a latency search's candidates, a
+    batch of flights) reuse it instead of compiling their own optimiser.
+    """
+    return jax.jit(functools.partial(_lbfgs, rows=rows, max_iter=max_iter))
 
 
 def _optimize(prob: _Problem, max_iter: int, tol: float) -> _Optimum:
     """L-BFGS (optax) on the log-parameters; keeps the best iterate."""
-    opt = optax.lbfgs()
-    value_and_grad = optax.value_and_grad_from_state(prob.loss)
-
-    @jax.jit
-    def update(theta, state):
-        value, grad = value_and_grad(theta, state=state)
-        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=prob.loss)
-        return optax.apply_updates(theta, updates), state, value, optax.tree.norm(grad)
-
     t0 = time.perf_counter()
-    state, theta = opt.init(prob.theta0), prob.theta0
-    initial_loss = float(prob.loss(theta))
-    best = (initial_loss, theta)
-    scale = prob.scale
-    history, param_history = [initial_loss], [_as_py(theta, prob.fit, scale)]
-    converged, message, iterations = False, "iteration limit reached", 0
-    while iterations < max_iter:
-        iterations += 1
-        new_theta, state, value, gnorm = update(theta, state)
-        value = float(value)
-        if not math.isfinite(value) or not _finite(new_theta):
-            message = "diverged: the loss or parameters became non-finite; best iterate kept"
-            break
-        if value < best[0]:  # the loss of the iterate the step started from
-            best = (value, theta)
-        theta = new_theta
-        param_history.append(_as_py(theta, prob.fit, scale))
-        history.append(value)
-        if len(history) > 6 and abs(history[-6] - history[-1]) <= tol * max(history[-1], 1e-30):
-            converged, message = True, "loss converged"
-            break
-        if float(gnorm) < 1e-12:
-            converged, message = True, "gradient vanished"
-            break
-    last = float(prob.loss(theta))  # the last iterate, whose loss no step evaluated
-    if math.isfinite(last) and last < best[0]:
-        best = (last, theta)
-    final_loss = best[0]
+    solve = _solver(prob.rows, max_iter)
+    out = solve(prob.theta0, prob.params0, prob.data, prob.U, jnp.asarray(tol, prob.U.dtype))
+    out = jax.tree_util.tree_map(np.asarray, out)
+    unravel = jax.flatten_util.ravel_pytree(prob.theta0)[1]
+    status, iterations = int(out["status"]), int(out["iterations"])
+    n_hist = iterations + (0 if status == _DIVERGED else 1)
+    history = [float(v) for v in out["history"][:n_hist]]
+    param_history = [
+        _as_py(unravel(jnp.asarray(f)), prob.fit, prob.scale)
+        for f in out["param_history"][:n_hist]
+    ]
+    initial_loss, final_loss = float(out["initial_loss"]), float(out["final_loss"])
+    converged = status in (_CONVERGED, _VANISHED)
+    message = _MESSAGES[status]
     if final_loss > initial_loss:
         converged, message = False, "diverged: no iterate improved on the initial guess"
-    wall = time.perf_counter() - t0
     return _Optimum(
-        best[1], initial_loss, final_loss, history, param_history, iterations, converged,
-        message, wall,
+        unravel(jnp.asarray(out["flat"])), initial_loss, final_loss, history, param_history,
+        iterations, converged, message, time.perf_counter() - t0,
     )  # fmt: skip
+
+
+@functools.partial(jax.jit, static_argnames=("rows",))
+def _residuals_and_jacobian(theta, params0, data: _Data, U, rows: tuple):
+    """Residuals (T-1, rows) and their Jacobian (T-1, rows, p) in flat-parameter order."""
+    r = _residuals(theta, params0, data, U, rows)
+    jac = jax.jacfwd(_residuals)(theta, params0, data, U, rows)
+    leaves = jax.tree_util.tree_leaves(jac)  # sorted names: ravel_pytree's order
+    return r, jnp.concatenate([j.reshape(r.shape + (-1,)) for j in leaves], axis=-1)
 
 
 def _covariance(prob: _Problem, theta):
@@ -501,9 +613,9 @@ def _covariance(prob: _Problem, theta):
     derivative filter D (correlated over a window), so ``Cov = A^-1 B A^-1`` with
     ``B = sum_rows sigma_row^2 (D' J)' (D' J)``.
     """
-    flat0, unravel = jax.flatten_util.ravel_pytree(theta)
-    J = np.asarray(jax.jacfwd(lambda f: prob.residuals(unravel(f)))(flat0), np.float64)
-    r = np.asarray(prob.residuals(theta), dtype=np.float64)  # (T, rows)
+    unravel = jax.flatten_util.ravel_pytree(theta)[1]
+    r, J = _residuals_and_jacobian(theta, prob.params0, prob.data, prob.U, prob.rows)
+    r, J = np.asarray(r, np.float64), np.asarray(J, np.float64)  # (T, rows), (T, rows, p)
     w = np.asarray(prob.weight, dtype=np.float64)
     m, kernel = prob.mask, prob.noise_kernel
     sum_d2 = float(np.sum(kernel**2))
@@ -599,7 +711,11 @@ def _fit64(
 ) -> tuple[QuadParams, FitReport]:
     """:func:`fit` in float64 (called inside ``jax.enable_x64``)."""
     prob = _setup(t, xs, us, params0, tuple(fit), half_window, poly_order, wind)
-    opt = _optimize(prob, max_iter, tol)
+    return _report(prob, _optimize(prob, max_iter, tol), warn)
+
+
+def _report(prob: _Problem, opt: _Optimum, warn: bool) -> tuple[QuadParams, FitReport]:
+    """The fitted parameters and the report of an optimum: uncertainty, identifiability."""
     A, cov, unravel = _covariance(prob, opt.theta)
     order = sorted(prob.fit)  # ravel_pytree flattens a dict in sorted-key order
     flat_best = np.asarray(jax.flatten_util.ravel_pytree(opt.theta)[0], dtype=np.float64)
@@ -619,7 +735,7 @@ def _fit64(
         )
     if warn:
         for note in notes:
-            warnings.warn(note, IdentifiabilityWarning, stacklevel=2)
+            warnings.warn(note, IdentifiabilityWarning, stacklevel=4)
     scale = prob.scale
     fitted, initial = _as_py(theta, prob.fit, scale), _as_py(prob.theta0, prob.fit, scale)
 
