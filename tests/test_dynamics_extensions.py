@@ -465,30 +465,58 @@ def test_new_fields_round_trip_through_yaml_and_batch(tmp_path):
         qj.stack_params([p, p.replace(aero=False)])
 
 
-def test_closed_form_aero_equals_the_rotor_by_rotor_sum(x64):
-    """The O(1) closed form (no ground effect) and the per-rotor loop (ground effect on,
-    ground so far below that its factor is exactly 1) give the same wrench; so do one
-    shared parameter set (matrix product) and a batch of them (elementwise sums)."""
+def _ground_share(x, cmd, wind, p):
+    """NumPy, rotor by rotor: what the ground effect adds to (dv_z, dw) of the aero model."""
+    q, v, w = x[3:7], x[7:10], x[10:13]
+    R = np.asarray(quat_to_rotmat(jnp.asarray(q)))
+    va = v - R.T @ wind
+    speeds = np.clip(cmd, float(p.omega_min), float(p.omega_max))
+    ang = np.asarray(p.rotor_angles)
+    d, R_p = float(p.arm_length), float(p.rotor_radius)
+    fz, tau = 0.0, np.zeros(3)
+    for i, wi in enumerate(speeds):
+        r_i = d * np.array([math.cos(ang[i]), math.sin(ang[i]), 0.0])
+        v_i = va + np.cross(w, r_i)
+        z = max(x[2] + (R @ r_i)[2] - float(p.ground_height), 0.5 * R_p)
+        ratio = 1.0 / (1.0 - (R_p / (4.0 * z)) ** 2)
+        share = (ratio - 1.0) * (
+            float(p.k_thrust) * wi**2 + float(p.k_lift) * (v_i[0] ** 2 + v_i[1] ** 2)
+        )
+        fz += share
+        tau += np.cross(r_i, [0.0, 0.0, share])
+    Ixx, Iyy, Izz = np.asarray(p.inertia)
+    Ixy, Ixz, Iyz = np.asarray(p.products_of_inertia)
+    J = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+    return fz / float(p.mass), np.linalg.solve(J, tau)  # dw is affine in the torque
+
+
+def test_ground_effect_adds_each_rotors_share_to_the_aero_wrench(x64):
+    """Aero on, near the ground: each rotor's thrust and translational lift grow by the
+    factor of its own hub height, as a rotor-by-rotor NumPy sum says; one shared
+    parameter set (a matrix product over the rotors) and a batch of them (elementwise
+    sums) agree."""
     a = qj.QuadParams.create(**AIRFRAMES["quad450"], frame="x")
     b = qj.QuadParams.create(**AIRFRAMES["crazyflie"], frame="+")
     rng = np.random.default_rng(21)
-    cases = [_random_case(rng, p) for p in (a, b)]
-    for p, (x, cmd, wind) in zip((a, b), cases, strict=True):
-        far = p.replace(ground_effect=True, rotor_radius=jnp.asarray(0.1))
-        far = far.replace(ground_height=jnp.asarray(-1e9))
-        np.testing.assert_allclose(
-            qj.dynamics(x[:13], cmd, far, wind=wind),
-            qj.dynamics(x[:13], cmd, p, wind=wind),
-            rtol=1e-12,
-            atol=1e-12,
-        )
-    b_x = qj.QuadParams.create(**AIRFRAMES["crazyflie"], frame="x")
-    batch = qj.stack_params([a, b_x])
-    xs = np.stack([cases[0][0][:13], cases[1][0][:13]])
-    us = np.stack([cases[0][1], cases[1][1]])
-    winds = np.stack([cases[0][2], cases[1][2]])
+    near = []
+    for p in (a, b):
+        ge = p.replace(ground_effect=True, rotor_radius=jnp.asarray(0.1))
+        x, cmd, wind = _random_case(rng, p)
+        x = x[:13]
+        x[2] = 0.12  # hubs within about one radius: factors from 1.01 to the clip's 4/3
+        dv_z, dw = _ground_share(x, cmd, wind, ge)
+        assert abs(dv_z) > 0.05  # m/s^2: a large effect here, not a rounding-level check
+        diff = np.asarray(qj.dynamics(x, cmd, ge, wind=wind) - qj.dynamics(x, cmd, p, wind=wind))
+        np.testing.assert_allclose(diff[9], dv_z, rtol=1e-10)
+        np.testing.assert_allclose(diff[10:13], dw, rtol=1e-9, atol=1e-9 * np.abs(dw).max())
+        np.testing.assert_array_equal(diff[:9], 0.0)
+        near.append((ge, x, cmd, wind))
+    b_x = near[1][0].replace(rotor_angles=a.rotor_angles)  # one rotor layout: stackable
+    sets = (near[0][0], b_x)
+    batch = qj.stack_params(list(sets))
+    xs, us, winds = (np.stack([c[k] for c in near]) for k in (1, 2, 3))
     together = qj.dynamics(xs, us, batch, wind=winds)
-    for i, p in enumerate((a, b_x)):
+    for i, p in enumerate(sets):
         np.testing.assert_allclose(
             together[i], qj.dynamics(xs[i], us[i], p, wind=winds[i]), rtol=1e-12, atol=1e-12
         )

@@ -172,7 +172,7 @@ def coefficients(params: QuadParams) -> Coefficients:
         rx = tuple(d * cos_a[..., i] for i in range(n))
         ry = tuple(d * sin_a[..., i] for i in range(n))
         extra["rotor_x"], extra["rotor_y"] = rx, ry
-    if params.aero and not params.ground_effect:  # the closed form of :func:`_aero`
+    if params.aero:  # the closed form of :func:`_aero`
         one = tuple(jnp.ones_like(a) for a in rx)
         xx = tuple(a * a for a in rx)
         xy = tuple(a * b for a, b in zip(rx, ry, strict=True))
@@ -318,7 +318,7 @@ def airspeed(r, v, forcing: Forcing):
 
 
 def _aero(va, w, hub, c: Coefficients):
-    """The rotors' aerodynamic force and moment in closed form (no ground effect).
+    """The rotors' aerodynamic force and moment in closed form (ground effect apart).
 
     Each hub's airspeed v_i = v_a + w x r_i is linear in the hub position r_i = (x_i,
     y_i, 0), so the sums over rotors of the H-force, flapping and translational lift and
@@ -354,6 +354,35 @@ def _aero(va, w, hub, c: Coefficients):
     return [fx, fy, fz], [mx, my, mz]
 
 
+def _ground_effect(p, r, va, w, speeds, c: Coefficients, aero: bool):
+    """The ground effect's extra thrust and its moments: ``(f_z, m_x, m_y)``, body frame.
+
+    Each rotor's thrust (with translational lift when ``aero``) grows by its own factor
+    :func:`ground_effect_ratio` of its hub's height over the plane, p_z + (R r_i)_z. The
+    rotors are an axis of (..., n) arrays, and with one parameter set the three sums over
+    them are one small matrix product, as in :func:`rotor_wrench`: XLA keeps the result
+    in memory instead of re-deriving it inside every fused state-component kernel.
+    """
+    rx, ry = jnp.stack(c.rotor_x, axis=-1), jnp.stack(c.rotor_y, axis=-1)
+
+    def per_rotor(a):  # a batch quantity against the rotor axis
+        return jnp.asarray(a)[..., None]
+
+    z = per_rotor(p[2]) + per_rotor(r[6]) * rx + per_rotor(r[7]) * ry
+    ratio = ground_effect_ratio(z - per_rotor(c.ground_height), per_rotor(c.rotor_radius))
+    load = per_rotor(c.k_thrust) * speeds * speeds
+    if aero:  # translational lift k_lift |v_i,xy|^2 of the hub airspeed v_a + w x r_i
+        vix = per_rotor(va[0]) - per_rotor(w[2]) * ry
+        viy = per_rotor(va[1]) + per_rotor(w[2]) * rx
+        load = load + per_rotor(c.k_lift) * (vix * vix + viy * viy)
+    extra = (ratio - 1.0) * load
+    if rx.ndim == 1:  # one parameter set: sum_i (1, y_i, -x_i) extra_i as a product
+        rows = jnp.stack([jnp.ones_like(rx), ry, -rx]).astype(extra.dtype)
+        fz, mx, my = jnp.einsum("kj,...j->k...", rows, extra)
+        return fz, mx, my
+    return extra.sum(-1), (extra * ry).sum(-1), -(extra * rx).sum(-1)
+
+
 def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Forcing, hub=None):
     """Body force and torque beyond the seed's rotor thrust and drag torque.
 
@@ -371,30 +400,13 @@ def extra_wrench(p, r, va, w, speeds, c: Coefficients, model: Model, forcing: Fo
     zero = jnp.zeros_like(va[0])
     f = [zero, zero, zero]
     m = [zero, zero, zero]
-    if model.aero and not model.ground_effect:
+    if model.aero:
         if hub is None:
             hub = rotor_wrench(speeds, c, hub_moments=True)[5:]
         f, m = _aero(va, w, hub, c)
-    elif rotors:  # ground effect: each rotor's own factor, rotor by rotor
-        wx, wy, wz = w
-        for i in range(speeds.shape[-1]):
-            rx, ry, wi = c.rotor_x[i], c.rotor_y[i], speeds[..., i]
-            fx_i = fy_i = fz_i = zero
-            if model.aero:  # hub airspeed v_i = v_a + w x r_i, r_i = (rx, ry, 0)
-                vix, viy, viz = va[0] - wz * ry, va[1] + wz * rx, va[2] + wx * ry - wy * rx
-                lift = c.k_lift * (vix * vix + viy * viy)
-                fx_i, fy_i = -wi * c.k_d * vix, -wi * c.k_d * viy  # H-force
-                fz_i = lift - wi * c.k_z * viz
-                m[0] = m[0] - c.k_flap * wi * viy  # flapping: -k_flap w_i (v_i x e_z)
-                m[1] = m[1] + c.k_flap * wi * vix
-            if model.ground_effect:  # the hub's height over the plane: p_z + (R r_i)_z
-                z = p[2] + r[6] * rx + r[7] * ry - c.ground_height
-                ratio = ground_effect_ratio(z, c.rotor_radius)
-                thrust = c.k_thrust * wi * wi + (lift if model.aero else 0.0)
-                fz_i = fz_i + (ratio - 1.0) * thrust
-            f = [f[0] + fx_i, f[1] + fy_i, f[2] + fz_i]
-            # r_i x F_i with r_i = (rx, ry, 0)
-            m = [m[0] + ry * fz_i, m[1] - rx * fz_i, m[2] + rx * fy_i - ry * fx_i]
+    if model.ground_effect:
+        fz, mx, my = _ground_effect(p, r, va, w, speeds, c, model.aero)
+        f[2], m[0], m[1] = f[2] + fz, m[0] + mx, m[1] + my
     if model.aero:
         speed = _safe_norm(*va)
         f = [fk - speed * cd * vk for fk, cd, vk in zip(f, c.parasitic, va, strict=True)]
@@ -474,8 +486,7 @@ def kinetics(p, q, v, w, rotor, command, c: Coefficients, model: Model, forcing=
         without motor dynamics).
     """
     speeds, domega = rotor_speeds(rotor, command, c, model.motor_dynamics)
-    closed_form = model.aero and not model.ground_effect
-    thrust_acc, tau_x, tau_y, tau_z, h_rot, *hub = rotor_wrench(speeds, c, closed_form)
+    thrust_acc, tau_x, tau_y, tau_z, h_rot, *hub = rotor_wrench(speeds, c, model.aero)
     if model.motor_dynamics:
         tau_z = tau_z - sum(k * a for k, a in zip(c.spin_inertia, domega, strict=True))
 
