@@ -105,3 +105,36 @@ def test_select_checkpoint_without_a_stage_takes_every_checkpoint(selected_run, 
     steps = sorted(int(c.name) for c in (run / "checkpoints").iterdir())
     assert [r["step"] for r in record["candidates"]] == steps
     assert np.all([0.0 <= r["success_rate"] <= 1.0 for r in record["candidates"]])
+
+
+def test_the_candidates_share_one_compiled_evaluation(selected_run):
+    """Weights are arguments: three checkpoints trace as often as one, and each result is
+    that policy's own evaluation."""
+    import jax
+
+    from quadjax.training.evaluation import evaluate_weights
+
+    run = selected_run[0]
+    policies = [load_policy(c) for c in sorted((run / "checkpoints").iterdir())][-3:]
+    env = policies[0].make_env()
+    compiles = []
+
+    def listen(event, duration, **kwargs):
+        if event == "/jax/core/compile/jaxpr_trace_duration":  # (a cache hit traces too)
+            compiles.append(duration)
+
+    evaluate_weights(env, policies[0].apply, [policies[0].weights], 5, 7)  # eager ops warm
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        one = evaluate_weights(env, policies[0].apply, [policies[0].weights], 5, 7)
+        first = len(compiles)
+        many = evaluate_weights(env, policies[0].apply, [p.weights for p in policies], 5, 7)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert first >= 1 and len(compiles) - first == first  # one program, not one per set
+    for p, result in zip(policies, many, strict=True):
+        own = evaluate(env, lambda obs, s, p=p: p(obs), 5, 7)
+        # (float32 rounding apart: the weights are constants in the policy's own program)
+        np.testing.assert_allclose(result["final_pos_error"], own["final_pos_error"], rtol=1e-5)
+        np.testing.assert_array_equal(result["success"], own["success"])
+    np.testing.assert_array_equal(one[0]["success"], many[0]["success"])

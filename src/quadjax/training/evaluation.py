@@ -45,6 +45,7 @@ __all__ = [
     "baseline_env",
     "check_episodes",
     "evaluate",
+    "evaluate_weights",
     "evaluate_numpy",
     "summarize",
 ]
@@ -128,22 +129,45 @@ def evaluate(env, act, episodes: int, seed: int, keep: int = 0) -> dict[str, Any
         and ``ref_pos`` (keep, T+1, 3).
     """
     check_episodes(episodes)
-    one = functools.partial(_episode, env, act)
-    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    chunk = min(episodes, CHUNK_EPISODES)
+    run = _runner(env, lambda weights, obs, state: act(obs, state), keep)
+    return _fly(run, None, episodes, seed, keep)
+
+
+def evaluate_weights(env, apply, weights: list, episodes: int, seed: int) -> list[dict]:
+    """:func:`evaluate` for several weights of one network, compiled once.
+
+    ``apply(weights, obs) -> action`` (:attr:`~quadjax.training.Policy.apply`); the
+    weights are an argument of the compiled evaluation, not constants in it, so every
+    set after the first reuses its program. Returns one result per set, each equal to
+    :func:`evaluate` of that policy on the same episodes.
+    """
+    check_episodes(episodes)
+    run = _runner(env, lambda w, obs, state: apply(w, obs), 0)
+    return [_fly(run, w, episodes, seed, 0) for w in weights]
+
+
+def _runner(env, act, keep: int):
+    """The compiled evaluation of one chunk: ``run(weights, keys)``."""
 
     @jax.jit
-    def run(keys):
+    def run(weights, keys):
+        one = functools.partial(_episode, env, functools.partial(act, weights))
         out, traj, ref = jax.vmap(one)(keys)
         return out, traj[:keep], ref[:keep]
 
-    # Fixed-size chunks (the last one padded): memory stays bounded, one compilation.
+    return run
+
+
+def _fly(run, weights, episodes: int, seed: int, keep: int) -> dict[str, Any]:
+    """Every episode, in fixed-size chunks (the last one padded): bounded memory."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    chunk = min(episodes, CHUNK_EPISODES)
     parts = []
     for start in range(0, episodes, chunk):
         k = keys[start : start + chunk]
         if k.shape[0] < chunk:
             k = jnp.concatenate([k, jnp.broadcast_to(k[-1:], (chunk - k.shape[0],) + k.shape[1:])])
-        parts.append(jax.device_get(run(k)))
+        parts.append(jax.device_get(run(weights, k)))
     out = {name: np.concatenate([p[0][name] for p in parts])[:episodes] for name in parts[0][0]}
     result = {k: np.asarray(v) for k, v in out.items()}
     if keep:

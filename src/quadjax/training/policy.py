@@ -15,6 +15,7 @@ stable-baselines3 checkpoints are exported at save time to the weights of the SB
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from typing import Any
 
@@ -43,6 +44,11 @@ class Policy:
     """The pure function ``obs -> action``."""
     meta: dict
     """Checkpoint metadata: trainer, task, step, sizes, network and training config."""
+    apply: Any = None
+    """``apply(weights, obs) -> action``: the same function with the weights an argument,
+    so that one compiled program flies every checkpoint of a network (selection)."""
+    weights: Any = None
+    """The weights ``apply`` takes (a pytree of arrays)."""
 
     def __call__(self, obs):
         """Actions in [-1, 1] for observations (any leading batch shape)."""
@@ -215,16 +221,15 @@ def _brax_policy(meta: dict, data: bytes, where: str):
 
     nets, _ = _brax_template(meta)
     params = brax_from_bytes(meta, data, where)
-    inner = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
-    key = jax.random.PRNGKey(0)  # unused by the deterministic policy
-
+    make = ppo_networks.make_inference_fn(nets)
     privileged = _privileged(meta["network"])
 
-    def fn(obs):
+    def apply(params, obs):
         obs = jnp.asarray(obs, jnp.float32)
-        return inner({"state": obs} if privileged else obs, key)[0]
+        key = jax.random.PRNGKey(0)  # unused by the deterministic policy
+        return make(params, deterministic=True)({"state": obs} if privileged else obs, key)[0]
 
-    return fn
+    return apply, params
 
 
 def sb3_to_bytes(model, vec_normalize=None) -> bytes:
@@ -267,8 +272,7 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
         layers = [weights[str(i)] for i in range(len(weights))]
         mats = [(jnp.asarray(lay["w"]), jnp.asarray(lay["b"])) for lay in layers]
         if norm is not None:
-            mean, var = jnp.asarray(norm["mean"]), jnp.asarray(norm["var"])
-            clip, eps = float(norm["clip"]), float(norm["eps"])
+            norm = {k: jnp.asarray(norm[k], jnp.float32) for k in ("mean", "var", "clip", "eps")}
     except Exception as e:
         raise CheckpointError(f"{where}: policy.msgpack is corrupt ({e})") from None
     _refuse_non_finite((mats, norm), where)
@@ -277,16 +281,18 @@ def _sb3_policy(meta: dict, data: bytes, where: str):
         raise CheckpointError(f"{where}: policy.msgpack does not match the network in meta.json")
     act = _ACT[meta["network"]["activation"]]
 
-    def fn(obs):
+    def apply(weights, obs):
+        mats, norm = weights
         h = jnp.asarray(obs, jnp.float32)
         if norm is not None:  # SB3 VecNormalize: clip((obs - mean) / sqrt(var + eps))
-            h = jnp.clip((h - mean) / jnp.sqrt(var + eps), -clip, clip)
+            clip = norm["clip"]
+            h = jnp.clip((h - norm["mean"]) / jnp.sqrt(norm["var"] + norm["eps"]), -clip, clip)
         for w, b in mats[:-1]:
             h = act(h @ w + b)
         w, b = mats[-1]
         return jnp.clip(h @ w + b, -1.0, 1.0)  # SB3 clips Box actions to the bounds
 
-    return fn
+    return apply, (mats, norm)
 
 
 def _refuse_non_finite(tree, where: str) -> None:
@@ -315,9 +321,10 @@ def load_policy(path: str | os.PathLike, trainer: str | None = None, task: str |
     data = read_file(ckpt, "policy.msgpack")
     where = f"checkpoint {str(ckpt)!r}"
     if meta["trainer"] in ("brax", "apg"):  # APG saves Brax's network layout
-        fn = _brax_policy(meta, data, where)
+        apply, weights = _brax_policy(meta, data, where)
     elif meta["trainer"] == "sb3":
-        fn = _sb3_policy(meta, data, where)
+        apply, weights = _sb3_policy(meta, data, where)
     else:
         raise CheckpointError(f"{where}: unknown trainer {meta['trainer']!r}")
-    return Policy(fn=jax.jit(fn), meta={**meta, "path": str(ckpt)})
+    fn = jax.jit(functools.partial(apply, weights))
+    return Policy(fn=fn, meta={**meta, "path": str(ckpt)}, apply=apply, weights=weights)

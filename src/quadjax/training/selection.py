@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from quadjax.training.checkpoint import SELECTED, list_checkpoints, read_meta
@@ -45,6 +46,10 @@ def best_candidate(rows: list[dict[str, Any]], metric: str) -> dict[str, Any]:
     return max(rows, key=score)
 
 
+def _shapes(tree) -> tuple:
+    return tuple((np.shape(a), np.asarray(a).dtype.str) for a in jax.tree_util.tree_leaves(tree))
+
+
 def select_checkpoint(
     run_dir, episodes: int, seed: int, previous_stage_end: int | None = None
 ) -> dict[str, Any]:
@@ -66,7 +71,7 @@ def select_checkpoint(
     """
     from quadjax.files import write_json
     from quadjax.registry import get_task
-    from quadjax.training.evaluation import evaluate, summarize
+    from quadjax.training.evaluation import evaluate_weights, summarize
     from quadjax.training.policy import load_policy
 
     t0 = time.time()
@@ -80,14 +85,23 @@ def select_checkpoint(
     task = newest["task"]
     hold = get_task(task).error_metric == "final_pos_error_m"
     metric = "success_rate" if hold else "rmse_m"
-    rows = []
-    env = None
-    for ckpt in candidates:
-        policy = load_policy(ckpt)
-        env = env or policy.make_env()
-        result = evaluate(env, lambda obs, s, p=policy: p(obs), episodes, seed)
-        numbers = summarize(result, task)
-        rows.append({"step": policy.step, "checkpoint": ckpt.name, **numbers})
+    policies = [load_policy(ckpt) for ckpt in candidates]
+    env = policies[0].make_env()
+    # The candidates share one network: their weights are arguments of one compiled
+    # evaluation (a policy's own jitted function would compile it once per checkpoint).
+    groups: dict[Any, list[int]] = {}
+    for i, policy in enumerate(policies):
+        layout = jax.tree_util.tree_structure(policy.weights), _shapes(policy.weights)
+        groups.setdefault(layout, []).append(i)
+    results: dict[int, dict] = {}
+    for members in groups.values():
+        weights = [policies[i].weights for i in members]
+        flown = evaluate_weights(env, policies[members[0]].apply, weights, episodes, seed)
+        results.update(zip(members, flown, strict=True))
+    rows = [
+        {"step": p.step, "checkpoint": c.name, **summarize(results[i], task)}
+        for i, (p, c) in enumerate(zip(policies, candidates, strict=True))
+    ]
 
     best = best_candidate(rows, metric)
     record = {
