@@ -6,12 +6,16 @@ Prints, for batches of 1k / 16k / 128k drones (float32, Crazyflie "x" preset):
 - ``vmap(step)`` inside a ``lax.scan`` over (N, 13) rows (what users and environments
   write), also returning every state,
 - a vectorised NumPy RK4 of the same model (the baseline), and the ratios;
+- the hardware reference: a hand-written C RK4 of the same model (``c_rk4.c``: float32,
+  blocks of drones kept in the L1 cache for all steps, vectorised, OpenMP over every
+  CPU; built here with ``cc``, checked to agree), final state only, and the ratio of
+  ``rollout``'s final-only figure to it;
 - the cost of each term beyond the seed's model (wind, aerodynamics, products of inertia,
   ground effect, external wrench, all together), as ``rollout`` throughput beside the
   plain model's in the same run (``--terms-size`` drones).
 
 Usage: ``python benchmarks/bench_core.py [--sizes 1024 16384 131072] [--steps 100]
-[--terms-size 16384]``
+[--terms-size 16384] [--no-c]``
 """
 
 from __future__ import annotations
@@ -89,6 +93,57 @@ def numpy_rk4_rollout(x0, us, p, dt):
     return out.transpose(0, 2, 1)
 
 
+def c_reference():
+    """The hand-written C RK4 (``benchmarks/c_rk4.c``): ``prepare(x0, us, p, dt) -> go``.
+
+    Built here with ``cc -O3 -march=native -ffast-math -fopenmp`` (OpenMP over every
+    CPU); None, with the reason printed, when no C compiler builds it.
+    """
+    import ctypes
+    import importlib
+    import shutil
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        print("C reference: no C compiler (cc) found; skipped")
+        return None
+    out = Path(tempfile.mkdtemp()) / "c_rk4.so"
+    src = Path(__file__).with_name("c_rk4.c")
+    flags = ["-O3", "-march=native", "-ffast-math", "-fopenmp", "-shared", "-fPIC"]
+    build = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"], capture_output=True)
+    if build.returncode:
+        print(f"C reference: {cc} failed: {build.stderr.decode()[:300]}; skipped")
+        return None
+    lib = ctypes.CDLL(str(out))
+    fp = ctypes.POINTER(ctypes.c_float)
+    lib.rk4_rollout.argtypes = [fp, fp, fp, ctypes.c_long, ctypes.c_long, ctypes.c_float]
+    dyn = importlib.import_module("quadjax.dynamics")
+
+    def prepare(x0, us, p, dt):
+        """The C call on inputs laid out once (batch last): ``go() -> final states``."""
+        c = dyn.coefficients(p)
+        vals = [p.mass, p.gravity, *p.inertia, p.k_thrust, p.omega_min, p.omega_max]
+        for row in (c.moment_x, c.moment_y, c.moment_z, c.spin_inertia):
+            vals += list(row)
+        par = np.asarray([float(v) for v in vals], np.float32)
+        x_soa = np.ascontiguousarray(np.asarray(x0, np.float32).T)
+        u = np.ascontiguousarray(np.asarray(us, np.float32).transpose(0, 2, 1))
+        n, steps = x_soa.shape[1], u.shape[0]
+
+        def go():
+            x = x_soa.copy()  # (13 x n floats: the state the call overwrites)
+            lib.rk4_rollout(x.ctypes.data_as(fp), u.ctypes.data_as(fp), par.ctypes.data_as(fp),
+                            n, steps, float(dt))  # fmt: skip
+            return x.T
+
+        return go
+
+    return prepare
+
+
 def best_time(fn, repeats):
     """Best wall-clock of ``repeats`` calls (after one warm-up/compile call)."""
     jax.block_until_ready(fn())
@@ -107,6 +162,7 @@ def main():
     ap.add_argument("--numpy-steps", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--terms-size", type=int, default=16384, help="drones, 0: skip the table")
+    ap.add_argument("--no-c", dest="c", action="store_false", help="skip the C reference")
     args = ap.parse_args()
 
     p = qj.load_params("crazyflie_x")
@@ -125,9 +181,11 @@ def main():
 
         return jax.lax.scan(body, x0, us)[1]
 
+    c_run = c_reference() if args.c else None
     header = (
         f"{'drones':>8} | {'rollout':>8} | {'final only':>10} | {'vmap(step)':>10} |"
         f" {'numpy':>6} | {'rollout/numpy':>13} | {'vmap/numpy':>10} | {'rollout/vmap':>12}"
+        f" | {'C':>6} | {'final/C':>7}"
     )
     print("drone-steps per second (millions)")
     print(header)
@@ -155,9 +213,19 @@ def main():
         r_final = n * args.steps / t_final / 1e6
         r_vmap = n * args.steps / t_vmap / 1e6
         r_np = n / t_np / 1e6
+        c_cells = f" | {'-':>6} | {'-':>7}"
+        if c_run is not None:
+            go = c_run(x0, us, p, dt)
+            final = np.asarray(rollout(x0_j, us_j, p, dt, trajectory=False))
+            err = float(np.max(np.abs(go() - final)))
+            assert err < 1e-3, f"C and JAX disagree: max |dx| = {err}"
+            t_c = best_time(go, args.repeats)
+            r_c = n * args.steps / t_c / 1e6
+            c_cells = f" | {r_c:>6.1f} | {r_final / r_c:>7.3f}"
         print(
             f"{n:>8} | {r_roll:>8.1f} | {r_final:>10.1f} | {r_vmap:>10.1f} | {r_np:>6.2f} |"
             f" {r_roll / r_np:>12.1f}x | {r_vmap / r_np:>9.1f}x | {r_roll / r_vmap:>11.2f}x"
+            + c_cells
         )
     print(
         "\nmemory per drone: 52 B of state carried (13 x float32), 16 B of input and 52 B of"
