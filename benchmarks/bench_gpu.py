@@ -30,26 +30,15 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))  # uninstalled use
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+from bench_envs import timed as best_time  # noqa: E402  (best of 3 after a warm-up)
 
 import quadjax as qj  # noqa: E402
-
-
-def best_time(fn, repeats: int = 3) -> float:
-    """Best wall-clock of ``repeats`` calls after one compiling call."""
-    jax.block_until_ready(fn())
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def fma_reference(n: int = 1 << 22, iterations: int = 256) -> float:

@@ -30,7 +30,8 @@ env:
     observation:
       integral_obs: true        # the position-error integral: cancels steady wind drag
     reward:
-      w_pos_fine: 1.0           # precision bonus exp(-|e| / 5 cm): the last centimetres
+      w_pos_fine: 2.0           # precision bonus 2 exp(-|e| / 2 cm), as hover_brax's:
+      pos_fine_scale: 0.02      # (5 cm: the median at 3 m/s was 1.24 cm; now 0.4-1.1 cm)
 network:
   policy_hidden: [32, 32]
   value_hidden: [64, 64]
