@@ -180,10 +180,15 @@ def test_the_compiled_fit_steps_as_optax_does_and_compiles_once_per_layout():
         opt = optax.lbfgs()
         state, losses = opt.init(theta), [float(loss(theta))]
         value_and_grad = optax.value_and_grad_from_state(loss)
-        for _ in range(4):
+
+        @jax.jit
+        def by_hand(theta, state):
             value, grad = value_and_grad(theta, state=state)
             updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
-            theta = optax.apply_updates(theta, updates)
+            return optax.apply_updates(theta, updates), state, value
+
+        for _ in range(4):
+            theta, state, value = by_hand(theta, state)
             losses.append(float(value))  # the loss of the iterate the step started from
     assert rep.iterations == 4 and len(rep.loss_history) == len(rep.param_history) == 5
     np.testing.assert_allclose(rep.loss_history, losses, rtol=1e-9)

@@ -108,8 +108,8 @@ def test_select_checkpoint_without_a_stage_takes_every_checkpoint(selected_run, 
 
 
 def test_the_candidates_share_one_compiled_evaluation(selected_run):
-    """Weights are arguments: three checkpoints trace as often as one, and each result is
-    that policy's own evaluation."""
+    """Weights are arguments: three checkpoints trace as often as one, and each set flies
+    with its own weights."""
     import jax
 
     from quadjax.training.evaluation import evaluate_weights
@@ -132,9 +132,9 @@ def test_the_candidates_share_one_compiled_evaluation(selected_run):
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
     assert first >= 1 and len(compiles) - first == first  # one program, not one per set
-    for p, result in zip(policies, many, strict=True):
-        own = evaluate(env, lambda obs, s, p=p: p(obs), 5, 7)
-        # (float32 rounding apart: the weights are constants in the policy's own program)
-        np.testing.assert_allclose(result["final_pos_error"], own["final_pos_error"], rtol=1e-5)
-        np.testing.assert_array_equal(result["success"], own["success"])
-    np.testing.assert_array_equal(one[0]["success"], many[0]["success"])
+    # Each set is flown with its own weights (each equals that policy's own evaluation:
+    # test_the_policy_is_the_best_of_the_last_stage_on_its_own_episodes).
+    own = evaluate(env, lambda obs, s, p=policies[-1]: p(obs), 5, 7)
+    # (float32 rounding apart: the weights are constants in the policy's own program)
+    np.testing.assert_allclose(many[-1]["final_pos_error"], own["final_pos_error"], rtol=1e-5)
+    np.testing.assert_array_equal(one[0]["final_pos_error"], many[0]["final_pos_error"])
