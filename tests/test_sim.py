@@ -260,12 +260,15 @@ def test_guarded_step_keeps_a_diverged_drone_out_of_shared_gradients(make_params
     # and drones share only k_thrust), so the compiled plain gradient serves again.
     healthy = grad(p.k_thrust, qj.step, xs.at[1].set(xs[0]), us, keep)
     np.testing.assert_allclose(guarded, healthy, rtol=1e-5)
-    frozen = qj.step_guarded(xs, us, p, 0.01)
+    frozen = jax.jit(lambda xs, us: qj.step_guarded(xs, us, p, 0.01))(xs, us)
     np.testing.assert_array_equal(frozen[1], xs[1])  # frozen, not NaN
-    np.testing.assert_allclose(frozen[0], qj.step(xs[0], us[0], p, 0.01), rtol=1e-5, atol=1e-6)
+    one = jax.jit(lambda x, u: qj.step(x, u, p, 0.01))(xs[0], us[0])
+    np.testing.assert_allclose(frozen[0], one, rtol=1e-5, atol=1e-6)
     # per-drone parameters: the diverged drone's own parameters get zero gradient
     ps = qj.stack_params([p, p, p])
-    g = jax.grad(lambda m: qj.step_guarded(xs, us, ps.replace(mass=m), 0.01)[:, 9].sum())(ps.mass)
+    g = jax.jit(jax.grad(lambda m: qj.step_guarded(xs, us, ps.replace(mass=m), 0.01)[:, 9].sum()))(
+        ps.mass
+    )
     assert np.all(np.isfinite(np.asarray(g))) and float(g[1]) == 0.0 and float(g[0]) != 0.0
 
 
