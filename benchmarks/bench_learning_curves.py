@@ -1,7 +1,10 @@
-"""Success (hover) or RMSE (track) against wall-clock for every trainer: one figure per task.
+"""Success and precision against wall-clock for every trainer, several seeds: one figure per task.
 
     python benchmarks/bench_learning_curves.py hover [--configs hover_brax hover_sb3 hover_apg]
-        [--seed 0] [--episodes 500] [--points 5] [--runs DIR] [--png PATH] [--set K=V]
+        [--seeds 0 1 2] [--episodes 500] [--points 5] [--runs DIR] [--png PATH] [--set K=V]
+
+Hover plots the success rate and the median final position error, tracking the RMSE and
+the success rate, every seed's curve in its trainer's colour.
 
 Trains each config in a fresh process, one after the other (cold start: the persistent
 compilation cache is off), through the pinned command lines (``train/ppo_brax.py``,
@@ -22,7 +25,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-LABELS = {"brax": "Brax PPO", "sb3": "SB3 PPO", "apg": "APG (short-horizon actor-critic)"}
+LABELS = {"brax": "Brax PPO", "sb3": "SB3 PPO", "apg": "APG (BPTT)"}
 
 
 POINTS = {
@@ -47,11 +50,26 @@ def x_max(curves) -> float:
     return max(r["wall_s"] for c in curves.values() for r in c["rows"])
 
 
+def _fmt(v) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+def final_table(curves, keys) -> str:
+    """A Markdown table of every run's last checkpoint: wall-clock and figures."""
+    lines = ["| config | seed | wall-clock | " + " | ".join(keys) + " |"]
+    lines.append("|---|---:|---:|" + "---:|" * len(keys))
+    for c in curves.values():
+        r = c["rows"][-1]
+        cells = " | ".join(_fmt(r[k]) for k in keys)
+        lines.append(f"| {c['config']} | {c['seed']} | {r['wall_s']:.1f} s | {cells} |")
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("task", choices=["hover", "track"])
     ap.add_argument("--configs", nargs="+")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--runs", help="folder of the runs (default: a new temporary one)")
     ap.add_argument("--png")
@@ -70,24 +88,35 @@ def main() -> int:
     configs = args.configs or [f"{args.task}_{t}" for t in ("brax", "sb3", "apg")]
     runs = Path(args.runs or f"/tmp/quadjax-curves-{time.strftime('%Y%m%d-%H%M%S')}")
     runs.mkdir(parents=True, exist_ok=True)
-    key = "success_rate" if args.task == "hover" else "rmse_m"
+    keys = ("success_rate", "final_pos_error_median_m" if args.task == "hover" else "rmse_m")
     curves, baseline = {}, None
     for name in configs:
         cfg = load_config(name, args.overrides)
-        out = runs / f"{name}-seed{args.seed}"
-        if not (out / "train_summary.json").exists():
-            wall = train(name, cfg.trainer, out, args.seed, args.points, args.overrides)
-            print(f"{name}: trained in {wall:.1f} s (process wall-clock)", flush=True)
-        summary = json.loads((out / "train_summary.json").read_text())
-        # From the process start to the run's start (the checkpoints' clock): imports.
-        startup = summary["time_s"]["total_s"] - summary["wall_s"]
-        rows, baseline = checkpoint_rows(out, args.task, args.episodes)
-        for r in rows:
-            r["wall_s"] = round(r["wall_s"] + startup, 1)  # since the process started
-            print(f"  {name:14} {r['step']:>10} steps {r['wall_s']:>7.1f} s  {key} {r[key]}")
-        curves[name] = {"trainer": cfg.trainer, "rows": rows}
-    print(f"  geometric controller: {key} {baseline[key]}")
+        for seed in args.seeds:
+            out = runs / f"{name}-seed{seed}"
+            if not (out / "train_summary.json").exists():
+                wall = train(name, cfg.trainer, out, seed, args.points, args.overrides)
+                print(f"{name} seed {seed}: trained in {wall:.1f} s (process)", flush=True)
+            summary = json.loads((out / "train_summary.json").read_text())
+            # From the process start to the run's start (the checkpoints' clock): imports.
+            startup = summary["time_s"]["total_s"] - summary["wall_s"]
+            rows, baseline = checkpoint_rows(out, args.task, args.episodes)
+            for r in rows:
+                r["wall_s"] = round(r["wall_s"] + startup, 1)  # since the process started
+                print(
+                    f"  {name:14} seed {seed} {r['step']:>10} steps {r['wall_s']:>7.1f} s  "
+                    + "  ".join(f"{k} {_fmt(r[k])}" for k in keys),
+                    flush=True,
+                )
+            curves[f"{name}-seed{seed}"] = {
+                "config": name,
+                "seed": seed,
+                "trainer": cfg.trainer,
+                "rows": rows,
+            }
+    print("  geometric controller: " + "  ".join(f"{k} {_fmt(baseline[k])}" for k in keys))
     (runs / "curves.json").write_text(json.dumps({"curves": curves, "baseline": baseline}))
+    print(final_table(curves, keys))
 
     import matplotlib
 
@@ -95,23 +124,33 @@ def main() -> int:
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
-    for name, c in curves.items():
-        pts = [(r["wall_s"], r[key]) for r in c["rows"] if r[key] is not None]
-        ax.plot(*zip(*pts, strict=True), "o-", label=f"{LABELS[c['trainer']]} ({name})")
-    ax.axhline(baseline[key], color="k", ls="--", lw=1, label="geometric controller")
-    if key == "success_rate":
-        ax.axhline(0.95, color="gray", ls=":", lw=1, label="95 % target")
-        ax.set(ylabel="success rate", ylim=(0, 1.02))
-    else:
-        ax.set(ylabel="RMSE, m", yscale="log")
-    ax.set(xlabel="wall-clock since the process started, s (2-core CPU)", xscale="log")
-    ticks = [t for t in (10, 20, 50, 100, 200, 500, 1000, 2000, 5000) if t <= 2 * x_max(curves)]
-    ax.set_xticks(ticks, [str(t) for t in ticks])
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_title(f"{args.task}: seed {args.seed}, {args.episodes} evaluation episodes")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    colours = {}
+    for c in curves.values():
+        first = c["config"] not in colours
+        colour = colours.setdefault(c["config"], f"C{len(colours)}")
+        for ax, key in zip(axes, keys, strict=True):
+            pts = [(r["wall_s"], r[key]) for r in c["rows"] if r[key] is not None]
+            if pts:
+                label = f"{LABELS[c['trainer']]} ({c['config']})" if first else None
+                ax.plot(*zip(*pts, strict=True), "o-", color=colour, ms=3, lw=1, label=label)
+    for ax, key in zip(axes, keys, strict=True):
+        ax.axhline(baseline[key], color="k", ls="--", lw=1, label="geometric controller")
+        if key == "success_rate":
+            ax.axhline(0.95, color="gray", ls=":", lw=1, label="95 % target")
+            ax.set(ylabel="success rate", ylim=(0, 1.02))
+        else:
+            if args.task == "hover":
+                ax.axhline(0.01, color="gray", ls=":", lw=1, label="1 cm target")
+            ax.set(ylabel=key.replace("_m", ", m").replace("_", " "), yscale="log")
+        ax.set(xlabel="wall-clock since the process started, s (2-core CPU)", xscale="log")
+        ticks = [t for t in (10, 20, 50, 100, 200, 500, 1000, 2000) if t <= 2 * x_max(curves)]
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    seeds = ", ".join(str(s) for s in args.seeds)
+    fig.suptitle(f"{args.task}: seeds {seeds}, {args.episodes} evaluation episodes per checkpoint")
     fig.tight_layout()
     png = Path(args.png or ROOT / "docs" / "img" / f"learning_{args.task}.png")
     png.parent.mkdir(parents=True, exist_ok=True)

@@ -218,3 +218,114 @@ def test_a_diverged_chunk_stops_the_run_naming_the_signal(tmp_path, tiny_config,
     with pytest.raises(DivergedError, match="non-finite training/loss; no checkpoint was"):
         train_apg(tiny_config("apg"), tmp_path / "run", show_progress=False)
     assert not list((tmp_path / "run").glob("checkpoints/0*"))
+
+
+GRADIENT_CASES = {  # vehicle, plant options, the parts of the notes they exercise
+    "lagged loop": (
+        "crazyflie_x_lag",
+        {
+            "action_mode": "attitude",
+            "actuator": {"latency": [0.015, 0.015], "action_history": 3, "motor_noise": 2.0},
+            "disturbance": {"rate": 50.0, "force": [0.01, 0.02]},
+            "sensors": {"mocap": {"latency": [0.02, 0.02]}},
+        },
+        {"onboard loops", "latency", "action history", "motor noise", "motor lag", "pushes"},
+    ),
+    "battery in wind": (
+        "crazyflie_x_aero",
+        {
+            "powertrain": {"battery": {"charge": [0.6, 0.6]}},
+            "wind": {"speed": [2.0, 2.0], "turbulence": 0.3},
+        },
+        {"powertrain", "battery", "wind"},
+    ),
+}
+
+
+def _plant(name, options):
+    from quadjax.params import load_params
+    from quadjax.plant.config import PlantConfig
+
+    return load_params(name), PlantConfig(**options)
+
+
+def _three_periods(p, config):
+    """Everything after 3 control periods from a tilted hover, weighted into one number."""
+    from quadjax.dynamics import hover_state
+    from quadjax.plant.state import new_plant
+    from quadjax.plant.step import step
+
+    x = hover_state(p).at[3:7].set(jnp.array([0.995, 0.0998, 0.0, 0.0]))
+    plant = new_plant(jax.random.PRNGKey(0), x, p, None, config)
+
+    def fly(a):
+        def period(carry, inputs):
+            out = step(inputs[0], carry[0], carry[1], a, p, config, inputs[1])
+            return (out.plant, out.x), None
+
+        keys = jax.random.split(jax.random.PRNGKey(1), 3)
+        carry, _ = jax.lax.scan(period, (plant, x), (keys, jnp.arange(3)))
+        leaves = [v for v in jax.tree.leaves(carry) if jnp.issubdtype(v.dtype, jnp.floating)]
+        flat = jnp.concatenate([v.ravel() for v in leaves])
+        return jnp.vdot(jnp.sin(jnp.arange(flat.size) + 1.0), flat)
+
+    return fly
+
+
+@pytest.mark.parametrize(
+    "case", ["lagged loop", pytest.param("battery in wind", marks=pytest.mark.slow)]
+)
+def test_each_part_the_notes_call_exact_matches_finite_differences(case, x64):
+    # gradient_notes' claims, measured: d(everything after 3 periods, the sensors' and
+    # actuators' states included) / d(action) along a direction, float64, against central
+    # differences; the parts exercised are named in the notes.
+    name, options, parts = GRADIENT_CASES[case]
+    p, config = _plant(name, options)
+    assert parts <= set(apg.gradient_notes(config, p))
+    fly = _three_periods(p, config)
+    a = jnp.array([0.1, -0.05, 0.08, 0.02])
+    d = jnp.array([0.3, -0.7, 0.5, 0.4])
+    eps = 1e-6
+
+    @jax.jit
+    def both(a):
+        plus, minus = jax.vmap(fly)(jnp.stack([a + eps * d, a - eps * d]))
+        return jnp.vdot(jax.grad(fly)(a), d), (plus - minus) / (2 * eps)
+
+    analytic, numeric = (float(v) for v in both(a))
+    assert abs(analytic) > 1e-6
+    np.testing.assert_allclose(analytic, numeric, rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_the_battery_limited_rotors_carry_no_gradient_as_the_notes_say(x64):
+    # Near full throttle on a 10 % battery the loaded voltage limits the rotors, and the
+    # notes say the collective's gradient stops there; on a full battery it does not.
+    from quadjax.dynamics import hover_state
+    from quadjax.plant.state import new_plant
+    from quadjax.plant.step import step
+
+    def climb_on(charge):
+        p, config = _plant("crazyflie_x", {"powertrain": {"battery": {"charge": [charge] * 2}}})
+        x = hover_state(p)
+        plant = new_plant(jax.random.PRNGKey(0), x, p, None, config)
+        return lambda a: step(None, plant, x, a, p, config, 0).x[9]  # body-z velocity, 10 ms
+
+    weak_climb, full_climb = climb_on(0.1), climb_on(1.0)
+
+    @jax.jit
+    def figures(a):
+        return weak_climb(a), full_climb(a), jax.grad(weak_climb)(a), jax.grad(full_climb)(a)
+
+    weak, full, g_weak, g_full = figures(jnp.array([0.95, 0.0, 0.0, 0.0]))
+    assert float(weak) < float(full)  # the weak battery limits the climb
+    assert float(g_weak[0]) == 0.0 and float(g_full[0]) > 1e-3
+    p, config = _plant("crazyflie_x", {"powertrain": {"battery": {}}})
+    assert "battery" in apg.gradient_notes(config, p)
+
+
+def test_a_run_writes_what_its_gradient_passes(apg_run):
+    run, summary = apg_run
+    notes = json.loads((run / "train_summary.json").read_text())["gradient"]
+    assert notes == summary["gradient"]
+    assert {"dynamics", "limits", "crashes"} <= set(notes)

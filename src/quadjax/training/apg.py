@@ -59,7 +59,7 @@ from quadjax.training.compilation import compile_cache
 from quadjax.training.config import make_env
 from quadjax.training.run import DivergedError, finish_run, last_good, start_run
 
-__all__ = ["CPU_GRADIENT_OPTIONS", "compile_training", "train_apg"]
+__all__ = ["CPU_GRADIENT_OPTIONS", "compile_training", "gradient_notes", "train_apg"]
 
 CPU_GRADIENT_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """XLA options the training programs are compiled with on the CPU (not set globally)."""
@@ -128,6 +128,11 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
         return {**out, **finish_run(run, None, fresh=False)}
     logger = run.logger(plan.total, done, show_progress)
     try:
+        if show_progress:
+            notes = gradient_notes(env.config.plant, env.params)
+            print("apg: the gradient, part by part:", flush=True)
+            for part, note in notes.items():
+                print(f"  {part}: {note}", flush=True)
         with compile_cache():
             run.clock.setup()
             if a.method == "bptt":
@@ -156,7 +161,66 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
                 logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
     finally:
         logger.close()
-    return logger.summary("apg", cfg.task, run.t_start, finish_run(run, None))
+    extra = {**finish_run(run, None), "gradient": gradient_notes(env.config.plant, env.params)}
+    return logger.summary("apg", cfg.task, run.t_start, extra)
+
+
+def gradient_notes(plant, params) -> dict[str, str]:
+    """What the window gradient passes through, part by part of the loop, and where it stops.
+
+    One entry per part the env has (``plant``: its
+    :class:`~quadjax.plant.config.PlantConfig`, ``params``: its vehicle): ``"exact"``
+    where the simulator's gradient is the derivative of what it computes, else what the
+    gradient does not see. The trainers print it at the start and write it into
+    ``train_summary.json`` (``gradient``); ``tests/training/test_apg.py`` measures each
+    claim on a one-step loop.
+    """
+    from quadjax.plant.actuators import battery_of
+
+    out = {
+        "dynamics": "exact (RK4 through the seed model and the terms the vehicle has)",
+        "limits": "zero where an action, torque or rotor speed is clipped at its limit "
+        "(the derivative of the clip)",
+        "crashes": "events without a gradient: BPTT does not terminate inside a window, "
+        "SHAC cuts the return there",
+    }
+    if plant.action_mode in ("ctbr", "attitude", "velocity"):
+        out["onboard loops"] = (
+            "exact through the PIDs; zero through an integral while it is held at its clamp"
+        )
+    act = plant.actuator
+    if act is not None and act.latency[1] > 0:
+        out["latency"] = (
+            "exact with respect to the actions in the queue; the episode's latency is a "
+            "draw, and where it switches between sub-steps is not differentiated"
+        )
+    if act is not None and act.action_history > 0:
+        out["action history"] = "exact (observed actions are the policy's own outputs)"
+    if act is not None and act.motor_noise[1] > 0:
+        out["motor noise"] = "exact (additive, drawn independently of the policy)"
+    if params.motor_dynamics:
+        out["motor lag"] = "exact (a first-order filter of the rotor speeds)"
+    if plant.powertrain is not None:
+        out["powertrain"] = "exact through the thrust curve"
+        if battery_of(plant) is not None:
+            out["battery"] = (
+                "the loaded voltage is solved by bisection and carries no gradient: the "
+                "rotors' battery-limited speed does not respond to the command (exact "
+                "where the battery does not limit them); the discharge is exact"
+            )
+    if plant.wind is not None and plant.wind.active:
+        out["wind"] = (
+            "exact with respect to the drone's state (the drag of the air speed); the "
+            "wind itself is a draw"
+        )
+    if plant.disturbance is not None and plant.disturbance.active:
+        out["pushes"] = "exact with respect to the state; when and how hard is a draw"
+    if plant.sensors is not None:
+        out["sensors"] = (
+            "exact through the readings and the estimator; a delayed frame is a stored "
+            "past reading (exact), a dropped one repeats the last (exact), noise is a draw"
+        )
+    return out
 
 
 def _training_env(env, a):
