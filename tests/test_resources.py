@@ -12,6 +12,7 @@ def test_shipped_configs_are_package_data():
         "hover_brax",
         "hover_ctbr_brax",
         "hover_dr_brax",
+        "hover_robust_apg",
         "hover_robust_brax",
         "hover_rotors_brax",
         "hover_sb3",
