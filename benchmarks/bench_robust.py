@@ -25,39 +25,46 @@ import time
 PHYSICS = ("mass", "inertia", "motor_tau")
 
 
-def _with(options: dict, section: str, key: str, value) -> dict:
-    """``options`` with ``options[section][key] = value`` (sections nested one deep)."""
-    out = {**options}
-    if section == "battery":
-        power = {**out.get("powertrain", {})}
-        power["battery"] = {**power.get("battery", {}), key: value}
-        out["powertrain"] = power
-    else:
-        out[section] = {**out.get(section, {}), key: value}
-    return out
+ACTUATOR = ("plant", "actuator")
+BATTERY = ("plant", "powertrain", "battery")
+
+
+def _with(options: dict, section: tuple[str, ...], key: str, value) -> dict:
+    """A copy of ``options`` with ``options[section...][key] = value`` (sections nested)."""
+    if not section:
+        return {**options, key: value}
+    head, rest = section[0], section[1:]
+    return {**options, head: _with(options.get(head) or {}, rest, key, value)}
+
+
+def _get(options: dict, section: tuple[str, ...], key: str):
+    for name in section:
+        options = options[name]
+    return options[key]
 
 
 def conditions(options: dict, ranges: dict):
-    """(label, env options, randomization mapping or None) per condition."""
-    act = options["actuator"]
-    charge = options["powertrain"]["battery"]["charge"]
-    nominal = _with(
-        _with(options, "actuator", "latency", [0.0, 0.0]), "actuator", "motor_noise", 0.0
-    )
-    nominal = _with(nominal, "battery", "charge", [1.0, 1.0])
+    """(label, env options, randomization mapping or None) per condition.
+
+    ``options``: the run's task options in sections (``plant.actuator``,
+    ``plant.powertrain.battery``), as a run's resolved config records them.
+    """
+    nominal = _with(options, ACTUATOR, "latency", [0.0, 0.0])
+    nominal = _with(nominal, ACTUATOR, "motor_noise", 0.0)
+    nominal = _with(nominal, BATTERY, "charge", [1.0, 1.0])
     out = [("randomised", options, ranges), ("nominal loop", nominal, None)]
-    lo, hi = act["latency"]
+    lo, hi = _get(options, ACTUATOR, "latency")
     for v in (lo, hi):
         out.append(
-            (f"latency {1000 * v:g} ms", _with(options, "actuator", "latency", [v, v]), ranges)
+            (f"latency {1000 * v:g} ms", _with(options, ACTUATOR, "latency", [v, v]), ranges)
         )
-    lo, hi = act["motor_noise"]
+    lo, hi = _get(options, ACTUATOR, "motor_noise")
     for v in (lo, hi):
         out.append(
-            (f"motor noise {v:g} rad/s", _with(options, "actuator", "motor_noise", v), ranges)
+            (f"motor noise {v:g} rad/s", _with(options, ACTUATOR, "motor_noise", v), ranges)
         )
-    for v in charge:
-        out.append((f"charge {100 * v:g} %", _with(options, "battery", "charge", [v, v]), ranges))
+    for v in _get(options, BATTERY, "charge"):
+        out.append((f"charge {100 * v:g} %", _with(options, BATTERY, "charge", [v, v]), ranges))
     for name in PHYSICS:
         for v in ranges[name]:
             edge = {**ranges, name: [v, v]}
