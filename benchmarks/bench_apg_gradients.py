@@ -59,7 +59,7 @@ def main() -> int:
 
     from quadjax.training import apg
     from quadjax.training.config import load_config, make_env
-    from quadjax.training.policy import brax_from_bytes, brax_networks
+    from quadjax.training.policy import brax_networks
 
     ref = numpy_reference()
     rows = []
@@ -73,10 +73,7 @@ def main() -> int:
         fns = apg._Functions(env, nets, cfg.apg, apg._plan(cfg.apg))
         st = jax.jit(fns.init)(jax.random.PRNGKey(0))
         if args.run:
-            from quadjax.training.checkpoint import read_file, read_meta, resolve_checkpoint
-
-            ckpt = resolve_checkpoint(args.run)
-            norm, policy, _ = brax_from_bytes(read_meta(ckpt), read_file(ckpt, "policy.msgpack"))
+            norm, policy = trained_policy(args.run)
             st = st._replace(norm=norm, policy=policy)
         zero = jax.tree_util.tree_map(jnp.zeros_like, st.target_value)
         st = st._replace(target_value=zero)
@@ -89,20 +86,12 @@ def main() -> int:
             g = jax.grad(fns.rollout, has_aux=True)(s.policy, s, k_roll, fns.reset_all(k_fresh))[0]
             return jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
 
-        keys = jax.random.split(jax.random.PRNGKey(1), args.batches)
-        grad(keys[0]).block_until_ready()  # compile
-        t = time.perf_counter()
-        gs = np.stack([np.asarray(grad(k)) for k in keys])
-        dt = (time.perf_counter() - t) / args.batches
-        finite = np.all(np.isfinite(gs), axis=1)
-        g = gs[finite]
-        mean = g.mean(axis=0) if len(g) else np.full(gs.shape[1], np.nan)
-        norm = float(np.mean(np.linalg.norm(g, axis=1))) if len(g) else float("nan")
-        rel_var = float(np.mean(np.sum((g - mean) ** 2, axis=1)) / max(np.sum(mean**2), 1e-30))
-        rows.append((h, norm, rel_var, 1 - finite.mean(), dt))
+        gs, dt = sample_gradients(grad, args.batches)
+        norm, rel_var, bad = gradient_stats(gs)
+        rows.append((h, norm, rel_var, bad, dt))
         print(
             f"H={h:4d}  |grad| {norm:10.4g}  rel. variance {rel_var:10.4g}  "
-            f"non-finite {1 - finite.mean():.2f}  {dt * 1e3:7.1f} ms/gradient",
+            f"non-finite {bad:.2f}  {dt * 1e3:7.1f} ms/gradient",
             flush=True,
         )
     print(f"NumPy reference: {ref:.2f} s (same run)")
@@ -129,6 +118,27 @@ def main() -> int:
     return 0
 
 
+def trained_policy(run):
+    """``(normaliser, policy)`` of a run's (or checkpoint's) policy, Brax PPO's layout."""
+    from quadjax.training.checkpoint import read_file, read_meta, resolve_checkpoint
+    from quadjax.training.policy import brax_from_bytes
+
+    ckpt = resolve_checkpoint(run)
+    norm, policy, _ = brax_from_bytes(read_meta(ckpt), read_file(ckpt, "policy.msgpack"))
+    return norm, policy
+
+
+def sample_gradients(grad, batches: int):
+    """``grad(key)`` on ``batches`` keys, stacked, and seconds per call (compile excluded)."""
+    import jax
+
+    keys = jax.random.split(jax.random.PRNGKey(1), batches)
+    grad(keys[0]).block_until_ready()  # compile
+    t = time.perf_counter()
+    gs = np.stack([np.asarray(grad(k)) for k in keys])
+    return gs, (time.perf_counter() - t) / batches
+
+
 def gradient_stats(gs: np.ndarray):
     """Mean norm and relative variance of the finite rows of ``gs``, non-finite share."""
     finite = np.all(np.isfinite(gs), axis=1)
@@ -149,7 +159,7 @@ def bptt_main(args) -> int:
     from quadjax.training.apg import _training_env
     from quadjax.training.bptt import BPTTFunctions
     from quadjax.training.config import load_config, make_env
-    from quadjax.training.policy import brax_from_bytes, brax_networks
+    from quadjax.training.policy import brax_networks
 
     png = args.png or str(ROOT / "docs" / "img" / "apg_gradients_bptt.png")
     ref = numpy_reference()
@@ -163,12 +173,7 @@ def bptt_main(args) -> int:
             fns = BPTTFunctions(_training_env(env, cfg.apg), nets, cfg.apg, 1, 1)
             st = fns.start(jax.random.PRNGKey(0))
             if args.run:
-                from quadjax.training.checkpoint import read_file, read_meta, resolve_checkpoint
-
-                ckpt = resolve_checkpoint(args.run)
-                norm, policy, _ = brax_from_bytes(
-                    read_meta(ckpt), read_file(ckpt, "policy.msgpack")
-                )
+                norm, policy = trained_policy(args.run)
                 st = st._replace(norm=norm, policy=policy)
 
             @jax.jit
@@ -179,14 +184,11 @@ def bptt_main(args) -> int:
                 g = jax.grad(fns.window_loss, has_aux=True)(s.policy, s, k_roll)[0]
                 return jnp.concatenate([x.ravel() for x in jax.tree_util.tree_leaves(g)])
 
-            keys = jax.random.split(jax.random.PRNGKey(1), args.batches)
-            grad(keys[0]).block_until_ready()  # compile
-            t = time.perf_counter()
-            gs = np.stack([np.asarray(grad(k)) for k in keys])
-            dt = (time.perf_counter() - t) / args.batches
+            gs, dt = sample_gradients(grad, args.batches)
             clip = cfg.apg.max_grad_norm
-            gn = np.linalg.norm(np.where(np.isfinite(gs), gs, 0.0), axis=1, keepdims=True)
-            clipped = np.where(np.isfinite(gs), gs, 0.0) * np.minimum(1.0, clip / gn)
+            zeroed = np.where(np.isfinite(gs), gs, 0.0)  # as the trainer: zero_nans, then clip
+            gn = np.linalg.norm(zeroed, axis=1, keepdims=True)
+            clipped = zeroed * np.minimum(1.0, clip / gn)
             norm, rel_var, bad = gradient_stats(gs)
             _, rel_var_clip, _ = gradient_stats(clipped)
             rows.setdefault(disc, []).append((h, norm, rel_var, rel_var_clip, bad, dt))

@@ -127,9 +127,9 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
         out = {"steps": done, "wall_s": 0.0, "message": "budget already trained"}
         return {**out, **finish_run(run, None, fresh=False)}
     logger = run.logger(plan.total, done, show_progress)
+    notes = gradient_notes(env.config.plant, env.params)
     try:
         if show_progress:
-            notes = gradient_notes(env.config.plant, env.params)
             print("apg: the gradient, part by part:", flush=True)
             for part, note in notes.items():
                 print(f"  {part}: {note}", flush=True)
@@ -161,7 +161,7 @@ def train_apg(cfg, run_dir, resume: bool = False, show_progress: bool = True) ->
                 logger.log(done, {**metrics, "training/sps": sps, "wall_clock_s": run.elapsed()})
     finally:
         logger.close()
-    extra = {**finish_run(run, None), "gradient": gradient_notes(env.config.plant, env.params)}
+    extra = {**finish_run(run, None), "gradient": notes}
     return logger.summary("apg", cfg.task, run.t_start, extra)
 
 
@@ -172,8 +172,8 @@ def gradient_notes(plant, params) -> dict[str, str]:
     :class:`~quadjax.plant.config.PlantConfig`, ``params``: its vehicle): ``"exact"``
     where the simulator's gradient is the derivative of what it computes, else what the
     gradient does not see. The trainers print it at the start and write it into
-    ``train_summary.json`` (``gradient``); ``tests/training/test_apg.py`` measures each
-    claim on a one-step loop.
+    ``train_summary.json`` (``gradient``); ``tests/training/test_apg.py`` measures the
+    claims over three control periods against finite differences.
     """
     from quadjax.plant.actuators import battery_of
 
