@@ -52,6 +52,7 @@ def main() -> int:
         metavar="STEPS:LR",
         help="then train STEPS more drone-steps from the result at learning rate LR",
     )
+    ap.add_argument("--save", metavar="DIR", help="write each seed's policy to DIR/seed_S.pkl")
     args = ap.parse_args()
     stage = None
     if args.stage:
@@ -141,8 +142,19 @@ def main() -> int:
         res = evaluate(lambda obs, s, policy=policy, key=key: policy(obs, key)[0])
         total = args.steps + (stage[0] if stage else 0)
         print(f"seed {seed}: {wall:.1f} s, {total:,} drone-steps: {res}")
+        if args.save:
+            save_policy(Path(args.save) / f"seed_{seed}.pkl", ppo_params)
     print(f"NumPy reference at the end: {numpy_reference():.2f} s")
     return 0
+
+
+def save_policy(path: Path, ppo_params) -> None:
+    """Pickle ``(normaliser, policy, value)`` parameters; refuses to overwrite a file."""
+    import pickle
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "xb") as f:
+        pickle.dump(jax.device_get(ppo_params), f)
 
 
 def swap_summary(out) -> dict:

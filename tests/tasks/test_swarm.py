@@ -38,6 +38,16 @@ def test_neighbours_in_the_observation_are_nearest_first_and_masked():
     np.testing.assert_allclose(d[0], np.sort(mine), rtol=1e-5)
 
 
+def test_the_fine_error_view_is_the_squashed_error_appended_last():
+    cfg = SwarmTaskConfig(num_drones=4, fine_error_scale=0.1)
+    obs, state = swarm.reset(jax.random.PRNGKey(0), P, cfg)
+    plain, _ = swarm.reset(jax.random.PRNGKey(0), P, SwarmTaskConfig(num_drones=4))
+    assert obs.shape == (4, swarm.observation_size(4, cfg)) == (4, plain.shape[1] + 3)
+    np.testing.assert_array_equal(obs[:, :-3], plain)
+    np.testing.assert_allclose(obs[:, -3:], np.tanh(np.asarray(obs[:, 0:3]) / 0.1), rtol=1e-6)
+    assert np.all(np.abs(obs[:, -3:]) <= 1.0)
+
+
 def test_a_collision_is_counted_ends_the_episode_and_costs_the_pair():
     cfg = SwarmTaskConfig(num_drones=4, radius=0.5)
     _, state = swarm.reset(jax.random.PRNGKey(0), P, cfg)

@@ -27,7 +27,8 @@ within ``arrive_radius`` of its target and slower than 0.1 m/s at the end.
 Observation of drone ``i``: position error to its target (3, world, m), rotation matrix
 (9), world velocity (3), body rates (3), last action (a), then for each of its ``k``
 nearest other drones the relative position and velocity (6, world) and a mask entry
-(1, 0 when fewer than ``k`` others exist), nearest first.
+(1, 0 when fewer than ``k`` others exist), nearest first; with ``fine_error_scale``,
+last, ``tanh(error / fine_error_scale)`` (3).
 """
 
 from __future__ import annotations
@@ -126,6 +127,11 @@ class SwarmTaskConfig:
     """Height of the layout's centre, m."""
     neighbours: Count = 3
     """Nearest other drones in each observation."""
+    fine_error_scale: Positive | None = None
+    """Length scale (m) of a second view of the error to the target, ``tanh(e / scale)``
+    (3 entries) appended to each drone's observation, or None. A swap starts 2 m off, so
+    a running normaliser scales the error by about a metre and leaves the last
+    centimetres a tiny input; this view resolves them."""
     episode_seconds: Positive = 6.0
     """Episode length, s."""
     max_pos_error: Positive = 3.0
@@ -245,7 +251,8 @@ def _line(n, length, height, dtype):
 
 def observation_size(num_rotors: int, config: SwarmTaskConfig) -> int:
     """Length of one drone's observation."""
-    return 18 + action_size(config.plant, num_rotors) + 7 * config.neighbours
+    fine = 0 if config.fine_error_scale is None else 3
+    return 18 + action_size(config.plant, num_rotors) + 7 * config.neighbours + fine
 
 
 def _nearest(x, config: SwarmTaskConfig):
@@ -282,7 +289,10 @@ def observation(state: SwarmState, config: SwarmTaskConfig):
     rel_p, rel_v, mask = _nearest(state.x, config)
     n = state.x.shape[0]
     others = jnp.concatenate([rel_p, rel_v, mask[..., None]], axis=-1).reshape(n, -1)
-    return jnp.concatenate(own + [others], axis=-1)
+    fine = []
+    if config.fine_error_scale is not None:
+        fine = [jnp.tanh(own[0] / config.fine_error_scale)]
+    return jnp.concatenate(own + [others] + fine, axis=-1)
 
 
 def reset(key, params: QuadParams, config: SwarmTaskConfig):
