@@ -2,14 +2,15 @@
 
     python benchmarks/bench_swarm_ppo.py [--seeds 0 1 2] [--steps 20000000]
         [--drones 8] [--episodes 64] [--set KEY=VALUE] [--net KEY=VALUE]
-        [--stage STEPS:LR]
+        [--stage STEPS:LR] [--select N] [--save DIR]
 
 Every drone is a batch row of one shared policy (``quadjax.envs.swarm_brax``). After
 training, the deterministic policy and the baseline fly the same ``--episodes`` swap
 episodes (``quadjax.tasks.swarm.rollout``): success (no collision, every drone within
 10 cm of its target and slower than 0.1 m/s at the end), the share of episodes with a
 collision, the median final distance to the target over every drone, and the smallest
-separation. Prints the wall-clock of each run with a NumPy reference.
+separation. ``--select N`` keeps the best of N checkpoints, scored on other episodes
+(seed 2024). Prints the wall-clock of each run with a NumPy reference.
 """
 
 from __future__ import annotations
@@ -52,6 +53,15 @@ def main() -> int:
         metavar="STEPS:LR",
         help="then train STEPS more drone-steps from the result at learning rate LR",
     )
+    ap.add_argument(
+        "--select",
+        type=int,
+        default=0,
+        metavar="N",
+        help="keep the best of N checkpoints of the (last) training, scored on "
+        "--select-episodes other swap episodes",
+    )
+    ap.add_argument("--select-episodes", type=int, default=64)
     ap.add_argument("--save", metavar="DIR", help="write each seed's policy to DIR/seed_S.pkl")
     args = ap.parse_args()
     stage = None
@@ -106,7 +116,12 @@ def main() -> int:
             **k,
         )
 
-    def train(seed, steps, lr, restore):
+    def train(seed, steps, lr, restore, checkpoints=0):
+        kept = []
+
+        def keep(_step, _make_policy, p):
+            kept.append(jax.device_get(p))
+
         make_policy, ppo_params, _ = ppo.train(
             environment=env,
             num_timesteps=steps,
@@ -122,20 +137,46 @@ def main() -> int:
             reward_scaling=0.1,
             normalize_observations=True,
             max_grad_norm=1.0,
-            num_evals=2,
+            num_evals=max(checkpoints, 1) + 1,
+            run_evals=False,
+            policy_params_fn=keep,
             num_eval_envs=args.worlds * args.drones,
             network_factory=make_net,
             wrap_env_fn=wrap_swarm_for_training,
             seed=seed,
             restore_params=restore,
         )
+        if checkpoints:
+            ppo_params = select(make_policy, kept[1:])
         return make_policy, ppo_params
+
+    select_keys = jax.random.split(jax.random.PRNGKey(2024), args.select_episodes)
+
+    def select(make_policy, candidates):
+        """The candidate that flies the selection episodes best: success, then fewer
+        collisions, then a smaller median error (one compiled evaluation for all)."""
+
+        @jax.jit
+        def fly(p):
+            policy = make_policy(p, deterministic=True)
+            act = lambda obs, s: policy(obs, jax.random.PRNGKey(7))[0]  # noqa: E731
+            return jax.vmap(lambda k: swarm.rollout(k, params, cfg, act))(select_keys)
+
+        scores = []
+        for i, p in enumerate(candidates):
+            res = swap_summary(fly(p))
+            scores.append((res["success"], -res["collided"], -res["median_error_cm"]))
+            print(f"  checkpoint {i + 1}/{len(candidates)}: {res}")
+        best = max(range(len(candidates)), key=lambda i: scores[i])
+        print(f"  selected checkpoint {best + 1}")
+        return candidates[best]
 
     for seed in args.seeds:
         t0 = time.perf_counter()
-        make_policy, ppo_params = train(seed, args.steps, args.lr, None)
+        first = 0 if stage else args.select
+        make_policy, ppo_params = train(seed, args.steps, args.lr, None, first)
         if stage is not None:  # from the first's weights and normaliser, at another rate
-            make_policy, ppo_params = train(seed, stage[0], stage[1], ppo_params)
+            make_policy, ppo_params = train(seed, stage[0], stage[1], ppo_params, args.select)
         wall = time.perf_counter() - t0
         policy = make_policy(ppo_params, deterministic=True)
         key = jax.random.PRNGKey(7)

@@ -124,6 +124,19 @@ def test_geometric_controller_settles_from_default_distribution():
     assert success.mean() >= 0.95
 
 
+@pytest.mark.parametrize("task", ["hover", "track"])
+def test_the_fine_error_view_is_the_squashed_position_error_last(task):
+    env = QuadEnv(task, fine_error_scale=0.05, integral_obs=True)
+    plain = QuadEnv(task, integral_obs=True)
+    obs, s = env.reset(jax.random.PRNGKey(3))
+    ref, _ = plain.reset(jax.random.PRNGKey(3))
+    assert obs.shape == (env.observation_size,) == (plain.observation_size + 3,)
+    np.testing.assert_array_equal(obs[:-3], ref)
+    np.testing.assert_allclose(obs[-3:], np.tanh(np.asarray(obs[0:3]) / 0.05), rtol=1e-6)
+    obs, *_ = jax.jit(env.step)(jax.random.PRNGKey(4), s, jnp.zeros(env.action_size))
+    np.testing.assert_allclose(obs[-3:], np.tanh(np.asarray(obs[0:3]) / 0.05), rtol=1e-5)
+
+
 def test_integral_and_accelerometer_observations():
     """integral_obs: sum of e dt (clipped); accel_obs: thrust per mass the rotors give."""
     heavy = {"mass": [1.2, 1.2]}  # a vehicle 20 % heavier than the action mapping assumes

@@ -59,7 +59,7 @@ __all__ = [
     "stack_env_params",
 ]
 
-STATIC_OPTIONS = ("control_dt", "episode_seconds", "hover_estimator_tau")
+STATIC_OPTIONS = ("control_dt", "episode_seconds", "fine_error_scale", "hover_estimator_tau")
 """Float options that stay static: they set the episode length or switch code on."""
 
 

@@ -70,6 +70,11 @@ class ObservationConfig:
     under the last action's rotor command) to the observation: with the last action it
     shows the thrust per unit mass the rotors actually give, so a policy can tell from
     its first step that the vehicle is heavier or weaker than nominal."""
+    fine_error_scale: Positive | None = None
+    """Length scale (m) of a second view of the position error, ``tanh(e / scale)`` (3),
+    appended to the observation, or None. An observation normaliser scales the error by
+    the spread of the starts (decimetres to metres) and leaves the last centimetres a
+    tiny input; this view resolves them."""
 
 
 @config_dataclass

@@ -101,7 +101,8 @@ def extra_observation_parts(config, num_rotors: int = 4) -> list[tuple[str, int]
     """``(name, length)`` of each entry of the optional observation tail, in order.
 
     ``err_int`` and ``accel`` (3 each, with ``integral_obs`` / ``accel_obs``), the
-    ``action_history`` (H earlier actions, newest first) and the battery's ``charge``.
+    ``action_history`` (H earlier actions, newest first), the battery's ``charge`` and
+    ``fine_error`` (3, with ``fine_error_scale``).
     """
     obs = config.observation
     parts = [("err_int", 3)] if obs.integral_obs else []
@@ -112,6 +113,8 @@ def extra_observation_parts(config, num_rotors: int = 4) -> list[tuple[str, int]
         parts.append(("action_history", h * action_size(config.plant, num_rotors)))
     if battery_of(config.plant) is not None:
         parts.append(("charge", 1))
+    if obs.fine_error_scale is not None:
+        parts.append(("fine_error", 3))
     return parts
 
 
@@ -129,11 +132,13 @@ def layout(parts: list[tuple[str, int]]) -> dict[str, slice]:
     return out
 
 
-def extra_observation(state: EnvState, config) -> list:
+def extra_observation(state: EnvState, config, error) -> list:
     """The optional tail of every task's observation.
 
     In order: error integral, accelerometer (the IMU's reading with sensors), the
-    actions before the last one (newest first), the battery's state of charge.
+    actions before the last one (newest first), the battery's state of charge, the
+    squashed position error ``tanh(error / fine_error_scale)`` (``error``: the task's
+    observed position error, m).
     """
     obs, plant = config.observation, state.plant
     parts = [state.err_int] if obs.integral_obs else []
@@ -144,4 +149,6 @@ def extra_observation(state: EnvState, config) -> list:
         parts.append(plant.actuator.queue[1 : h + 1].reshape(-1))
     if battery_of(config.plant) is not None:
         parts.append(plant.actuator.charge[None])
+    if obs.fine_error_scale is not None:
+        parts.append(jnp.tanh(error / obs.fine_error_scale))
     return parts

@@ -14,8 +14,9 @@ being finite, and is truncated after 5 s at 100 Hz control.
 Observation (18 + n): position error p - target (3, world, m), rotation matrix R(q)
 row-major (9), world-frame velocity (3, m/s), body rates (3, rad/s), last action (n, or
 4 with thrust + torque actions);
-with ``integral_obs`` also the position-error integral (3, m s), and with ``accel_obs``
-the accelerometer reading (3, body frame, m/s^2), in that order.
+with ``integral_obs`` also the position-error integral (3, m s), with ``accel_obs``
+the accelerometer reading (3, body frame, m/s^2), in that order (then the actuators'
+history and charge), and last, with ``fine_error_scale``, ``tanh(e / scale)`` (3).
 
 Action in [-1, 1]^n per rotor around hover thrust (:func:`action_to_omega`), or with
 ``action_mode="thrust_torque"`` (collective, roll, pitch, yaw) in [-1, 1]^4 through an
@@ -173,7 +174,7 @@ def observation(state: EnvState, config: HoverConfig, key=None):
     R = quat_to_rotmat(x[QUAT])
     err = x[0:3] - state.ref
     parts = [err, R.reshape(9), R @ x[VEL], x[RATE], state.plant.last_action]
-    obs = jnp.concatenate(parts + extra_observation(state, config))
+    obs = jnp.concatenate(parts + extra_observation(state, config, err))
     noise = config.observation.obs_noise
     if key is not None and option_active(noise):
         obs = obs + noise * jax.random.normal(key, obs.shape, obs.dtype)

@@ -13,8 +13,9 @@ after ``episode_seconds``.
 Observation (18 + n + 3 H): position error p - r(t) (3), rotation matrix (9), velocity
 error v_world - r'(t) (3), body rates (3), last action (n), then for each look-ahead
 step h in ``lookahead``: r(t + h dt) - p (3); then, with ``integral_obs``, the
-position-error integral (3, m s) and, with ``accel_obs``, the accelerometer reading (3,
-body frame, m/s^2). Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
+position-error integral (3, m s), with ``accel_obs``, the accelerometer reading (3,
+body frame, m/s^2), and last, with ``fine_error_scale``, ``tanh(e_p / scale)`` (3).
+Reward: ``alive_bonus - w_pos |e_p| - w_vel |e_v| - w_rate |w| -
 w_action |a|^2`` (plus the optional tilt cost ``- w_tilt (1 - cos tilt)``, altitude weight
 ``- w_pos_z |e_z|`` and precision bonus ``w_pos_fine exp(-|e_p| / pos_fine_scale)``);
 ``-crash_penalty`` on termination.
@@ -199,8 +200,9 @@ def observation(state: EnvState, config: TrackConfig, key=None):
     pos_r, vel_r, _ = reference(state.ref, t)
     R = quat_to_rotmat(x[QUAT])
     ahead = [reference(state.ref, t + h * config.control_dt)[0] - x[0:3] for h in config.lookahead]
-    parts = [x[0:3] - pos_r, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.plant.last_action]
-    parts += ahead + extra_observation(state, config)
+    err = x[0:3] - pos_r
+    parts = [err, R.reshape(9), R @ x[VEL] - vel_r, x[RATE], state.plant.last_action]
+    parts += ahead + extra_observation(state, config, err)
     obs = jnp.concatenate(parts)
     noise = config.observation.obs_noise
     if key is not None and option_active(noise):
