@@ -2,7 +2,7 @@
 
     python benchmarks/bench_swarm_ppo.py [--seeds 0 1 2] [--steps 20000000]
         [--drones 8] [--episodes 64] [--set KEY=VALUE] [--net KEY=VALUE]
-        [--stage STEPS:LR] [--select N] [--save DIR]
+        [--stage STEPS:LR] [--select N] [--save DIR] [--restore DIR]
 
 Every drone is a batch row of one shared policy (``quadjax.envs.swarm_brax``). After
 training, the deterministic policy and the baseline fly the same ``--episodes`` swap
@@ -62,6 +62,11 @@ def main() -> int:
         "--select-episodes other swap episodes",
     )
     ap.add_argument("--select-episodes", type=int, default=64)
+    ap.add_argument(
+        "--restore",
+        metavar="DIR",
+        help="start each seed from DIR/seed_S.pkl (a --save of an earlier run)",
+    )
     ap.add_argument("--save", metavar="DIR", help="write each seed's policy to DIR/seed_S.pkl")
     args = ap.parse_args()
     stage = None
@@ -174,7 +179,8 @@ def main() -> int:
     for seed in args.seeds:
         t0 = time.perf_counter()
         first = 0 if stage else args.select
-        make_policy, ppo_params = train(seed, args.steps, args.lr, None, first)
+        restore = load_policy(Path(args.restore) / f"seed_{seed}.pkl") if args.restore else None
+        make_policy, ppo_params = train(seed, args.steps, args.lr, restore, first)
         if stage is not None:  # from the first's weights and normaliser, at another rate
             make_policy, ppo_params = train(seed, stage[0], stage[1], ppo_params, args.select)
         wall = time.perf_counter() - t0
@@ -196,6 +202,14 @@ def save_policy(path: Path, ppo_params) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "xb") as f:
         pickle.dump(jax.device_get(ppo_params), f)
+
+
+def load_policy(path: Path):
+    """The parameters :func:`save_policy` wrote."""
+    import pickle
+
+    with open(path, "rb") as f:
+        return pickle.load(f)
 
 
 def swap_summary(out) -> dict:
