@@ -99,6 +99,28 @@ def test_the_progress_reward_pays_the_distance_closed_in_the_step():
     )
 
 
+def test_the_speed_cost_at_the_target_asks_an_arrived_drone_to_rest():
+    base = SwarmTaskConfig(num_drones=4)
+    settle = SwarmTaskConfig(num_drones=4, reward={"w_vel_fine": 10.0})
+    _, state = swarm.reset(jax.random.PRNGKey(0), P, base)
+    level = jnp.array([1.0, 0.0, 0.0, 0.0])
+    vel = jnp.array([0.3, 0.0, 0.0])
+    # drones 0 and 1 at their targets; 2 and 3, 2 m from theirs, lifted clear of them
+    pos = state.x[:, 0:3].at[0:2].set(state.targets[0:2]).at[2:, 2].add(1.0)
+    state = state._replace(
+        x=state.x.at[:, 0:3].set(pos).at[:, 3:7].set(level).at[:, 7:10].set(vel)
+    )
+    key, a = jax.random.PRNGKey(1), jnp.zeros((4, 4))
+    out = swarm.step(key, state, a, base)
+    extra = np.asarray(swarm.step(key, state, a, settle).reward - out.reward)
+    after = out.state.x
+    speed = np.linalg.norm(np.asarray(after[:, 7:10]), axis=-1)
+    dist = np.linalg.norm(np.asarray(after[:, 0:3] - state.targets), axis=-1)
+    np.testing.assert_allclose(extra, -10.0 * speed * np.exp(-dist / 0.1), rtol=1e-4, atol=1e-5)
+    assert np.all(extra[0:2] < -2.0)  # about 0.3 m/s at the target: 10 x 0.3 x ~0.97
+    assert np.all(np.abs(extra[2:]) < 1e-3)  # far from the target the cost vanishes
+
+
 def test_bad_layouts_are_refused():
     with pytest.raises(ValueError, match="start in contact"):
         SwarmTaskConfig(num_drones=40, radius=0.3)

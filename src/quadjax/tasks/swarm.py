@@ -110,6 +110,11 @@ class SwarmReward(RewardConfig):
     potential-based shaping ``w_progress (d_before - d_after)`` (Ng, Harada and Russell,
     "Policy invariance under reward transformations", 1999), which pays for heading to
     the target from the first step, where the distance terms alone change little."""
+    w_vel_fine: NonNegative = 0.0
+    """Weight of a cost on a drone's speed at its target, s/m:
+    ``w_vel_fine * speed * exp(-d / pos_fine_scale)``. It asks a drone that has arrived
+    to come to rest (success needs every drone below 0.1 m/s at the end) and leaves the
+    flight across the layout to ``w_vel``."""
 
 
 @config_dataclass
@@ -352,7 +357,10 @@ def step(key, state: SwarmState, actions, config: SwarmTaskConfig):
         + w.w_rate * jnp.linalg.norm(x[:, RATE], axis=-1)
         + w.w_action * jnp.sum(out.action**2, axis=-1)
     )
-    bonus = w.alive_bonus + w.w_pos_fine * jnp.exp(-dist / w.pos_fine_scale)
+    at_target = jnp.exp(-dist / w.pos_fine_scale)
+    bonus = w.alive_bonus + w.w_pos_fine * at_target
+    if option_active(w.w_vel_fine):
+        cost = cost + w.w_vel_fine * speed * at_target
     if option_active(w.w_progress):
         before = jnp.linalg.norm(state.x[:, 0:3] - state.targets, axis=-1)
         bonus = bonus + w.w_progress * (before - dist)
